@@ -1,0 +1,91 @@
+# FLAIR reproduction: every command a researcher needs. See README.md.
+#   make setup | test | book PROFILE=smoke|quick|paper | bench | data | lint | lock | clean
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+PROFILE ?= quick
+PYTHON_BOOT ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+# Folder holding the CPU wheel of torch 2.13.0. `pip download` finds it where pip is configured
+# to look (on our machines, a local wheel folder); elsewhere drop the wheel into this folder.
+TORCH_WHEEL_DIR ?= .cache/wheels
+TORCH_WHEEL := torch==2.13.0+cpu
+MATHJAX_VERSION := 3.2.2
+MATHJAX_DIR := .cache/mathjax-$(MATHJAX_VERSION)
+
+export MUJOCO_GL ?= egl
+export PYTHONHASHSEED := 0
+
+.PHONY: help setup test lint pytest notebooks book bench data lock clean
+
+help:
+	@echo "make book PROFILE=smoke|quick|paper  run every notebook, build book/_build/html"
+	@echo "make test                            lint + unit tests + every notebook at smoke + book"
+	@echo "make setup                           build .venv from environment.lock"
+	@echo "make bench                           speed benchmarks -> results/bench.json"
+	@echo "make data PROFILE=...                regenerate the large datasets"
+	@echo "make lock                            recompile environment.lock from requirements.in"
+
+setup: $(STAMP)
+
+# The venv is rebuilt whenever the lock is newer than it.
+$(STAMP): environment.lock bootstrap.lock pyproject.toml
+	@echo ">> building $(VENV) from environment.lock"
+	rm -rf $(VENV)
+	$(PYTHON_BOOT) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check --require-hashes -r bootstrap.lock
+	@if ! ls $(TORCH_WHEEL_DIR)/torch-2.13.0+cpu-*.whl >/dev/null 2>&1; then \
+	  mkdir -p $(TORCH_WHEEL_DIR); \
+	  $(PY) -m pip download -q --disable-pip-version-check --no-deps --only-binary=:all: \
+	    "$(TORCH_WHEEL)" -d $(TORCH_WHEEL_DIR) || { \
+	    echo "error: no CPU wheel of torch 2.13.0 found. Put torch-2.13.0+cpu-cp311-*.whl into" \
+	         "$(TORCH_WHEEL_DIR)/ (or set TORCH_WHEEL_DIR) and run make setup again; see README."; \
+	    exit 1; }; \
+	fi
+	$(VENV)/bin/uv pip sync --python $(PY) --require-hashes --find-links $(TORCH_WHEEL_DIR) environment.lock
+	$(VENV)/bin/uv pip install --python $(PY) --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+# uv from PATH, else the one `make setup` put into the venv.
+UV ?= $(shell command -v uv 2>/dev/null || echo $(VENV)/bin/uv)
+
+lock:
+	@mkdir -p $(TORCH_WHEEL_DIR)
+	@ls $(TORCH_WHEEL_DIR)/torch-2.13.0+cpu-*.whl >/dev/null 2>&1 || \
+	  $(PYTHON_BOOT) -m pip download -q --no-deps --only-binary=:all: "$(TORCH_WHEEL)" -d $(TORCH_WHEEL_DIR)
+	$(UV) pip compile --python-version 3.11 --generate-hashes --find-links $(TORCH_WHEEL_DIR) \
+	  requirements.in -o environment.lock
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check flair_lib tests scripts
+	$(PY) -m flair_lib notebooks check
+
+pytest: $(STAMP)
+	$(PY) -m pytest -q
+
+# Offline MathJax for the book, from the npm registry, checked against its published integrity.
+$(MATHJAX_DIR)/es5/tex-mml-chtml.js:
+	$(PY) scripts/fetch_mathjax.py --version $(MATHJAX_VERSION) --out $(MATHJAX_DIR)
+
+notebooks: $(STAMP)
+	$(PY) -m flair_lib notebooks run --profile $(PROFILE)
+
+book: $(STAMP) $(MATHJAX_DIR)/es5/tex-mml-chtml.js
+	$(PY) -m flair_lib notebooks run --profile $(PROFILE)
+	$(PY) -m flair_lib book build --profile $(PROFILE) --mathjax $(MATHJAX_DIR)
+	@echo ">> book: book/_build/html/index.html"
+
+test: lint pytest
+	$(MAKE) book PROFILE=smoke
+
+bench: $(STAMP)
+	$(PY) -m flair_lib bench --out results/bench.json
+
+data: $(STAMP)
+	$(PY) -m flair_lib data make --profile $(PROFILE)
+
+clean:
+	rm -rf book/_build build

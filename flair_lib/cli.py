@@ -1,0 +1,183 @@
+"""The researcher's command line: ``python -m flair_lib ...`` (also installed as ``flair``).
+
+    flair data check PATH                         validate a dataset folder
+    flair data import-flair-pickle PKL --domain lunar_lander --out DIR
+    flair data list [--json]                      every dataset the project has
+    flair data manifest [--check]                 sha256 sums of the committed files under data/
+    flair notebooks run --profile P [--only N]    execute the book's notebooks with papermill
+    flair notebooks check                         committed notebooks are clean and listed
+    flair book build --profile P --mathjax DIR    build the HTML book from the executed notebooks
+    flair claims [--json]                         the claims ledger in the terminal
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _cmd_data_check(args) -> int:
+    from .data import DataFormatError, load_demoset
+
+    try:
+        ds = load_demoset(args.path)
+    except DataFormatError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(f"ok: {args.path}: {ds.domain}, {ds.n_demonstrations} demonstrations, "
+          f"{len(ds.demo_index)} trajectories of {ds.horizon} steps")
+    return 0
+
+
+def _cmd_data_import(args) -> int:
+    from .data import DataFormatError, import_flair_pickle, save_demoset
+
+    try:
+        ds = import_flair_pickle(args.pickle, args.domain, name=args.name or Path(args.out).name)
+        save_demoset(ds, args.out, overwrite=args.overwrite)
+    except (DataFormatError, FileExistsError, KeyError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(f"wrote {args.out}: {ds.n_demonstrations} demonstrations, {len(ds.demo_index)} trajectories")
+    return 0
+
+
+def _cmd_data_list(args) -> int:
+    from .datasets import list_datasets
+
+    rows = list_datasets()
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    else:
+        for r in rows:
+            state = "present" if r["present"] else "must be generated (make data)"
+            print(f"{r['name']:40s} {r['domain']:18s} {r['kind']:15s} {r['n_demonstrations']!s:>4} demos "
+                  f"{r['n_trajectories']!s:>6} traj  {r['path']}  [{state}]")
+    return 0
+
+
+def _cmd_data_manifest(args) -> int:
+    from .datasets import check_data_manifest, write_data_manifest
+
+    if args.check:
+        problems = check_data_manifest()
+        for p in problems:
+            print(f"error: {p}", file=sys.stderr)
+        return 1 if problems else 0
+    path = write_data_manifest()
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_data_make(args) -> int:
+    from .datasets import make_data
+
+    make_data(args.profile, overwrite=args.overwrite)
+    return 0
+
+
+def _cmd_notebooks_run(args) -> int:
+    from .notebooks import run_notebooks
+
+    run_notebooks(args.profile, only=args.only)
+    return 0
+
+
+def _cmd_notebooks_check(args) -> int:
+    from .notebooks import check_sources
+
+    problems = check_sources()
+    for p in problems:
+        print(f"error: {p}", file=sys.stderr)
+    return 1 if problems else 0
+
+
+def _cmd_book_build(args) -> int:
+    from .book import build
+
+    html = build(args.profile, Path(args.mathjax))
+    print(f"book: {html / 'index.html'}")
+    return 0
+
+
+def _cmd_claims(args) -> int:
+    from .claims import ledger
+
+    rows = ledger()
+    if args.json:
+        print(json.dumps([{"id": a.claim.id, "paper": a.claim.paper, "ours": a.ours, "profile": a.profile,
+                           "verdict": a.verdict} for a in rows], indent=1))
+    else:
+        for a in rows:
+            print(f"{a.claim.id:40s} paper {a.claim.paper:>10.4g}  ours {a.ours if a.ours is not None else '—'!s:>10}"
+                  f"  {a.profile or '':6s} {a.verdict}")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(out=Path(args.out))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .profiles import PROFILE_NAMES
+
+    ap = argparse.ArgumentParser(prog="flair", description="FLAIR reproduction: data, notebooks, book, claims.")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    data = sub.add_parser("data", help="demonstration datasets").add_subparsers(dest="action", required=True)
+    p = data.add_parser("check", help="validate a dataset folder (exit 1 with the reason if it is bad)")
+    p.add_argument("path", type=Path)
+    p.set_defaults(fn=_cmd_data_check)
+    p = data.add_parser("import-flair-pickle", help="import an original FLAIR demonstration pickle, safely")
+    p.add_argument("pickle", type=Path)
+    p.add_argument("--domain", required=True)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--name", default=None)
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
+    p.set_defaults(fn=_cmd_data_import)
+    p = data.add_parser("list", help="every dataset the project has, present or to be generated")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=_cmd_data_list)
+    p = data.add_parser("manifest", help="write (or --check) data/MANIFEST.json, the sha256 of every data file")
+    p.add_argument("--check", action="store_true")
+    p.set_defaults(fn=_cmd_data_manifest)
+    p = data.add_parser("make", help="(re)generate the datasets of a profile")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(fn=_cmd_data_make)
+
+    nbs = sub.add_parser("notebooks", help="the book's notebooks").add_subparsers(dest="action", required=True)
+    p = nbs.add_parser("run", help="execute the notebooks with papermill")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--only", nargs="*", default=None)
+    p.set_defaults(fn=_cmd_notebooks_run)
+    p = nbs.add_parser("check", help="committed notebooks have no outputs and a parameters cell")
+    p.set_defaults(fn=_cmd_notebooks_check)
+
+    book = sub.add_parser("book", help="the Jupyter Book").add_subparsers(dest="action", required=True)
+    p = book.add_parser("build", help="build book/_build/html from the executed notebooks")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--mathjax", required=True, help="folder holding MathJax 3 (es5/tex-mml-chtml.js)")
+    p.set_defaults(fn=_cmd_book_build)
+
+    p = sub.add_parser("claims", help="the claims ledger")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=_cmd_claims)
+
+    p = sub.add_parser("bench", help="speed benchmarks (ratios measured in one process)")
+    p.add_argument("--out", default="results/bench.json")
+    p.set_defaults(fn=_cmd_bench)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.fn(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

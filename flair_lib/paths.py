@@ -1,0 +1,39 @@
+"""Where things live. Everything is relative to the repository root or set by environment variables.
+
+``FLAIR_ROOT``    repository root (default: the folder above this package, if it holds pyproject.toml,
+                  else the current directory)
+``FLAIR_RESULTS`` results folder (default ``<root>/results``)
+``FLAIR_CACHE``   cache of expensive steps (default ``<root>/.cache/flair``)
+``FLAIR_SHARED``  the team's shared folder with the paper and reference data (default ``<root>/../shared``)
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def repo_root() -> Path:
+    if "FLAIR_ROOT" in os.environ:
+        return Path(os.environ["FLAIR_ROOT"]).resolve()
+    here = Path(__file__).resolve().parent.parent
+    if (here / "pyproject.toml").exists():
+        return here
+    return Path.cwd().resolve()
+
+
+def results_dir(profile: str | None = None) -> Path:
+    base = Path(os.environ.get("FLAIR_RESULTS", repo_root() / "results"))
+    return base / profile if profile else base
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("FLAIR_CACHE", repo_root() / ".cache" / "flair"))
+
+
+def data_dir() -> Path:
+    return repo_root() / "data"
+
+
+def shared_dir() -> Path:
+    return Path(os.environ.get("FLAIR_SHARED", repo_root().parent / "shared"))

@@ -1,0 +1,51 @@
+"""What every run records about itself: git commit, package versions, machine."""
+
+from __future__ import annotations
+
+import platform
+import subprocess
+import sys
+from importlib import metadata
+
+from .paths import repo_root
+
+_PACKAGES = (
+    "numpy", "scipy", "pandas", "torch", "gymnasium", "mujoco", "box2d", "matplotlib",
+    "pingouin", "scikit-posthocs", "statsmodels", "cma", "pymoo", "bayesian-optimization",
+    "papermill", "jupyter-book",
+)
+
+
+def git_commit() -> dict:
+    """``{"commit": sha or None, "dirty": bool}`` of the repository the code runs from."""
+    def run(*args: str) -> str:
+        return subprocess.run(
+            ["git", *args], cwd=repo_root(), capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+
+    try:
+        sha = run("rev-parse", "HEAD")
+        dirty = bool(run("status", "--porcelain", "--untracked-files=no"))
+        return {"commit": sha, "dirty": dirty}
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+
+
+def package_versions() -> dict[str, str | None]:
+    out: dict[str, str | None] = {}
+    for name in _PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def environment() -> dict:
+    return {
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "packages": package_versions(),
+        "git": git_commit(),
+    }

@@ -1,0 +1,39 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flair_lib.data import DemoSet
+from flair_lib.paths import repo_root, shared_dir
+
+REFERENCE_PKL = shared_dir() / "reference" / "LunarLander10skills500.pkl"
+REFERENCE_DATASET = repo_root() / "data" / "reference" / "lunar_lander_flair_original"
+
+
+def make_demoset(n_demos: int = 2, per_demo: int = 2, domain: str = "lunar_lander", seed: int = 0) -> DemoSet:
+    """A small valid dataset of ``domain`` with random numbers."""
+    from flair_lib.domains import get_domain
+
+    spec = get_domain(domain)
+    r = np.random.default_rng(seed)
+    n = n_demos * per_demo
+    return DemoSet(
+        name="tiny",
+        domain=domain,
+        observations=r.normal(size=(n, spec.horizon, spec.obs_dim)).astype(np.float32),
+        actions=r.uniform(-1, 1, size=(n, spec.horizon, spec.act_dim)).astype(np.float32),
+        demo_index=np.repeat(np.arange(n_demos), per_demo),
+        provenance={"source": "tests: random numbers"},
+    )
+
+
+@pytest.fixture
+def tiny() -> DemoSet:
+    return make_demoset()
+
+
+@pytest.fixture
+def reference_pkl():
+    if not REFERENCE_PKL.exists():
+        pytest.skip(f"{REFERENCE_PKL} not on this machine")
+    return REFERENCE_PKL

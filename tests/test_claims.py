@@ -1,0 +1,80 @@
+"""The claims ledger: complete, well-formed, and its verdicts follow from the results files."""
+
+from __future__ import annotations
+
+import pytest
+
+from flair_lib.claims import Claim, assess, ledger, load_claims, render_markdown
+from flair_lib.profiles import get_profile
+from flair_lib.results import Run
+
+
+def test_every_claim_is_well_formed_and_there_are_enough():
+    claims = load_claims()
+    assert len(claims) >= 30
+    sources = " ".join(c.source for c in claims)
+    for needed in ("Table 1", "§1.4", "Table 2", "Table 4", "Table 5", "Table 6", "§3.5.2", "Figure 9", "§3.5.6"):
+        assert needed in sources, needed
+
+
+def test_named_examples_are_in_the_ledger():
+    by_id = {c.id: c for c in load_claims()}
+    assert by_id["S1.4.t.task.best_vs_scratch"].paper == 5.06
+    assert by_id["T2.random_search"].paper == pytest.approx(2.78, abs=0.01)
+    assert by_id["T2.cmaes"].paper == pytest.approx(18.69, abs=0.01)
+    assert by_id["F9.auc"].paper == 0.92
+    assert by_id["T6.without_bcd.cosine_distance"].paper == 0.43
+    assert by_id["T6.with_bcd.cosine_distance"].paper == 0.03
+
+
+def _claim(**kw):
+    base = dict(id="x", source="s", text="t", paper=10.0, notebook="nb", key="a", tol=0.1)
+    base.update(kw)
+    return Claim(**base)
+
+
+@pytest.mark.parametrize(
+    "values, verdict",
+    [
+        ({"a": 10.5, "b": 1.0}, "reproduced"),
+        ({"a": 20.0, "b": 1.0}, "same direction"),
+        ({"a": 0.5, "b": 1.0}, "not reproduced"),
+        ({"a": 10.5, "b": 20.0}, "not reproduced"),  # close in value, but the qualitative claim fails
+        ({"b": 1.0}, "not yet run"),
+    ],
+)
+def test_verdicts(values, verdict):
+    c = _claim(direction=("a", ">", "b"))
+    assert assess(c, values, "quick").verdict == verdict
+
+
+def test_absolute_tolerance_and_numeric_direction():
+    c = _claim(paper=0.92, tol=None, abs_tol=0.05, direction=("a", ">", 0.8))
+    assert assess(c, {"a": 0.9}, "quick").verdict == "reproduced"
+    assert assess(c, {"a": 0.85}, "quick").verdict == "same direction"
+    assert assess(c, {"a": 0.6}, "quick").verdict == "not reproduced"
+
+
+def test_ledger_reads_results_files_and_prefers_faithful_profiles(tmp_path):
+    c = _claim(notebook="demo_nb", key="v")
+    for prof, value in (("smoke", 0.0), ("quick", 10.2)):
+        run = Run("demo_nb", get_profile(prof), root=tmp_path / prof)
+        run.log("v", value)
+        run.save()
+    (a,) = ledger([c], results_root=tmp_path)
+    assert (a.profile, a.ours, a.verdict) == ("quick", 10.2, "reproduced")
+    md = render_markdown([a])
+    assert "| `x` |" in md and "reproduced" in md and "results/quick/demo_nb.json" in md
+
+
+def test_ledger_without_results_says_not_yet_run(tmp_path):
+    rows = ledger(results_root=tmp_path)
+    assert rows and all(a.verdict == "not yet run" for a in rows)
+    assert "not yet run" in render_markdown(rows)
+
+
+def test_bad_claims_file(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text('[[claim]]\nid = "a"\nsource = "s"\ntext = "t"\npaper = "big"\nnotebook = "n"\nkey = "k"\ntol = 0.1\n')
+    with pytest.raises(ValueError, match="field 'paper': expected a number"):
+        load_claims(p)

@@ -1,0 +1,49 @@
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from flair_lib.profiles import PROFILE_NAMES, get_profile
+from flair_lib.results import Run, load_results
+from flair_lib.seeding import rng, torch_generator
+
+
+def test_results_file_records_provenance(tmp_path):
+    run = Run("nb", get_profile("smoke"), root=tmp_path)
+    run.log("a.b", np.float32(1.5))
+    run.log("n", np.int64(3))
+    run.log("nan", float("nan"))
+    path = run.save()
+    doc = json.loads(path.read_text())
+    assert doc["values"] == {"a": {"b": 1.5}, "n": 3, "nan": None}
+    assert doc["profile"] == "smoke" and doc["seed"] == get_profile("smoke").seed
+    assert doc["settings"]["name"] == "smoke"
+    assert {"python", "packages", "git"} <= set(doc["environment"])
+    assert "torch" in doc["environment"]["packages"]
+    assert doc["wall_time_s"] >= 0
+    assert load_results("nb", "smoke", root=tmp_path)["values"]["n"] == 3
+
+
+def test_load_results_rejects_foreign_files(tmp_path):
+    (tmp_path / "nb.json").write_text('{"format": "other"}')
+    with pytest.raises(ValueError, match="field 'format'"):
+        load_results("nb", "smoke", root=tmp_path)
+
+
+def test_profiles_exist_and_bad_name_is_clear():
+    assert set(PROFILE_NAMES) == {"smoke", "quick", "paper"}
+    with pytest.raises(ValueError, match="expected one of"):
+        get_profile("fast")
+
+
+def test_streams_are_reproducible_and_independent():
+    a = rng(1, "kl", 3).normal(size=5)
+    assert np.array_equal(a, rng(1, "kl", 3).normal(size=5))
+    assert not np.array_equal(a, rng(1, "kl", 4).normal(size=5))
+    assert not np.array_equal(a, rng(2, "kl", 3).normal(size=5))
+    import torch
+
+    x = torch.randn(3, generator=torch_generator(1, "policy"))
+    assert torch.equal(x, torch.randn(3, generator=torch_generator(1, "policy")))
