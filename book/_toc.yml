@@ -6,6 +6,11 @@ parts:
     chapters:
       - file: reproducing
       - file: claims
+  - caption: Simulation core
+    chapters:
+      - file: domains
+      - file: notebooks/kl_estimator_validation
+      - file: notebooks/rollout_throughput
   - caption: Data
     chapters:
       - file: notebooks/reference_demonstrations

@@ -167,23 +167,32 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True) ->
             "```",
             "",
         ]
-    lines += [
-        "| id | where | claim | paper | ours | profile | tolerance | verdict |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
+    groups: dict[str, list[Assessment]] = {}
     for a in assessments:
-        c = a.claim
-        tol = f"±{_fmt(c.abs_tol)}" if c.abs_tol is not None else f"±{c.tol:.0%}"
-        where = c.source + ("" if c.origin == "supplementary" else " ¹")
-        ours = _fmt(a.ours)
-        prof = a.profile or "—"
-        if a.profile and link_results:
-            prof = f"[{a.profile}](results/{a.profile}/{c.notebook}.json)"
-        verdict = a.verdict
-        if c.direction and a.direction_holds is not None:
-            verdict += " (direction holds)" if a.direction_holds else " (direction fails)"
-        text = c.text.replace("|", "\\|")
-        lines.append(f"| `{c.id}` | {where} | {text} | {_fmt(c.paper)} | {ours} | {prof} | {tol} | {verdict} |")
+        groups.setdefault(a.claim.notebook, []).append(a)
+    for notebook, rows in groups.items():
+        n_run = sum(a.verdict != "not yet run" for a in rows)
+        lines += [
+            f"## `{notebook}`",
+            "",
+            f"{len(rows)} claims ({', '.join(sorted({a.claim.source for a in rows}))}); "
+            f"{n_run} with a value of ours.",
+            "",
+            "| id | claim | paper | ours | profile | tolerance | verdict |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for a in rows:
+            c = a.claim
+            tol = f"±{_fmt(c.abs_tol)}" if c.abs_tol is not None else f"±{c.tol:.0%}"
+            text = c.text.replace("|", "\\|") + (" ¹" if c.origin != "supplementary" else "")
+            prof = a.profile or "—"
+            if a.profile and link_results:
+                prof = f"[{a.profile}](results/{a.profile}/{c.notebook}.json)"
+            verdict = a.verdict
+            if c.direction and a.direction_holds is not None:
+                verdict += " (direction holds)" if a.direction_holds else " (direction fails)"
+            lines.append(f"| `{c.id}` | {text} | {_fmt(c.paper)} | {_fmt(a.ours)} | {prof} | {tol} | {verdict} |")
+        lines.append("")
     lines += [
         "",
         "¹ Not from the supplementary's text: the abstract, or values NOTES.md reads from the authors' scripts "

@@ -61,6 +61,10 @@ class GaussianMLPPolicy(nn.Module):
         """``log pi(a|s)`` summed over action dimensions, shape ``(N,)``."""
         return self.distribution(obs).log_prob(act).sum(-1)
 
+    def select(self, lo: int, hi: int) -> GaussianMLPPolicy:
+        """The policy of environment copies lo..hi-1: the same for every copy."""
+        return self
+
     @torch.no_grad()
     def act(self, obs: np.ndarray, generator: torch.Generator | None = None, deterministic: bool = False):
         o = torch.as_tensor(obs, dtype=torch.float32)
@@ -125,6 +129,10 @@ class MixturePolicy:
         """M candidate weight vectors, each rolled out ``repeats`` times: environment n has candidate
         ``n // repeats``."""
         return cls(policies, np.repeat(np.asarray(candidates, dtype=np.float64), repeats, axis=0))
+
+    def select(self, lo: int, hi: int) -> MixturePolicy:
+        """The mixture policy of environment copies lo..hi-1 (for engines that split the copies)."""
+        return self if self.weights.ndim == 1 else MixturePolicy(self.policies, self.weights[lo:hi])
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, generator: torch.Generator | None = None, deterministic: bool = False):

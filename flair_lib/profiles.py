@@ -36,11 +36,23 @@ class ReferenceDemos:
 
 
 @dataclass(frozen=True)
+class Throughput:
+    """``rollout_throughput``: engine vs gymnasium, per domain (episodes rolled out together)."""
+
+    ip_episodes: int
+    box2d_episodes: int
+    baseline_episodes: int  # copies in gymnasium's SyncVectorEnv baseline
+    horizon_fraction: float  # share of each domain's fixed horizon that is timed
+    strategies: int = 5  # K of the mixture rollouts (64 x 64 MLPs)
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     seed: int
     kl_validation: KLValidation
     reference_demos: ReferenceDemos
+    throughput: Throughput
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -54,18 +66,22 @@ PROFILES: dict[str, Profile] = {
         seed=_SEED,
         kl_validation=KLValidation(sample_sizes=(100, 1000), dims=(2, 8), seeds=2),
         reference_demos=ReferenceDemos(trajectories_plotted=1),
+        throughput=Throughput(ip_episodes=8, box2d_episodes=4, baseline_episodes=2, horizon_fraction=0.05),
     ),
     "quick": Profile(
         name="quick",
         seed=_SEED,
         kl_validation=KLValidation(sample_sizes=(100, 300, 1000, 3000, 10000), dims=(2, 4, 8, 17, 24), seeds=10),
         reference_demos=ReferenceDemos(trajectories_plotted=3),
+        throughput=Throughput(ip_episodes=500, box2d_episodes=16, baseline_episodes=4, horizon_fraction=0.5),
     ),
     "paper": Profile(
         name="paper",
         seed=_SEED,
         kl_validation=KLValidation(sample_sizes=(100, 300, 1000, 3000, 10000), dims=(2, 4, 8, 17, 24), seeds=30),
         reference_demos=ReferenceDemos(trajectories_plotted=3),
+        # the paper's batches: 2000 IP candidates (the random-search cap), 9 x 3 rollouts for LL/BW
+        throughput=Throughput(ip_episodes=2000, box2d_episodes=27, baseline_episodes=4, horizon_fraction=1.0),
     ),
 }
 

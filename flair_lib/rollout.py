@@ -2,7 +2,8 @@
 
     traj = rollout("inverted_pendulum", policy, n_episodes=2000, seed=ss)
 
-``policy`` is anything with ``act(obs (N, obs_dim), generator, deterministic) -> (N, act_dim)``:
+``policy`` is anything with ``act(obs (N, obs_dim), generator, deterministic) -> (N, act_dim)`` and
+``select(lo, hi)`` (the policy of copies lo..hi-1, for engines that split the copies):
 a ``GaussianMLPPolicy``, or a ``MixturePolicy`` whose per-environment weights give every copy its own
 mixture. Inverted Pendulum steps ``MjData`` directly on two threads (``envs.mujoco_batch``); the
 Box2D domains roll out whole episodes in worker processes (``envs.box2d_batch``). Both reproduce

@@ -81,11 +81,19 @@ def rollout(domain: str, policy, seeds: np.ndarray, noise_seeds: np.ndarray, hor
     """All episodes, split into at most ``N_GROUPS`` groups; ``workers == 1`` runs in this process."""
     n = len(seeds)
     bounds = np.linspace(0, n, min(N_GROUPS, n) + 1).astype(int)
-    jobs = [(seeds[lo:hi], noise_seeds[j]) for j, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:], strict=True))]
+    jobs = [(policy.select(lo, hi), seeds[lo:hi], noise_seeds[j])
+            for j, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:], strict=True))]
     if workers <= 1:
-        parts = [rollout_group(domain, policy, s, horizon, ns, deterministic) for s, ns in jobs]
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)  # one core means one core, as in a worker
+        try:
+            parts = [rollout_group(domain, p, s, horizon, ns, deterministic) for p, s, ns in jobs]
+        finally:
+            torch.set_num_threads(threads)
     else:
         pool = _pool(workers)
-        futs = [pool.submit(rollout_group, domain, policy, s, horizon, ns, deterministic) for s, ns in jobs]
+        futs = [pool.submit(rollout_group, domain, p, s, horizon, ns, deterministic) for p, s, ns in jobs]
         parts = [f.result() for f in futs]
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}

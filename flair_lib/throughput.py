@@ -1,0 +1,108 @@
+"""Speed measurements of the rollout engine and its baselines (used by ``make bench`` and the
+``rollout_throughput`` notebook). Every function returns environment (control) steps per second.
+
+Baselines are measured in the same process as the engine, so that ratios compare like with like.
+"""
+
+from __future__ import annotations
+
+import time
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from .domains import get_domain
+from .envs import box2d_batch, make
+from .envs.mujoco_batch import InvertedPendulumBatch
+from .policies import GaussianMLPPolicy, MixturePolicy
+from .rollout import Trajectories, _seeds, rollout
+from .seeding import rng, torch_generator
+
+
+def strategies(domain: str, k: int, hidden=(64, 64), seed: int = 0) -> list[GaussianMLPPolicy]:
+    """K randomly initialised strategy policies (speed does not depend on the weights)."""
+    s = get_domain(domain)
+    return [GaussianMLPPolicy(s.obs_dim, s.act_dim, hidden, generator=torch_generator(seed, "bench", domain, i))
+            for i in range(k)]
+
+
+def random_mixture(domain: str, n: int, k: int = 5, seed: int = 0) -> MixturePolicy:
+    """n candidate mixtures of k strategies, weights drawn as FLAIR's random search draws them."""
+    w = rng(seed, "bench-weights", domain).uniform(size=(n, k))
+    return MixturePolicy(strategies(domain, k, seed=seed), w / w.sum(axis=1, keepdims=True))
+
+
+def timed(fn, *args, **kwargs):
+    t0 = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t0
+
+
+def engine(domain: str, policy, n: int, seed: int, horizon: int | None = None, workers: int = 2):
+    """The engine's rollout: (steps per second, trajectories)."""
+    h = horizon or get_domain(domain).horizon
+    traj, dt = timed(rollout, domain, policy, n, seed, horizon=h, workers=workers)
+    return n * h / dt, traj
+
+
+def ip_physics_limit(traj: Trajectories, seed: int, threads: int = 2) -> float:
+    """Open-loop ``mujoco.rollout`` of the same initial states and the same controls as ``traj``
+    (the same physics work, with no policy and no Python per step): control steps per second."""
+    n, h = traj.actions.shape[:2]
+    env = InvertedPendulumBatch(n, threads=1)
+    env.reset(_seeds(seed, n)[0])
+    m, spec = env.model, mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.empty((n, mujoco.mj_stateSize(m, spec)))
+    data = mujoco.MjData(m)
+    for i in range(n):  # load row i of the batch into an MjData and read its full physics state
+        data.qpos[:], data.qvel[:] = env.qpos[i], env.qvel[i]
+        mujoco.mj_getState(m, data, state0[i], spec)
+    ctrl = np.repeat(traj.actions.astype(np.float64), env.frame_skip, axis=1)  # (n, h * frame_skip, 1)
+    with mj_rollout.Rollout(nthread=threads) as ro:
+        datas = [mujoco.MjData(m) for _ in range(threads)]
+        _, dt = timed(ro.rollout, [m] * n, datas, state0, ctrl)
+    return n * h / dt
+
+
+def naive_loop(domain: str, policies: list[GaussianMLPPolicy], weights: np.ndarray, episodes: int,
+               seed: int, horizon: int | None = None) -> float:
+    """One gymnasium environment, one torch call per strategy per step (how a straightforward
+    implementation rolls out a mixture)."""
+    env = make(domain)
+    h = horizon or get_domain(domain).horizon
+    g = torch_generator(seed, "naive")
+    t0 = time.perf_counter()
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        for _ in range(h):
+            o = obs.astype(np.float32)[None]
+            a = sum(w * p.act(o, g)[0] for w, p in zip(weights, policies, strict=True))
+            obs, *_ = env.step(a)
+    return episodes * h / (time.perf_counter() - t0)
+
+
+def sync_vector_env(domain: str, policies: list[GaussianMLPPolicy], weights: np.ndarray, n: int, seed: int,
+                    horizon: int | None = None) -> float:
+    """gymnasium's SyncVectorEnv of n copies, one torch call per strategy per environment per step."""
+    h = horizon or get_domain(domain).horizon
+    venv = gym.vector.SyncVectorEnv([lambda: make(domain) for _ in range(n)])
+    g = torch_generator(seed, "sync")
+    obs, _ = venv.reset(seed=seed)
+    t0 = time.perf_counter()
+    for _ in range(h):
+        acts = np.stack([sum(w * p.act(o[None].astype(np.float32), g)[0] for w, p in zip(weights, policies,
+                                                                                       strict=True))
+                         for o in obs])
+        obs, *_ = venv.step(acts)
+    dt = time.perf_counter() - t0
+    venv.close()
+    return n * h / dt
+
+
+def warm_box2d_pool(domain: str, workers: int = 2) -> None:
+    """Start the worker processes and import the domain there: paid once per session, not per rollout."""
+    if workers > 1:
+        box2d_batch._pool(workers)
+        rollout(domain, strategies(domain, 1)[0], 2 * box2d_batch.N_GROUPS, 0, horizon=5, workers=workers)
