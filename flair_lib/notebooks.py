@@ -69,6 +69,14 @@ def check_sources(root: Path | None = None) -> list[str]:
     return problems
 
 
+def _source_cell_index(executed: Path, index: int) -> int:
+    """Index of the executed copy's cell ``index`` in the source notebook (papermill inserts an
+    ``injected-parameters`` cell)."""
+    cells = json.loads(executed.read_text())["cells"]
+    injected = sum("injected-parameters" in c.get("metadata", {}).get("tags", []) for c in cells[:index])
+    return index - injected
+
+
 def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None = None) -> list[dict]:
     """Execute every book notebook at ``profile``. On a failure, print the notebook and the cell
     and exit non-zero; the partly executed copy is kept for inspection."""
@@ -93,9 +101,12 @@ def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None
                 kernel_name="python3", progress_bar=False, report_mode=False,
             )
         except pm.PapermillExecutionError as e:
+            cell = _source_cell_index(dst, e.cell_index)
+            first_line = (e.source or "").strip().splitlines()[:1]
             print(
-                f"\nerror: notebook notebooks/{name}.ipynb failed in cell {e.cell_index} "
-                f"(execution count {e.exec_count}): {e.ename}: {e.evalue}\n"
+                f"\nerror: notebook notebooks/{name}.ipynb failed in cell {cell} (counting from 0; "
+                f"execution count {e.exec_count}): {e.ename}: {e.evalue}\n"
+                f"       the cell begins: {first_line[0] if first_line else ''}\n"
                 f"       the executed copy with the traceback is {dst.relative_to(root)}",
                 file=sys.stderr,
             )

@@ -1,0 +1,42 @@
+"""A notebook that fails stops the run and names the notebook and the cell."""
+
+from __future__ import annotations
+
+import nbformat
+import pytest
+
+from flair_lib.notebooks import check_sources, run_notebooks
+
+
+def _project(tmp_path, cells):
+    (tmp_path / "book").mkdir()
+    (tmp_path / "notebooks").mkdir()
+    (tmp_path / "book" / "_toc.yml").write_text("format: jb-book\nroot: intro\nchapters:\n  - file: notebooks/broken\n")
+    nb = nbformat.v4.new_notebook(cells=cells)
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(nb, tmp_path / "notebooks" / "broken.ipynb")
+    return tmp_path
+
+
+def test_failing_cell_is_named(tmp_path, capsys):
+    params = nbformat.v4.new_code_cell('profile = "quick"')
+    params.metadata["tags"] = ["parameters"]
+    root = _project(tmp_path, [nbformat.v4.new_markdown_cell("# t"), params, nbformat.v4.new_code_cell("x = 1"),
+                               nbformat.v4.new_code_cell("1 / 0")])
+    with pytest.raises(SystemExit) as e:
+        run_notebooks("smoke", root=root)
+    assert e.value.code == 1
+    err = capsys.readouterr().err
+    # the source's cell 3 (papermill's injected cell is not counted)
+    assert "notebooks/broken.ipynb failed in cell 3 " in err and "ZeroDivisionError" in err
+    assert "the cell begins: 1 / 0" in err
+    assert (root / "build" / "smoke" / "notebooks" / "broken.ipynb").exists()
+
+
+def test_source_checks_catch_outputs_and_missing_parameters(tmp_path):
+    cell = nbformat.v4.new_code_cell("print(1)")
+    cell.outputs = [nbformat.v4.new_output("stream", text="1\n")]
+    root = _project(tmp_path, [cell])
+    problems = check_sources(root)
+    assert any("no cell tagged 'parameters'" in p for p in problems)
+    assert any("has outputs" in p for p in problems)
