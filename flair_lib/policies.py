@@ -160,3 +160,17 @@ def mixture_log_likelihood(policies: Sequence[GaussianMLPPolicy], weights: Seque
     a = torch.as_tensor(actions, dtype=torch.float64)
     ll = -0.5 * ((a - mean) ** 2 / var + torch.log(2 * math.pi * var))
     return float(ll.sum())
+
+
+class UniformRandomPolicy:
+    """Actions uniform over the action box: the 'random policy' that normalised returns call 0."""
+
+    def __init__(self, low: np.ndarray, high: np.ndarray):
+        self.low, self.high = np.asarray(low, np.float32), np.asarray(high, np.float32)
+
+    def select(self, lo: int, hi: int) -> UniformRandomPolicy:
+        return self
+
+    def act(self, obs: np.ndarray, generator: torch.Generator | None = None, deterministic: bool = False):
+        u = torch.rand((obs.shape[0], self.low.shape[0]), generator=generator).numpy()
+        return self.low + u * (self.high - self.low)

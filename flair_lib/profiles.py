@@ -47,15 +47,35 @@ class Throughput:
 
 
 @dataclass(frozen=True)
+class Learning:
+    """``airl_learning_curves``: TRPO experts on the true reward, and AIRL from their demonstrations.
+
+    Per-domain budgets are in iterations of ``episodes`` fixed-horizon episodes each."""
+
+    expert_iterations: dict  # domain -> TRPO iterations on the true reward
+    airl_iterations: dict  # domain -> AIRL iterations (the paper: 600 / 1000 / 1800)
+    episodes: int = 10  # per iteration: the paper's 10 episodes (10,000 IP steps)
+    demos: int = 4  # expert demonstrations (half stochastic, half deterministic)
+    trajectories_per_demo: int = 3
+    eval_episodes: int = 10
+    fusion_size: int = 10000  # trajectories (the paper's fusion size)
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     seed: int
     kl_validation: KLValidation
     reference_demos: ReferenceDemos
     throughput: Throughput
+    learning: Learning
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def _per_domain(ip: int, ll: int, bw: int) -> dict:
+    return {"inverted_pendulum": ip, "lunar_lander": ll, "bipedal_walker": bw}
 
 
 _SEED = 20221214  # one seed for every profile: the CoRL 2022 presentation date
@@ -67,6 +87,8 @@ PROFILES: dict[str, Profile] = {
         kl_validation=KLValidation(sample_sizes=(100, 1000), dims=(2, 8), seeds=2),
         reference_demos=ReferenceDemos(trajectories_plotted=1),
         throughput=Throughput(ip_episodes=8, box2d_episodes=4, baseline_episodes=2, horizon_fraction=0.05),
+        learning=Learning(expert_iterations=_per_domain(2, 2, 2), airl_iterations=_per_domain(2, 2, 2), episodes=2,
+                          demos=2, trajectories_per_demo=1, eval_episodes=2, fusion_size=100),
     ),
     "quick": Profile(
         name="quick",
@@ -74,6 +96,7 @@ PROFILES: dict[str, Profile] = {
         kl_validation=KLValidation(sample_sizes=(100, 300, 1000, 3000, 10000), dims=(2, 4, 8, 17, 24), seeds=10),
         reference_demos=ReferenceDemos(trajectories_plotted=3),
         throughput=Throughput(ip_episodes=500, box2d_episodes=16, baseline_episodes=4, horizon_fraction=0.5),
+        learning=Learning(expert_iterations=_per_domain(250, 300, 300), airl_iterations=_per_domain(250, 200, 200)),
     ),
     "paper": Profile(
         name="paper",
@@ -82,6 +105,7 @@ PROFILES: dict[str, Profile] = {
         reference_demos=ReferenceDemos(trajectories_plotted=3),
         # the paper's batches: 2000 IP candidates (the random-search cap), 9 x 3 rollouts for LL/BW
         throughput=Throughput(ip_episodes=2000, box2d_episodes=27, baseline_episodes=4, horizon_fraction=1.0),
+        learning=Learning(expert_iterations=_per_domain(600, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800)),
     ),
 }
 

@@ -1,0 +1,140 @@
+"""Content-addressed cache of expensive results, and training checkpoints, in safe formats only.
+
+An entry's key hashes its kind, its configuration, the checksums of its input data and the source of
+the code that makes it, so any change to any of them retrains. Entries hold safetensors files plus a
+``meta.json`` with each file's sha256; an entry whose files are missing or do not match is reported
+as corrupt and rebuilt, never silently loaded. Checkpoints are ``torch.save`` files read back with
+``weights_only=True`` (tensors and plain containers only), with a sha256 sidecar.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import json
+import os
+import shutil
+import tempfile
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from .data.format import sha256_file
+from .paths import cache_dir
+from .results import to_jsonable
+
+
+def code_hash(*modules: ModuleType) -> str:
+    """sha256 over the source of the given modules (the code that produces an entry)."""
+    h = hashlib.sha256()
+    for m in sorted(modules, key=lambda m: m.__name__):
+        h.update(m.__name__.encode())
+        h.update(inspect.getsource(m).encode())
+    return h.hexdigest()
+
+
+def cache_key(kind: str, config: Any, inputs: list[str], code: str) -> str:
+    blob = json.dumps({"kind": kind, "config": to_jsonable(config), "inputs": inputs, "code": code},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+
+
+class CorruptEntry(RuntimeError):
+    pass
+
+
+class Entry:
+    """One cache entry: ``<cache>/<kind>/<key>/`` with ``*.safetensors`` and ``meta.json``."""
+
+    def __init__(self, kind: str, key: str, root: Path | None = None):
+        self.kind, self.key = kind, key
+        self.path = (root or cache_dir()) / kind / key
+
+    @property
+    def checkpoint_dir(self) -> Path:
+        return self.path.with_name(self.key + ".work")
+
+    def exists(self) -> bool:
+        return (self.path / "meta.json").exists()
+
+    def load(self) -> tuple[dict[str, dict[str, torch.Tensor]], dict]:
+        """``({name: tensors}, meta)``; ``CorruptEntry`` if any file is missing or altered."""
+        try:
+            meta = json.loads((self.path / "meta.json").read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise CorruptEntry(f"{self.path}/meta.json: {e}") from None
+        out = {}
+        for name, sha in meta.get("files", {}).items():
+            f = self.path / f"{name}.safetensors"
+            if not f.is_file() or sha256_file(f) != sha:
+                raise CorruptEntry(f"{f}: missing or its sha256 does not match meta.json")
+            out[name] = load_file(f)
+        return out, meta
+
+    def save(self, tensors: dict[str, dict[str, torch.Tensor]], meta: dict) -> None:
+        """Write all files to a temporary folder, then move it into place in one rename."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=self.path.parent, prefix=f".{self.key}.tmp-"))
+        try:
+            files = {}
+            for name, tdict in tensors.items():
+                f = tmp / f"{name}.safetensors"
+                save_file({k: v.detach().contiguous() for k, v in tdict.items()}, f)
+                files[name] = sha256_file(f)
+            (tmp / "meta.json").write_text(json.dumps(to_jsonable({**meta, "files": files}), indent=1))
+            shutil.rmtree(self.path, ignore_errors=True)
+            os.replace(tmp, self.path)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    def discard(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+def load_or_build(entry: Entry, build: Callable[[Path], tuple[dict, dict]]):
+    """The entry's contents, building (and saving) them first if absent or corrupt.
+
+    ``build(checkpoint_dir)`` returns ``(tensors, meta)``; it may checkpoint into that folder so that an
+    interrupted build resumes. Returns ``(tensors, meta, built)``."""
+    if entry.exists():
+        try:
+            tensors, meta = entry.load()
+            return tensors, meta, False
+        except CorruptEntry as e:
+            warnings.warn(f"cache entry is corrupt, rebuilding it: {e}", stacklevel=2)
+            entry.discard()
+    entry.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    tensors, meta = build(entry.checkpoint_dir)
+    entry.save(tensors, meta)
+    shutil.rmtree(entry.checkpoint_dir, ignore_errors=True)
+    tensors, meta = entry.load()
+    return tensors, meta, True
+
+
+def save_checkpoint(path: Path, state: dict) -> None:
+    """Atomically write ``state`` (tensors, numbers, strings, lists, dicts) and its sha256."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    sha = sha256_file(tmp)
+    os.replace(tmp, path)
+    side = path.with_name(path.name + ".sha256")
+    side_tmp = side.with_name(side.name + ".tmp")
+    side_tmp.write_text(sha + "\n")
+    os.replace(side_tmp, side)
+
+
+def load_checkpoint(path: Path) -> dict | None:
+    """The checkpoint at ``path``, or ``None`` if there is none or it fails its checksum."""
+    side = path.with_name(path.name + ".sha256")
+    if not path.exists() or not side.exists():
+        return None
+    if sha256_file(path) != side.read_text().strip():
+        warnings.warn(f"{path}: checkpoint fails its checksum; starting over", stacklevel=2)
+        return None
+    return torch.load(path, weights_only=True)

@@ -1,0 +1,168 @@
+"""Experts to test the learning backbone against, and AIRL trained from their demonstrations.
+
+``train_expert``: TRPO on the domain's true (modified) reward. ``expert_demonstrations``: its
+trajectories as a ``DemoSet`` (stochastic and deterministic). ``train_airl``: AIRL from a set of
+demonstrations (Single: one demonstration; Batch: all of them pooled). All three are cached under a
+key that hashes their configuration, their input data and the code that makes them; training
+checkpoints and resumes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import sys
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from . import cache, policies, training, trpo
+from . import rollout as rollout_mod
+from .data import DemoSet
+from .domains import get_domain
+from .envs import make_base
+from .irl import airl as airl_mod
+from .irl.airl import AIRL, AIRLConfig
+from .policies import GaussianMLPPolicy, UniformRandomPolicy
+from .rollout import rollout
+from .seeding import seed_sequence, torch_generator
+from .trpo import TRPO, TRPOConfig
+
+_CODE = (cache, policies, rollout_mod, training, trpo, airl_mod, sys.modules[__name__])
+CHECKPOINT_EVERY = 10  # iterations between training checkpoints
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    iterations: int
+    episodes_per_iteration: int = 10
+    policy_hidden: tuple[int, ...] = (32, 32)
+    trpo: TRPOConfig = field(default_factory=TRPOConfig)
+
+
+class ExpertTrainer:
+    """TRPO on the environment's own reward."""
+
+    def __init__(self, domain: str, cfg: ExpertConfig, seed: int):
+        s = get_domain(domain)
+        self.domain, self.cfg, self.seed = domain, cfg, seed
+        self.policy = GaussianMLPPolicy(s.obs_dim, s.act_dim, cfg.policy_hidden,
+                                        generator=torch_generator(seed, "expert-policy"))
+        self.trpo = TRPO(self.policy, cfg.trpo, generator=torch_generator(seed, "expert-value"))
+
+    def iteration(self, i: int) -> dict[str, float]:
+        traj = rollout(self.domain, self.policy, self.cfg.episodes_per_iteration,
+                       seed_sequence(self.seed, "expert-roll", i))
+        stats = self.trpo.update(traj.states, traj.actions, traj.rewards,
+                                 generator=torch_generator(self.seed, "expert-v", i))
+        return {"return": float(traj.returns.mean()), **stats}
+
+    def state(self) -> dict:
+        return {"policy": self.policy.state_dict(), "value": self.trpo.value.state_dict(),
+                "value_opt": self.trpo.value_opt.state_dict()}
+
+    def load_state(self, st: dict) -> None:
+        self.policy.load_state_dict(st["policy"])
+        self.trpo.value.load_state_dict(st["value"])
+        self.trpo.value_opt.load_state_dict(st["value_opt"])
+
+
+def _policy_from(tensors: dict, domain: str, hidden) -> GaussianMLPPolicy:
+    s = get_domain(domain)
+    p = GaussianMLPPolicy(s.obs_dim, s.act_dim, hidden)
+    p.load_state_dict(tensors)
+    return p
+
+
+def _history(meta: dict) -> list[dict]:
+    return meta["history"]
+
+
+def train_expert(domain: str, cfg: ExpertConfig, seed: int, progress: bool = True, stop_after: int | None = None):
+    """``(policy, history, built)`` of the domain's expert; cached."""
+    entry = cache.Entry("expert", cache.cache_key("expert", {"domain": domain, **asdict(cfg), "seed": seed}, [],
+                                                  cache.code_hash(*_CODE)))
+
+    def build(work):
+        t = ExpertTrainer(domain, cfg, seed)
+        hist = training.run(t, cfg.iterations, work / "checkpoint.pt", every=CHECKPOINT_EVERY,
+                            desc=f"expert {domain}", show=("return",), progress=progress, stop_after=stop_after)
+        if len(hist) < cfg.iterations:
+            raise KeyboardInterrupt("stopped before the end (stop_after)")
+        return {"policy": t.policy.state_dict()}, {"history": hist, "config": asdict(cfg), "domain": domain}
+
+    tensors, meta, built = cache.load_or_build(entry, build)
+    return _policy_from(tensors["policy"], domain, cfg.policy_hidden), _history(meta), built
+
+
+def random_return(domain: str, episodes: int, seed: int) -> float:
+    """Mean return of uniformly random actions: the 0 of normalised returns."""
+    space = make_base(domain).action_space
+    return float(rollout(domain, UniformRandomPolicy(space.low, space.high), episodes,
+                         seed_sequence(seed, "random-return")).returns.mean())
+
+
+def normalised(ret: float, random: float, expert: float) -> float:
+    return (ret - random) / (expert - random)
+
+
+def expert_demonstrations(domain: str, policy: GaussianMLPPolicy, n_demos: int, trajectories: int, seed: int,
+                          name: str) -> DemoSet:
+    """``n_demos`` demonstrations of ``trajectories`` fixed-horizon trajectories each; the first half
+    stochastic, the second half deterministic (the policy's mean action)."""
+    obs, nxt, act, rew, idx, modes = [], [], [], [], [], []
+    for d in range(n_demos):
+        det = d >= (n_demos + 1) // 2
+        tr = rollout(domain, policy, trajectories, seed_sequence(seed, "demo", d), deterministic=det)
+        obs.append(tr.observations)
+        nxt.append(tr.next_observations)
+        act.append(tr.actions)
+        rew.append(tr.rewards)
+        idx.append(np.full(trajectories, d))
+        modes.append("deterministic" if det else "stochastic")
+    return DemoSet(
+        name=name, domain=domain, observations=np.concatenate(obs), next_observations=np.concatenate(nxt),
+        actions=np.concatenate(act), rewards=np.concatenate(rew), demo_index=np.concatenate(idx),
+        returns=np.concatenate(rew).sum(axis=1), strategy_labels=modes,
+        provenance={"source": "flair_lib.experts.expert_demonstrations (TRPO expert on the true reward)",
+                    "seed": seed},
+    )
+
+
+def demo_arrays(ds: DemoSet, demos: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """(states (N, H + 1, d), actions (N, H, a)) of the chosen demonstrations, for AIRL."""
+    sel = np.isin(ds.demo_index, demos)
+    states = np.concatenate([ds.observations[sel], ds.next_observations[sel][:, -1:]], axis=1)
+    return states, ds.actions[sel]
+
+
+def train_airl(domain: str, states: np.ndarray, actions: np.ndarray, cfg: AIRLConfig, seed: int,
+               progress: bool = True, stop_after: int | None = None, label: str = "airl"):
+    """``(model, history, built)``: AIRL on the given demonstration trajectories; cached."""
+    data_hash = hashlib.sha256(np.ascontiguousarray(states).tobytes() + np.ascontiguousarray(actions).tobytes())
+    entry = cache.Entry("airl", cache.cache_key("airl", {"domain": domain, **asdict(cfg), "seed": seed},
+                                                [data_hash.hexdigest()], cache.code_hash(*_CODE)))
+    model = AIRL(domain, states, actions, cfg, seed)
+
+    def build(work):
+        hist = training.run(model, cfg.iterations, work / "checkpoint.pt", every=CHECKPOINT_EVERY,
+                            desc=f"{label} {domain}", progress=progress, stop_after=stop_after)
+        if len(hist) < cfg.iterations:
+            raise KeyboardInterrupt("stopped before the end (stop_after)")
+        return ({"policy": model.policy.state_dict(), "reward": model.disc.reward.state_dict(),
+                 "shaping": model.disc.shaping.state_dict()},
+                {"history": hist, "config": asdict(cfg), "domain": domain})
+
+    tensors, meta, built = cache.load_or_build(entry, build)
+    model.policy.load_state_dict(tensors["policy"])
+    model.disc.reward.load_state_dict(tensors["reward"])
+    model.disc.shaping.load_state_dict(tensors["shaping"])
+    return model, _history(meta), built
+
+
+def policy_kl(domain: str, policy, demo_states: np.ndarray, episodes: int, seed: int) -> float:
+    """kl_knn(demonstration states || policy rollout states)."""
+    from .divergence import kl_knn
+
+    tr = rollout(domain, policy, episodes, seed_sequence(seed, "kl-eval"))
+    return kl_knn(demo_states.reshape(-1, demo_states.shape[-1]), tr.state_samples())
+

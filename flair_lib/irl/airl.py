@@ -1,0 +1,217 @@
+"""AIRL (Fu et al. 2018) with a state-only reward, as FLAIR uses it for every new strategy.
+
+Discriminator:  D(s, a, s') = exp f / (exp f + pi(a|s)),   f(s, s') = r(s) + gamma_D h(s') - h(s),
+so its logit is ``f - log pi(a|s)``, with ``log pi`` from the *current* policy for expert and policy
+samples alike. r and h are 2 x 32 ReLU MLPs. The known pitfalls, and what we do:
+
+- **gamma_D = 1**, as the original code (shaping telescopes within an episode);
+- **the last next-state**: our episodes are fixed-horizon and the engine records s_H, so f at the
+  last step uses the true s_H. The original code zero-padded it (h(0) instead of h(s_H)); we do not;
+- **the reward the policy sees** is r(s_t) only: no environment reward (it is tracked for reporting,
+  never used), no shaping term, no entropy bonus (entropy weight 0, the paper's setting).
+
+Policy samples for the discriminator come half from the current iteration and half from the
+*fusion* buffer of past trajectories (``fusion_size`` trajectories, each subsampled to
+``fusion_steps`` steps to keep memory bounded).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+
+from ..policies import GaussianMLPPolicy
+from ..rollout import rollout
+from ..seeding import rng, seed_sequence, torch_generator
+from ..trpo import TRPO, TRPOConfig
+
+
+@dataclass(frozen=True)
+class AIRLConfig:
+    iterations: int = 600
+    episodes_per_iteration: int = 10  # 10 x horizon steps, the paper's batch of 10,000 for IP
+    disc_updates: int = 10
+    disc_batch: int = 32  # expert and policy samples each
+    disc_lr: float = 1e-3
+    gamma_d: float = 1.0
+    reward_hidden: tuple[int, ...] = (32, 32)
+    fusion_size: int = 10000  # trajectories kept
+    fusion_steps: int = 100  # steps kept per trajectory
+    policy_hidden: tuple[int, ...] = (32, 32)
+    init_log_std: float = 0.0
+    # "r": the policy is trained on r(s_t) (NOTES.md: the original code); "logit": on the
+    # discriminator logit f(s_t, s_t+1) - log pi(a_t|s_t) (the AIRL paper's policy objective)
+    policy_reward: str = "r"
+    trpo: TRPOConfig = field(default_factory=TRPOConfig)
+
+
+def mlp(sizes: tuple[int, ...], generator: torch.Generator) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+        lin = nn.Linear(a, b)
+        with torch.no_grad():
+            bound = 1.0 / np.sqrt(a)
+            lin.weight.uniform_(-bound, bound, generator=generator)
+            lin.bias.uniform_(-bound, bound, generator=generator)
+        layers.append(lin)
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class StateReward(nn.Module):
+    """r(s): ``(N, obs_dim) -> (N,)``."""
+
+    def __init__(self, obs_dim: int, hidden: tuple[int, ...], generator: torch.Generator):
+        super().__init__()
+        self.net = mlp((obs_dim, *hidden, 1), generator)
+
+    def forward(self, s: torch.Tensor) -> torch.Tensor:
+        return self.net(s).squeeze(-1)
+
+
+class AIRLDiscriminator(nn.Module):
+    def __init__(self, obs_dim: int, cfg: AIRLConfig, generator: torch.Generator):
+        super().__init__()
+        self.reward = StateReward(obs_dim, cfg.reward_hidden, generator)
+        self.shaping = StateReward(obs_dim, cfg.reward_hidden, generator)
+        self.gamma_d = cfg.gamma_d
+
+    def f(self, s: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
+        return self.reward(s) + self.gamma_d * self.shaping(s_next) - self.shaping(s)
+
+    def logit(self, s, a, s_next, policy: GaussianMLPPolicy) -> torch.Tensor:
+        with torch.no_grad():
+            logp = policy.log_prob(s, a)
+        return self.f(s, s_next) - logp
+
+
+class FusionBuffer:
+    """Past policy transitions: up to ``capacity`` trajectories, ``steps`` random steps of each."""
+
+    def __init__(self, capacity: int, steps: int, obs_dim: int, act_dim: int):
+        self.capacity, self.steps = capacity, steps
+        n = capacity * steps
+        self.s = np.zeros((n, obs_dim), np.float32)
+        self.a = np.zeros((n, act_dim), np.float32)
+        self.s2 = np.zeros((n, obs_dim), np.float32)
+        self.size = 0  # transitions stored
+        self.cursor = 0
+
+    def add(self, states: np.ndarray, actions: np.ndarray, r: np.random.Generator) -> None:
+        n, h = actions.shape[:2]
+        k = min(self.steps, h)
+        t = np.stack([r.choice(h, size=k, replace=False) for _ in range(n)])  # (n, k)
+        rows = np.arange(n)[:, None]
+        block = (states[rows, t].reshape(-1, states.shape[-1]), actions[rows, t].reshape(-1, actions.shape[-1]),
+                 states[rows, t + 1].reshape(-1, states.shape[-1]))
+        m = block[0].shape[0]
+        idx = (self.cursor + np.arange(m)) % len(self.s)
+        self.s[idx], self.a[idx], self.s2[idx] = block
+        self.cursor = int((self.cursor + m) % len(self.s))
+        self.size = int(min(self.size + m, len(self.s)))
+
+    def sample(self, n: int, r: np.random.Generator):
+        i = r.integers(0, self.size, size=n)
+        return self.s[i], self.a[i], self.s2[i]
+
+    def state(self) -> dict:
+        return {"s": torch.from_numpy(self.s[: self.size].copy()), "a": torch.from_numpy(self.a[: self.size].copy()),
+                "s2": torch.from_numpy(self.s2[: self.size].copy()), "cursor": self.cursor}
+
+    def load_state(self, st: dict) -> None:
+        n = st["s"].shape[0]
+        self.s[:n], self.a[:n], self.s2[:n] = st["s"].numpy(), st["a"].numpy(), st["s2"].numpy()
+        self.size, self.cursor = n, int(st["cursor"])
+
+
+def expert_transitions(states: np.ndarray, actions: np.ndarray):
+    """(s, a, s') of demonstration trajectories: states (N, H + 1, d), actions (N, H, a)."""
+    d, a = states.shape[-1], actions.shape[-1]
+    return (states[:, :-1].reshape(-1, d).astype(np.float32), actions.reshape(-1, a).astype(np.float32),
+            states[:, 1:].reshape(-1, d).astype(np.float32))
+
+
+class AIRL:
+    """AIRL on one set of demonstrations (AIRL Single: one demonstration; AIRL Batch: all pooled).
+
+    ``demo_states`` (N, H + 1, obs_dim) and ``demo_actions`` (N, H, act_dim) of the demonstrations."""
+
+    def __init__(self, domain: str, demo_states: np.ndarray, demo_actions: np.ndarray, cfg: AIRLConfig, seed: int):
+        self.domain, self.cfg, self.seed = domain, cfg, seed
+        obs_dim, act_dim = demo_states.shape[-1], demo_actions.shape[-1]
+        self.expert = expert_transitions(demo_states, demo_actions)
+        self.policy = GaussianMLPPolicy(obs_dim, act_dim, cfg.policy_hidden, init_log_std=cfg.init_log_std,
+                                        generator=torch_generator(seed, "airl-policy"))
+        self.trpo = TRPO(self.policy, cfg.trpo, generator=torch_generator(seed, "airl-value"))
+        self.disc = AIRLDiscriminator(obs_dim, cfg, torch_generator(seed, "airl-disc"))
+        self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=cfg.disc_lr)
+        self.fusion = FusionBuffer(cfg.fusion_size, cfg.fusion_steps, obs_dim, act_dim)
+
+    @torch.no_grad()
+    def reward(self, states: np.ndarray) -> np.ndarray:
+        """The learned reward r(s) of every state, ``(..., obs_dim) -> (...)``."""
+        s = torch.as_tensor(states, dtype=torch.float32)
+        return self.disc.reward(s.reshape(-1, s.shape[-1])).reshape(s.shape[:-1]).numpy()
+
+    def _disc_step(self, traj, r: np.random.Generator) -> tuple[float, float]:
+        b = self.cfg.disc_batch
+        ei = r.integers(0, len(self.expert[0]), size=b)
+        es, ea, es2 = (x[ei] for x in self.expert)
+        n_cur = b if self.fusion.size == 0 else b // 2
+        ci, ct = r.integers(0, traj.n, size=n_cur), r.integers(0, traj.actions.shape[1], size=n_cur)
+        ps, pa, ps2 = traj.states[ci, ct], traj.actions[ci, ct], traj.states[ci, ct + 1]
+        if n_cur < b:
+            fs, fa, fs2 = self.fusion.sample(b - n_cur, r)
+            ps, pa, ps2 = np.concatenate([ps, fs]), np.concatenate([pa, fa]), np.concatenate([ps2, fs2])
+        s = torch.as_tensor(np.concatenate([es, ps]))
+        a = torch.as_tensor(np.concatenate([ea, pa]))
+        s2 = torch.as_tensor(np.concatenate([es2, ps2]))
+        labels = torch.cat([torch.ones(b), torch.zeros(b)])
+        logits = self.disc.logit(s, a, s2, self.policy)
+        loss = nn.functional.binary_cross_entropy_with_logits(logits, labels)
+        self.disc_opt.zero_grad()
+        loss.backward()
+        self.disc_opt.step()
+        acc = ((logits > 0).float() == labels).float().mean()
+        return float(loss.item()), float(acc.item())
+
+    @torch.no_grad()
+    def _logit_reward(self, traj) -> np.ndarray:
+        n, h, d = traj.observations.shape
+        s = torch.as_tensor(traj.observations.reshape(-1, d))
+        s2 = torch.as_tensor(traj.next_observations.reshape(-1, d))
+        a = torch.as_tensor(traj.actions.reshape(n * h, -1))
+        return self.disc.logit(s, a, s2, self.policy).reshape(n, h).numpy()
+
+    def iteration(self, i: int) -> dict[str, float]:
+        cfg = self.cfg
+        traj = rollout(self.domain, self.policy, cfg.episodes_per_iteration, seed_sequence(self.seed, "airl-roll", i))
+        r = rng(self.seed, "airl-disc", i)
+        losses, accs = zip(*(self._disc_step(traj, r) for _ in range(cfg.disc_updates)), strict=True)
+        self.fusion.add(traj.states, traj.actions, r)
+        learned = self.reward(traj.observations)  # (N, H): r(s_t)
+        policy_reward = learned if cfg.policy_reward == "r" else self._logit_reward(traj)
+        stats = self.trpo.update(traj.states, traj.actions, policy_reward,
+                                 generator=torch_generator(self.seed, "airl-v", i))
+        true = traj.rewards.reshape(-1)
+        corr = float(np.corrcoef(learned.reshape(-1), true)[0, 1]) if true.std() > 0 and learned.std() > 0 else 0.0
+        return {"return": float(traj.returns.mean()), "disc_loss": float(np.mean(losses)),
+                "disc_acc": float(np.mean(accs)), "reward_corr": corr, "learned_return": float(learned.sum(1).mean()),
+                **stats}
+
+    def state(self) -> dict:
+        return {"policy": self.policy.state_dict(), "value": self.trpo.value.state_dict(),
+                "value_opt": self.trpo.value_opt.state_dict(), "disc": self.disc.state_dict(),
+                "disc_opt": self.disc_opt.state_dict(), "fusion": self.fusion.state()}
+
+    def load_state(self, st: dict) -> None:
+        self.policy.load_state_dict(st["policy"])
+        self.trpo.value.load_state_dict(st["value"])
+        self.trpo.value_opt.load_state_dict(st["value_opt"])
+        self.disc.load_state_dict(st["disc"])
+        self.disc_opt.load_state_dict(st["disc_opt"])
+        self.fusion.load_state(st["fusion"])

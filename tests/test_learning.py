@@ -1,0 +1,165 @@
+"""TRPO, AIRL, the cache, kill-and-resume and same-seed-same-result, on tiny budgets."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from flair_lib import experts
+from flair_lib.cache import Entry
+from flair_lib.experts import ExpertConfig, demo_arrays, expert_demonstrations, train_airl, train_expert
+from flair_lib.irl.airl import AIRL, AIRLConfig, FusionBuffer
+from flair_lib.policies import GaussianMLPPolicy
+from flair_lib.trpo import TRPO, gae
+
+TINY = ExpertConfig(iterations=3, episodes_per_iteration=2)
+TINY_AIRL = AIRLConfig(iterations=2, episodes_per_iteration=2, fusion_size=20, fusion_steps=10)
+
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
+
+
+def _weights(policy) -> torch.Tensor:
+    return torch.cat([p.detach().reshape(-1) for p in policy.parameters()])
+
+
+def test_gae_matches_the_definition():
+    r = np.random.default_rng(0)
+    rewards, values = r.normal(size=(2, 5)), r.normal(size=(2, 6))
+    adv, targets = gae(rewards, values, 0.9, 0.8)
+    for n in range(2):
+        for t in range(5):
+            deltas = [rewards[n, u] + 0.9 * values[n, u + 1] - values[n, u] for u in range(t, 5)]
+            assert adv[n, t] == pytest.approx(sum((0.9 * 0.8) ** j * d for j, d in enumerate(deltas)))
+    np.testing.assert_allclose(targets, adv + values[:, :-1])
+
+
+def test_trpo_step_stays_inside_the_trust_region():
+    r = np.random.default_rng(1)
+    pol = GaussianMLPPolicy(4, 1)
+    opt = TRPO(pol)
+    stats = opt.update(r.normal(size=(3, 51, 4)), r.normal(size=(3, 50, 1)), r.normal(size=(3, 50)))
+    assert stats["kl"] <= opt.cfg.max_kl + 1e-6
+
+
+def test_same_seed_same_result_and_another_seed_differs(tmp_path, monkeypatch):
+    a, _, built_a = train_expert("inverted_pendulum", TINY, seed=3, progress=False)
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "other"))
+    b, _, built_b = train_expert("inverted_pendulum", TINY, seed=3, progress=False)
+    c, _, _ = train_expert("inverted_pendulum", TINY, seed=4, progress=False)
+    assert built_a and built_b
+    assert torch.equal(_weights(a), _weights(b))
+    assert not torch.equal(_weights(a), _weights(c))
+
+
+def test_cache_is_reused_and_a_corrupt_entry_is_rebuilt():
+    a, _, built = train_expert("inverted_pendulum", TINY, seed=5, progress=False)
+    assert built
+    again, _, built = train_expert("inverted_pendulum", TINY, seed=5, progress=False)
+    assert not built and torch.equal(_weights(a), _weights(again))
+    (f,) = Path(os.environ["FLAIR_CACHE"]).glob("expert/*/policy.safetensors")
+    data = bytearray(f.read_bytes())
+    data[-5] ^= 0xFF
+    f.write_bytes(bytes(data))
+    with pytest.warns(UserWarning, match="corrupt"):
+        rebuilt, _, built = train_expert("inverted_pendulum", TINY, seed=5, progress=False)
+    assert built and torch.equal(_weights(a), _weights(rebuilt))
+
+
+_CHILD = """
+import sys
+from flair_lib.experts import ExpertConfig, train_expert
+import flair_lib.experts as e
+e.CHECKPOINT_EVERY = 2
+train_expert("inverted_pendulum", ExpertConfig(iterations=40, episodes_per_iteration=2), seed=7, progress=False)
+"""
+
+
+def test_killed_run_resumes_from_its_checkpoint_and_matches(tmp_path, monkeypatch):
+    cache = Path(os.environ["FLAIR_CACHE"])
+    child = subprocess.Popen([sys.executable, "-c", _CHILD], env={**os.environ, "FLAIR_CACHE": str(cache)})
+    deadline = time.time() + 120
+    while not list(cache.glob("expert/*.work/checkpoint.pt.sha256")) and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    child.send_signal(signal.SIGKILL)
+    child.wait()
+    (ck,) = cache.glob("expert/*.work/checkpoint.pt")
+    done_before = torch.load(ck, weights_only=True)["iteration"]
+    assert 0 < done_before < 40, "the child was killed mid-run"
+    monkeypatch.setattr(experts, "CHECKPOINT_EVERY", 2)
+    resumed, hist, built = train_expert("inverted_pendulum", ExpertConfig(iterations=40, episodes_per_iteration=2),
+                                        seed=7, progress=False)
+    assert built and len(hist) == 40
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "uninterrupted"))
+    straight, hist2, _ = train_expert("inverted_pendulum", ExpertConfig(iterations=40, episodes_per_iteration=2),
+                                      seed=7, progress=False)
+    assert torch.equal(_weights(resumed), _weights(straight))
+    assert [h["return"] for h in hist] == [h["return"] for h in hist2]
+
+
+def _tiny_demos():
+    pol = GaussianMLPPolicy(4, 1)
+    ds = expert_demonstrations("inverted_pendulum", pol, 2, 1, seed=0, name="tiny")
+    assert ds.strategy_labels == ["stochastic", "deterministic"]
+    return ds
+
+
+def test_airl_single_and_batch_train_and_are_cached():
+    ds = _tiny_demos()
+    for demos in ([0], [0, 1]):  # Single, Batch
+        states, actions = demo_arrays(ds, demos)
+        model, hist, built = train_airl("inverted_pendulum", states, actions, TINY_AIRL, seed=1, progress=False)
+        assert built and len(hist) == 2
+        assert {"return", "disc_acc", "disc_loss", "reward_corr"} <= set(hist[0])
+        assert 0.0 <= hist[-1]["disc_acc"] <= 1.0
+        _, _, built = train_airl("inverted_pendulum", states, actions, TINY_AIRL, seed=1, progress=False)
+        assert not built
+
+
+def test_the_environment_reward_never_reaches_the_policy(monkeypatch):
+    """Poison the environment reward with NaN: if it leaked into the policy update, weights would be NaN."""
+    import flair_lib.irl.airl as airl_mod
+
+    real = airl_mod.rollout
+
+    def poisoned(*a, **kw):
+        tr = real(*a, **kw)
+        tr.rewards[:] = np.nan
+        return tr
+
+    monkeypatch.setattr(airl_mod, "rollout", poisoned)
+    states, actions = demo_arrays(_tiny_demos(), [0])
+    model = AIRL("inverted_pendulum", states, actions, TINY_AIRL, seed=2)
+    before = _weights(model.policy).clone()
+    model.iteration(0)
+    after = _weights(model.policy)
+    assert torch.isfinite(after).all() and not torch.equal(before, after)
+
+
+def test_fusion_buffer_is_a_bounded_ring():
+    buf = FusionBuffer(capacity=3, steps=2, obs_dim=1, act_dim=1)
+    r = np.random.default_rng(0)
+    for k in range(5):
+        states = np.full((2, 11, 1), float(k))
+        buf.add(states, np.zeros((2, 10, 1)), r)
+    assert buf.size == 6
+    assert set(np.unique(buf.s)) <= {3.0, 4.0, 2.0}  # the oldest trajectories were overwritten
+    st = buf.state()
+    other = FusionBuffer(3, 2, 1, 1)
+    other.load_state(st)
+    np.testing.assert_array_equal(other.s[: other.size], buf.s[: buf.size])
+
+
+def test_entry_paths_are_under_the_configured_cache():
+    assert str(Entry("expert", "k").path).startswith(os.environ["FLAIR_CACHE"])
