@@ -11,6 +11,9 @@ parts:
       - file: domains
       - file: notebooks/kl_estimator_validation
       - file: notebooks/rollout_throughput
+  - caption: Learning backbone
+    chapters:
+      - file: notebooks/airl_learning_curves
   - caption: Data
     chapters:
       - file: notebooks/reference_demonstrations

@@ -16,6 +16,8 @@ from . import throughput as tp
 from .provenance import environment
 from .results import write_json_atomic
 
+IMITATION_AIRL_STEPS_PER_S = 1700.0  # reference figure quoted by issue 4, measured outside this project
+
 
 @dataclass(frozen=True)
 class BenchSettings:
@@ -24,6 +26,7 @@ class BenchSettings:
     strategies: int = 5  # K, 64 x 64 MLPs
     naive_episodes: int = 5
     box2d_episodes: int = 32
+    airl_iterations: int = 20  # timed AIRL iterations on IP (10 episodes x 1000 steps each)
     seed: int = 0
 
 
@@ -45,17 +48,25 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         m = tp.random_mixture(domain, s.box2d_episodes, s.strategies, s.seed)
         v[f"{key}_one_core_steps_per_s"], _ = tp.engine(domain, m, s.box2d_episodes, s.seed, workers=1)
         v[f"{key}_two_core_steps_per_s"], _ = tp.engine(domain, m, s.box2d_episodes, s.seed, workers=2)
+    print(f"IP AIRL: {s.airl_iterations} training iterations against the bare rollout of the same batches ...")
+    v["ip_airl_steps_per_s"], v["ip_engine_rollout_steps_per_s"] = tp.airl_training(s.airl_iterations, s.seed)
     ratios = {
         "ip_physics_limit_over_engine": v["ip_physics_limit_steps_per_s"] / v["ip_engine_mixture_steps_per_s"],
         "ip_engine_over_naive": v["ip_engine_mixture_steps_per_s"] / v["ip_naive_steps_per_s"],
         "box2d_two_over_one_core": v["box2d_two_core_steps_per_s"] / v["box2d_one_core_steps_per_s"],
         "lunar_lander_two_over_one_core": v["lunar_lander_two_core_steps_per_s"]
         / v["lunar_lander_one_core_steps_per_s"],
+        "ip_rollout_over_airl_training": v["ip_engine_rollout_steps_per_s"] / v["ip_airl_steps_per_s"],
+        # `imitation`'s AIRL (SB3 PPO generator) trained at 1,250-1,700 steps/s on this machine, as the
+        # issue reports; it is not installed here, so the upper figure is the (generous) reference.
+        "ip_airl_over_imitation_reference": v["ip_airl_steps_per_s"] / IMITATION_AIRL_STEPS_PER_S,
     }
     targets = {
         "ip_physics_limit_over_engine": ("<=", 1.5),
         "ip_engine_over_naive": (">=", 15.0),
         "box2d_two_over_one_core": (">=", 1.7),
+        "ip_rollout_over_airl_training": ("<=", 2.0),
+        "ip_airl_over_imitation_reference": (">=", 5.0),
     }
     met = {k: (ratios[k] <= t if op == "<=" else ratios[k] >= t) for k, (op, t) in targets.items()}
     return {"values": v, "ratios": ratios, "targets": {k: list(t) for k, t in targets.items()}, "met": met}

@@ -9,6 +9,7 @@ as corrupt and rebuilt, never silently loaded. Checkpoints are ``torch.save`` fi
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import inspect
 import json
@@ -100,7 +101,15 @@ def load_or_build(entry: Entry, build: Callable[[Path], tuple[dict, dict]]):
     """The entry's contents, building (and saving) them first if absent or corrupt.
 
     ``build(checkpoint_dir)`` returns ``(tensors, meta)``; it may checkpoint into that folder so that an
-    interrupted build resumes. Returns ``(tensors, meta, built)``."""
+    interrupted build resumes. Two processes asking for the same entry do not both build it: the
+    second waits on a lock file and then loads what the first saved. Returns ``(tensors, meta, built)``."""
+    entry.path.parent.mkdir(parents=True, exist_ok=True)
+    with open(entry.path.with_name(entry.key + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return _load_or_build_locked(entry, build)
+
+
+def _load_or_build_locked(entry: Entry, build):
     if entry.exists():
         try:
             tensors, meta = entry.load()

@@ -96,7 +96,7 @@ PROFILES: dict[str, Profile] = {
         kl_validation=KLValidation(sample_sizes=(100, 300, 1000, 3000, 10000), dims=(2, 4, 8, 17, 24), seeds=10),
         reference_demos=ReferenceDemos(trajectories_plotted=3),
         throughput=Throughput(ip_episodes=500, box2d_episodes=16, baseline_episodes=4, horizon_fraction=0.5),
-        learning=Learning(expert_iterations=_per_domain(250, 300, 300), airl_iterations=_per_domain(250, 200, 200)),
+        learning=Learning(expert_iterations=_per_domain(250, 300, 300), airl_iterations=_per_domain(400, 200, 200)),
     ),
     "paper": Profile(
         name="paper",

@@ -12,6 +12,7 @@ gymnasium's trajectories exactly for the same seeds and actions (tests/test_roll
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +21,9 @@ import torch
 from .domains import get_domain
 from .envs import box2d_batch
 from .envs.mujoco_batch import InvertedPendulumBatch
+
+# Cores a rollout uses unless told otherwise; FLAIR_WORKERS=1 when running several jobs side by side.
+DEFAULT_WORKERS = int(os.environ.get("FLAIR_WORKERS", "2"))
 
 
 @dataclass
@@ -94,11 +98,12 @@ def _rollout_mujoco(policy, n: int, horizon: int, seed, deterministic: bool, thr
 
 
 def rollout(domain: str, policy, n_episodes: int, seed: int | np.random.SeedSequence, *,
-            horizon: int | None = None, deterministic: bool = False, workers: int = 2) -> Trajectories:
+            horizon: int | None = None, deterministic: bool = False, workers: int | None = None) -> Trajectories:
     """Roll out ``n_episodes`` fixed-horizon episodes of ``policy`` in ``domain`` on ``workers`` cores.
 
     The same ``seed`` gives the same trajectories whatever ``workers`` is."""
     horizon = horizon or get_domain(domain).horizon
+    workers = DEFAULT_WORKERS if workers is None else workers
     if n_episodes < 1:
         raise ValueError("n_episodes must be at least 1")
     if domain == "inverted_pendulum":

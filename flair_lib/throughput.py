@@ -106,3 +106,24 @@ def warm_box2d_pool(domain: str, workers: int = 2) -> None:
     if workers > 1:
         box2d_batch._pool(workers)
         rollout(domain, strategies(domain, 1)[0], 2 * box2d_batch.N_GROUPS, 0, horizon=5, workers=workers)
+
+
+def airl_training(iterations: int, seed: int, episodes: int = 10) -> tuple[float, float]:
+    """Inverted Pendulum AIRL training throughput (rollouts, discriminator and TRPO updates, in
+    environment steps per second) and the bare engine rollout of the same batches."""
+    from .irl.airl import AIRL, AIRLConfig
+
+    pol = strategies("inverted_pendulum", 1, hidden=(32, 32), seed=seed)[0]
+    demo = rollout("inverted_pendulum", pol, 3, seed)
+    model = AIRL("inverted_pendulum", demo.states, demo.actions, AIRLConfig(iterations=iterations), seed)
+    model.iteration(0)  # warm-up
+    h = get_domain("inverted_pendulum").horizon
+    t0 = time.perf_counter()
+    for i in range(1, iterations + 1):
+        model.iteration(i)
+    train = iterations * episodes * h / (time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    for i in range(1, iterations + 1):
+        rollout("inverted_pendulum", model.policy, episodes, seed + i)
+    bare = iterations * episodes * h / (time.perf_counter() - t0)
+    return train, bare

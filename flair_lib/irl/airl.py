@@ -35,7 +35,10 @@ class AIRLConfig:
     episodes_per_iteration: int = 10  # 10 x horizon steps, the paper's batch of 10,000 for IP
     disc_updates: int = 10
     disc_batch: int = 32  # expert and policy samples each
-    disc_lr: float = 1e-3
+    # 1e-4, not 1e-3: at 1e-3 the discriminator reaches 99-100% accuracy within ~20 iterations on
+    # Inverted Pendulum, its reward stops tracking the task and the policy never learns (the failure
+    # the issue reports for the `imitation` library); at 1e-4 its reward correlates ~0.9 with the truth.
+    disc_lr: float = 1e-4
     gamma_d: float = 1.0
     reward_hidden: tuple[int, ...] = (32, 32)
     fusion_size: int = 10000  # trajectories kept
