@@ -34,4 +34,6 @@ sphinx:
     # Results files and clean notebook sources are served next to the pages that cite them.
     html_extra_path: ["_extra"]
     html_show_sourcelink: false
+    # progress bars (tqdm writes to stderr) are noise in a book; the executed notebooks keep them
+    nb_output_stderr: "remove"
     suppress_warnings: ["myst.header"]

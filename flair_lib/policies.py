@@ -25,6 +25,18 @@ LIKELIHOOD_LOG_STD = -2.767
 _ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
 
+@torch.no_grad()
+def init_uniform_(module: nn.Module, generator: torch.Generator) -> nn.Module:
+    """torch's default Linear initialisation, U(-1/sqrt(fan_in), 1/sqrt(fan_in)), drawn from
+    ``generator`` instead of torch's global RNG, so that every network flows from the run's seed."""
+    for m in module.modules():
+        if isinstance(m, nn.Linear):
+            bound = 1.0 / math.sqrt(m.in_features)
+            m.weight.uniform_(-bound, bound, generator=generator)
+            m.bias.uniform_(-bound, bound, generator=generator)
+    return module
+
+
 class GaussianMLPPolicy(nn.Module):
     """``N(mu(s), diag(exp(log_std))^2)``: MLP mean, learned state-independent log-std.
 
@@ -42,13 +54,8 @@ class GaussianMLPPolicy(nn.Module):
         layers.append(nn.Linear(sizes[-1], act_dim))
         self.mean_net = nn.Sequential(*layers)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
-        if generator is not None:  # seeded initialisation, independent of torch's global RNG
-            with torch.no_grad():
-                for m in self.mean_net:
-                    if isinstance(m, nn.Linear):
-                        bound = 1.0 / math.sqrt(m.in_features)
-                        m.weight.uniform_(-bound, bound, generator=generator)
-                        m.bias.uniform_(-bound, bound, generator=generator)
+        if generator is not None:
+            init_uniform_(self.mean_net, generator)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Mean action, ``(N, obs_dim) -> (N, act_dim)``."""

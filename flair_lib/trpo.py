@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .policies import GaussianMLPPolicy
+from .policies import GaussianMLPPolicy, init_uniform_
 
 
 @dataclass(frozen=True)
@@ -54,12 +54,7 @@ class ValueFunction(nn.Module):
         self.register_buffer("target_mean", torch.zeros(()))
         self.register_buffer("target_std", torch.ones(()))
         if generator is not None:
-            with torch.no_grad():
-                for m in self.net:
-                    if isinstance(m, nn.Linear):
-                        bound = 1.0 / np.sqrt(m.in_features)
-                        m.weight.uniform_(-bound, bound, generator=generator)
-                        m.bias.uniform_(-bound, bound, generator=generator)
+            init_uniform_(self.net, generator)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs).squeeze(-1) * self.target_std + self.target_mean

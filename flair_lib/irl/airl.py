@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..policies import GaussianMLPPolicy
+from ..policies import GaussianMLPPolicy, init_uniform_
 from ..rollout import rollout
 from ..seeding import rng, seed_sequence, torch_generator
 from ..trpo import TRPO, TRPOConfig
@@ -44,25 +44,25 @@ class AIRLConfig:
     fusion_size: int = 10000  # trajectories kept
     fusion_steps: int = 100  # steps kept per trajectory
     policy_hidden: tuple[int, ...] = (32, 32)
-    init_log_std: float = 0.0
-    # "r": the policy is trained on r(s_t) (NOTES.md: the original code); "logit": on the
-    # discriminator logit f(s_t, s_t+1) - log pi(a_t|s_t) (the AIRL paper's policy objective)
+    # initial action std exp(-0.5) = 0.61, not 1: with std 1 on Inverted Pendulum's +-3 actions the
+    # first policies flail, every rollout falls within ~20 steps and AIRL (with the profile's seed)
+    # did not learn in 400 iterations; at 0.61 it matched the expert after ~130 (both measured here).
+    init_log_std: float = -0.5
+    # "r": the policy is trained on r(s_t) (NOTES.md: the original code); "r_next": on r(s_t+1), the
+    # state its action leads to (as gymnasium pays rewards); "logit": on the discriminator logit
+    # f(s_t, s_t+1) - log pi(a_t|s_t) (the AIRL paper's policy objective)
     policy_reward: str = "r"
     trpo: TRPOConfig = field(default_factory=TRPOConfig)
 
 
 def mlp(sizes: tuple[int, ...], generator: torch.Generator) -> nn.Sequential:
+    """ReLU MLP with the given layer sizes, initialised from ``generator``."""
     layers: list[nn.Module] = []
     for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
-        lin = nn.Linear(a, b)
-        with torch.no_grad():
-            bound = 1.0 / np.sqrt(a)
-            lin.weight.uniform_(-bound, bound, generator=generator)
-            lin.bias.uniform_(-bound, bound, generator=generator)
-        layers.append(lin)
+        layers.append(nn.Linear(a, b))
         if i < len(sizes) - 2:
             layers.append(nn.ReLU())
-    return nn.Sequential(*layers)
+    return init_uniform_(nn.Sequential(*layers), generator)
 
 
 class StateReward(nn.Module):
@@ -197,7 +197,8 @@ class AIRL:
         losses, accs = zip(*(self._disc_step(traj, r) for _ in range(cfg.disc_updates)), strict=True)
         self.fusion.add(traj.states, traj.actions, r)
         learned = self.reward(traj.observations)  # (N, H): r(s_t)
-        policy_reward = learned if cfg.policy_reward == "r" else self._logit_reward(traj)
+        policy_reward = {"r": lambda: learned, "r_next": lambda: self.reward(traj.next_observations),
+                         "logit": lambda: self._logit_reward(traj)}[cfg.policy_reward]()
         stats = self.trpo.update(traj.states, traj.actions, policy_reward,
                                  generator=torch_generator(self.seed, "airl-v", i))
         true = traj.rewards.reshape(-1)
