@@ -15,11 +15,11 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import cache, policies, training, trpo
+from . import cache, envs, policies, training, trpo
 from . import rollout as rollout_mod
 from .data import DemoSet
 from .domains import get_domain
-from .envs import make_base
+from .envs import box2d_batch, make_base, mujoco_batch
 from .irl import airl as airl_mod
 from .irl.airl import AIRL, AIRLConfig
 from .policies import GaussianMLPPolicy, UniformRandomPolicy
@@ -27,7 +27,9 @@ from .rollout import rollout
 from .seeding import seed_sequence, torch_generator
 from .trpo import TRPO, TRPOConfig
 
-_CODE = (cache, policies, rollout_mod, training, trpo, airl_mod, sys.modules[__name__])
+# the code whose source is part of every cache key: training, and the simulation it trains on
+_CODE = (cache, policies, rollout_mod, training, trpo, airl_mod, envs, box2d_batch, mujoco_batch,
+         sys.modules[__name__])
 CHECKPOINT_EVERY = 10  # iterations between training checkpoints
 
 

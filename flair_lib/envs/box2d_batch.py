@@ -54,9 +54,13 @@ def rollout_group(domain: str, policy, seeds: np.ndarray, horizon: int, noise_se
 
 
 def _init_worker() -> None:
+    import signal
+
     import torch
 
     torch.set_num_threads(1)  # one core per worker; torch's own threads would oversubscribe
+    # Ctrl-C (or Jupyter interrupting its kernel) is the parent's to handle; the parent shuts us down
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _pool(workers: int) -> ProcessPoolExecutor:
