@@ -75,10 +75,6 @@ def _policy_from(tensors: dict, domain: str, hidden) -> GaussianMLPPolicy:
     return p
 
 
-def _history(meta: dict) -> list[dict]:
-    return meta["history"]
-
-
 def train_expert(domain: str, cfg: ExpertConfig, seed: int, progress: bool = True, stop_after: int | None = None):
     """``(policy, history, built)`` of the domain's expert; cached."""
     entry = cache.Entry("expert", cache.cache_key("expert", {"domain": domain, **asdict(cfg), "seed": seed}, [],
@@ -93,7 +89,7 @@ def train_expert(domain: str, cfg: ExpertConfig, seed: int, progress: bool = Tru
         return {"policy": t.policy.state_dict()}, {"history": hist, "config": asdict(cfg), "domain": domain}
 
     tensors, meta, built = cache.load_or_build(entry, build)
-    return _policy_from(tensors["policy"], domain, cfg.policy_hidden), _history(meta), built
+    return _policy_from(tensors["policy"], domain, cfg.policy_hidden), meta["history"], built
 
 
 def random_return(domain: str, episodes: int, seed: int) -> float:
@@ -158,7 +154,7 @@ def train_airl(domain: str, states: np.ndarray, actions: np.ndarray, cfg: AIRLCo
     model.policy.load_state_dict(tensors["policy"])
     model.disc.reward.load_state_dict(tensors["reward"])
     model.disc.shaping.load_state_dict(tensors["shaping"])
-    return model, _history(meta), built
+    return model, meta["history"], built
 
 
 def policy_kl(domain: str, policy, demo_states: np.ndarray, episodes: int, seed: int) -> float:

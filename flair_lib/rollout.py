@@ -67,14 +67,15 @@ class Trajectories:
         return obs.reshape(-1, obs.shape[-1])
 
 
-def _seeds(seed: int | np.random.SeedSequence, n: int) -> tuple[np.ndarray, np.random.SeedSequence]:
+def episode_seeds(seed: int | np.random.SeedSequence, n: int) -> tuple[np.ndarray, np.random.SeedSequence]:
+    """The gymnasium reset seed of each of ``n`` episodes, and the stream the action noise comes from."""
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
     reset_ss, noise_ss = ss.spawn(2)
     return reset_ss.generate_state(n, dtype=np.uint32), noise_ss
 
 
 def _rollout_mujoco(policy, n: int, horizon: int, seed, deterministic: bool, threads: int) -> Trajectories:
-    reset_seeds, noise_ss = _seeds(seed, n)
+    reset_seeds, noise_ss = episode_seeds(seed, n)
     g = torch.Generator()
     g.manual_seed(int(noise_ss.generate_state(1, dtype=np.uint64)[0] >> 1))
     env = InvertedPendulumBatch(n, threads=threads)
@@ -109,7 +110,7 @@ def rollout(domain: str, policy, n_episodes: int, seed: int | np.random.SeedSequ
     if domain == "inverted_pendulum":
         return _rollout_mujoco(policy, n_episodes, horizon, seed, deterministic, workers)
     if domain in ("lunar_lander", "bipedal_walker"):
-        reset_seeds, noise_ss = _seeds(seed, n_episodes)
+        reset_seeds, noise_ss = episode_seeds(seed, n_episodes)
         noise_seeds = noise_ss.generate_state(box2d_batch.N_GROUPS, dtype=np.uint32)
         out = box2d_batch.rollout(domain, policy, reset_seeds, noise_seeds, horizon, deterministic, workers)
         return Trajectories(domain, out["states"], out["actions"], out["rewards"], out["env_terminated"])

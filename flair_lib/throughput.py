@@ -17,7 +17,7 @@ from .domains import get_domain
 from .envs import box2d_batch, make
 from .envs.mujoco_batch import InvertedPendulumBatch
 from .policies import GaussianMLPPolicy, MixturePolicy
-from .rollout import Trajectories, _seeds, rollout
+from .rollout import Trajectories, episode_seeds, rollout
 from .seeding import rng, torch_generator
 
 
@@ -52,7 +52,7 @@ def ip_physics_limit(traj: Trajectories, seed: int, threads: int = 2) -> float:
     (the same physics work, with no policy and no Python per step): control steps per second."""
     n, h = traj.actions.shape[:2]
     env = InvertedPendulumBatch(n, threads=1)
-    env.reset(_seeds(seed, n)[0])
+    env.reset(episode_seeds(seed, n)[0])
     m, spec = env.model, mujoco.mjtState.mjSTATE_FULLPHYSICS
     state0 = np.empty((n, mujoco.mj_stateSize(m, spec)))
     data = mujoco.MjData(m)

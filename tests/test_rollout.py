@@ -9,7 +9,7 @@ import torch
 from flair_lib.domains import get_domain
 from flair_lib.envs import make
 from flair_lib.policies import GaussianMLPPolicy, MixturePolicy, mixture_log_likelihood
-from flair_lib.rollout import _seeds, rollout
+from flair_lib.rollout import episode_seeds, rollout
 from flair_lib.seeding import torch_generator
 
 
@@ -20,7 +20,7 @@ def _policy(domain, key=0, hidden=(32, 32)):
 
 def _replay_in_gymnasium(domain, traj, seed, i, steps):
     env = make(domain)
-    reset_seeds, _ = _seeds(seed, traj.n)
+    reset_seeds, _ = episode_seeds(seed, traj.n)
     obs, _ = env.reset(seed=int(reset_seeds[i]))
     states, rewards, terms, truncs = [obs], [], [], []
     for t in range(steps):
