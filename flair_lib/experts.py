@@ -59,13 +59,10 @@ class ExpertTrainer:
         return {"return": float(traj.returns.mean()), **stats}
 
     def state(self) -> dict:
-        return {"policy": self.policy.state_dict(), "value": self.trpo.value.state_dict(),
-                "value_opt": self.trpo.value_opt.state_dict()}
+        return self.trpo.state_dict()
 
     def load_state(self, st: dict) -> None:
-        self.policy.load_state_dict(st["policy"])
-        self.trpo.value.load_state_dict(st["value"])
-        self.trpo.value_opt.load_state_dict(st["value_opt"])
+        self.trpo.load_state_dict(st)
 
 
 def _policy_from(tensors: dict, domain: str, hidden) -> GaussianMLPPolicy:
@@ -75,7 +72,7 @@ def _policy_from(tensors: dict, domain: str, hidden) -> GaussianMLPPolicy:
     return p
 
 
-def train_expert(domain: str, cfg: ExpertConfig, seed: int, progress: bool = True, stop_after: int | None = None):
+def train_expert(domain: str, cfg: ExpertConfig, seed: int, progress: bool = True):
     """``(policy, history, built)`` of the domain's expert; cached."""
     entry = cache.Entry("expert", cache.cache_key("expert", {"domain": domain, **asdict(cfg), "seed": seed}, [],
                                                   cache.code_hash(*_CODE)))
@@ -83,9 +80,7 @@ def train_expert(domain: str, cfg: ExpertConfig, seed: int, progress: bool = Tru
     def build(work):
         t = ExpertTrainer(domain, cfg, seed)
         hist = training.run(t, cfg.iterations, work / "checkpoint.pt", every=CHECKPOINT_EVERY,
-                            desc=f"expert {domain}", show=("return",), progress=progress, stop_after=stop_after)
-        if len(hist) < cfg.iterations:
-            raise KeyboardInterrupt("stopped before the end (stop_after)")
+                            desc=f"expert {domain}", show=("return",), progress=progress)
         return {"policy": t.policy.state_dict()}, {"history": hist, "config": asdict(cfg), "domain": domain}
 
     tensors, meta, built = cache.load_or_build(entry, build)
@@ -134,7 +129,7 @@ def demo_arrays(ds: DemoSet, demos: list[int]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def train_airl(domain: str, states: np.ndarray, actions: np.ndarray, cfg: AIRLConfig, seed: int,
-               progress: bool = True, stop_after: int | None = None, label: str = "airl"):
+               progress: bool = True, label: str = "airl"):
     """``(model, history, built)``: AIRL on the given demonstration trajectories; cached."""
     data_hash = hashlib.sha256(np.ascontiguousarray(states).tobytes() + np.ascontiguousarray(actions).tobytes())
     entry = cache.Entry("airl", cache.cache_key("airl", {"domain": domain, **asdict(cfg), "seed": seed},
@@ -143,9 +138,7 @@ def train_airl(domain: str, states: np.ndarray, actions: np.ndarray, cfg: AIRLCo
 
     def build(work):
         hist = training.run(model, cfg.iterations, work / "checkpoint.pt", every=CHECKPOINT_EVERY,
-                            desc=f"{label} {domain}", progress=progress, stop_after=stop_after)
-        if len(hist) < cfg.iterations:
-            raise KeyboardInterrupt("stopped before the end (stop_after)")
+                            desc=f"{label} {domain}", progress=progress)
         return ({"policy": model.policy.state_dict(), "reward": model.disc.reward.state_dict(),
                  "shaping": model.disc.shaping.state_dict()},
                 {"history": hist, "config": asdict(cfg), "domain": domain})

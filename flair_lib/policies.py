@@ -37,6 +37,18 @@ def init_uniform_(module: nn.Module, generator: torch.Generator) -> nn.Module:
     return module
 
 
+def mlp(sizes: Sequence[int], activation: str = "tanh", generator: torch.Generator | None = None) -> nn.Sequential:
+    """Linear layers of the given sizes with ``activation`` between them (none after the last);
+    initialised from ``generator`` when given, else by torch's default."""
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+        layers.append(nn.Linear(a, b))
+        if i < len(sizes) - 2:
+            layers.append(_ACTIVATIONS[activation]())
+    net = nn.Sequential(*layers)
+    return init_uniform_(net, generator) if generator is not None else net
+
+
 class GaussianMLPPolicy(nn.Module):
     """``N(mu(s), diag(exp(log_std))^2)``: MLP mean, learned state-independent log-std.
 
@@ -47,15 +59,8 @@ class GaussianMLPPolicy(nn.Module):
         super().__init__()
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.hidden, self.activation = tuple(hidden), activation
-        layers: list[nn.Module] = []
-        sizes = (obs_dim, *hidden)
-        for a, b in zip(sizes[:-1], sizes[1:], strict=True):
-            layers += [nn.Linear(a, b), _ACTIVATIONS[activation]()]
-        layers.append(nn.Linear(sizes[-1], act_dim))
-        self.mean_net = nn.Sequential(*layers)
+        self.mean_net = mlp((obs_dim, *hidden, act_dim), activation, generator)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
-        if generator is not None:
-            init_uniform_(self.mean_net, generator)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Mean action, ``(N, obs_dim) -> (N, act_dim)``."""

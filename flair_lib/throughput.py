@@ -66,6 +66,12 @@ def ip_physics_limit(traj: Trajectories, seed: int, threads: int = 2) -> float:
     return n * h / dt
 
 
+def _per_call_mixture_action(policies, weights, obs: np.ndarray, g) -> np.ndarray:
+    """The mixture action for one observation with one torch call per strategy (the baselines' way)."""
+    o = obs.astype(np.float32)[None]
+    return sum(w * p.act(o, g)[0] for w, p in zip(weights, policies, strict=True))
+
+
 def naive_loop(domain: str, policies: list[GaussianMLPPolicy], weights: np.ndarray, episodes: int,
                seed: int, horizon: int | None = None) -> float:
     """One gymnasium environment, one torch call per strategy per step (how a straightforward
@@ -77,9 +83,7 @@ def naive_loop(domain: str, policies: list[GaussianMLPPolicy], weights: np.ndarr
     for ep in range(episodes):
         obs, _ = env.reset(seed=seed + ep)
         for _ in range(h):
-            o = obs.astype(np.float32)[None]
-            a = sum(w * p.act(o, g)[0] for w, p in zip(weights, policies, strict=True))
-            obs, *_ = env.step(a)
+            obs, *_ = env.step(_per_call_mixture_action(policies, weights, obs, g))
     return episodes * h / (time.perf_counter() - t0)
 
 
@@ -92,10 +96,7 @@ def sync_vector_env(domain: str, policies: list[GaussianMLPPolicy], weights: np.
     obs, _ = venv.reset(seed=seed)
     t0 = time.perf_counter()
     for _ in range(h):
-        acts = np.stack([sum(w * p.act(o[None].astype(np.float32), g)[0] for w, p in zip(weights, policies,
-                                                                                       strict=True))
-                         for o in obs])
-        obs, *_ = venv.step(acts)
+        obs, *_ = venv.step(np.stack([_per_call_mixture_action(policies, weights, o, g) for o in obs]))
     dt = time.perf_counter() - t0
     venv.close()
     return n * h / dt
@@ -115,7 +116,8 @@ def airl_training(iterations: int, seed: int, episodes: int = 10) -> tuple[float
 
     pol = strategies("inverted_pendulum", 1, hidden=(32, 32), seed=seed)[0]
     demo = rollout("inverted_pendulum", pol, 3, seed)
-    model = AIRL("inverted_pendulum", demo.states, demo.actions, AIRLConfig(iterations=iterations), seed)
+    cfg = AIRLConfig(iterations=iterations, episodes_per_iteration=episodes)
+    model = AIRL("inverted_pendulum", demo.states, demo.actions, cfg, seed)
     model.iteration(0)  # warm-up
     h = get_domain("inverted_pendulum").horizon
     t0 = time.perf_counter()

@@ -23,13 +23,10 @@ class Trainer(Protocol):
 
 
 def run(trainer: Trainer, iterations: int, checkpoint: Path | None = None, every: int = 10,
-        desc: str = "training", show: tuple[str, ...] = ("return", "disc_acc"), progress: bool = True,
-        stop_after: int | None = None) -> list[dict[str, float]]:
+        desc: str = "training", show: tuple[str, ...] = ("return", "disc_acc"),
+        progress: bool = True) -> list[dict[str, float]]:
     """Run ``iterations`` iterations, checkpointing to ``checkpoint`` every ``every`` of them and
-    resuming from it if present. Returns the per-iteration statistics.
-
-    ``stop_after`` ends the run early after that many iterations in this call (tests use it to
-    simulate an interruption)."""
+    resuming from it if present. Returns the per-iteration statistics."""
     history: list[dict[str, float]] = []
     start = 0
     if checkpoint is not None and (ck := load_checkpoint(checkpoint)) is not None:
@@ -37,16 +34,11 @@ def run(trainer: Trainer, iterations: int, checkpoint: Path | None = None, every
         history, start = list(ck["history"]), int(ck["iteration"])
     bar = tqdm(range(start, iterations), desc=desc, initial=start, total=iterations, disable=not progress,
                mininterval=2.0)
-    done_here = 0
     for i in bar:
         stats = trainer.iteration(i)
         history.append(stats)
         bar.set_postfix({k: f"{stats[k]:.3g}" for k in show if k in stats}, refresh=False)
-        done_here += 1
-        last = i + 1 == iterations
-        if checkpoint is not None and ((i + 1) % every == 0 or last):
+        if checkpoint is not None and ((i + 1) % every == 0 or i + 1 == iterations):
             save_checkpoint(checkpoint, {"trainer": trainer.state(), "history": history, "iteration": i + 1})
-        if stop_after is not None and done_here >= stop_after:
-            break
     bar.close()
     return history

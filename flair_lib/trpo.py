@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .policies import GaussianMLPPolicy, init_uniform_
+from .policies import GaussianMLPPolicy, mlp
 
 
 @dataclass(frozen=True)
@@ -43,18 +43,10 @@ class ValueFunction(nn.Module):
 
     def __init__(self, obs_dim: int, hidden=(32, 32), generator: torch.Generator | None = None):
         super().__init__()
-        sizes = (obs_dim, *hidden, 1)
-        layers: list[nn.Module] = []
-        for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
-            layers.append(nn.Linear(a, b))
-            if i < len(sizes) - 2:
-                layers.append(nn.Tanh())
-        self.net = nn.Sequential(*layers)
+        self.net = mlp((obs_dim, *hidden, 1), "tanh", generator)
         # targets are standardised with these (returns range from ~-1 to ~-10^4 across domains)
         self.register_buffer("target_mean", torch.zeros(()))
         self.register_buffer("target_std", torch.ones(()))
-        if generator is not None:
-            init_uniform_(self.net, generator)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs).squeeze(-1) * self.target_std + self.target_mean
@@ -122,7 +114,8 @@ def _conjugate_gradient(fvp, b: torch.Tensor, iters: int) -> torch.Tensor:
 
 
 class TRPO:
-    """The optimiser of one policy: ``update(obs, next-free arrays...)`` takes one TRPO step."""
+    """The optimiser of one policy and its value baseline: ``update(states, actions, rewards)``
+    takes one TRPO step; ``state_dict``/``load_state_dict`` checkpoint all three networks' state."""
 
     def __init__(self, policy: GaussianMLPPolicy, cfg: TRPOConfig = TRPOConfig(),
                  generator: torch.Generator | None = None):
@@ -180,10 +173,20 @@ class TRPO:
                 if kl <= cfg.max_kl and new_loss - loss.item() > 0 and expected > 0:
                     accepted = True
                     break
-            if not accepted:
+            if not accepted:  # report the step actually kept: none
                 _set_flat(params, old_params)
+                new_loss, kl = loss.item(), 0.0
 
         vloss = self.value.fit(obs, torch.as_tensor(targets.reshape(-1), dtype=torch.float32), self.value_opt,
                                cfg.value_epochs, cfg.value_minibatch, generator)
         return {"surrogate_gain": new_loss - loss.item(), "kl": kl, "accepted": float(accepted),
                 "value_loss": vloss, "policy_std": float(pol.log_std.exp().mean().item())}
+
+    def state_dict(self) -> dict:
+        return {"policy": self.policy.state_dict(), "value": self.value.state_dict(),
+                "value_opt": self.value_opt.state_dict()}
+
+    def load_state_dict(self, st: dict) -> None:
+        self.policy.load_state_dict(st["policy"])
+        self.value.load_state_dict(st["value"])
+        self.value_opt.load_state_dict(st["value_opt"])

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..policies import GaussianMLPPolicy, init_uniform_
+from ..policies import GaussianMLPPolicy, mlp
 from ..rollout import rollout
 from ..seeding import rng, seed_sequence, torch_generator
 from ..trpo import TRPO, TRPOConfig
@@ -54,15 +54,9 @@ class AIRLConfig:
     policy_reward: str = "r"
     trpo: TRPOConfig = field(default_factory=TRPOConfig)
 
-
-def mlp(sizes: tuple[int, ...], generator: torch.Generator) -> nn.Sequential:
-    """ReLU MLP with the given layer sizes, initialised from ``generator``."""
-    layers: list[nn.Module] = []
-    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
-        layers.append(nn.Linear(a, b))
-        if i < len(sizes) - 2:
-            layers.append(nn.ReLU())
-    return init_uniform_(nn.Sequential(*layers), generator)
+    def __post_init__(self):
+        if self.policy_reward not in ("r", "r_next", "logit"):
+            raise ValueError(f"policy_reward: expected 'r', 'r_next' or 'logit', got {self.policy_reward!r}")
 
 
 class StateReward(nn.Module):
@@ -70,7 +64,7 @@ class StateReward(nn.Module):
 
     def __init__(self, obs_dim: int, hidden: tuple[int, ...], generator: torch.Generator):
         super().__init__()
-        self.net = mlp((obs_dim, *hidden, 1), generator)
+        self.net = mlp((obs_dim, *hidden, 1), "relu", generator)
 
     def forward(self, s: torch.Tensor) -> torch.Tensor:
         return self.net(s).squeeze(-1)
@@ -208,14 +202,11 @@ class AIRL:
                 **stats}
 
     def state(self) -> dict:
-        return {"policy": self.policy.state_dict(), "value": self.trpo.value.state_dict(),
-                "value_opt": self.trpo.value_opt.state_dict(), "disc": self.disc.state_dict(),
+        return {"trpo": self.trpo.state_dict(), "disc": self.disc.state_dict(),
                 "disc_opt": self.disc_opt.state_dict(), "fusion": self.fusion.state()}
 
     def load_state(self, st: dict) -> None:
-        self.policy.load_state_dict(st["policy"])
-        self.trpo.value.load_state_dict(st["value"])
-        self.trpo.value_opt.load_state_dict(st["value_opt"])
+        self.trpo.load_state_dict(st["trpo"])
         self.disc.load_state_dict(st["disc"])
         self.disc_opt.load_state_dict(st["disc_opt"])
         self.fusion.load_state(st["fusion"])
