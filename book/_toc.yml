@@ -17,3 +17,4 @@ parts:
   - caption: Data
     chapters:
       - file: notebooks/reference_demonstrations
+      - file: notebooks/demonstrations

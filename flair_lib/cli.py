@@ -47,7 +47,7 @@ def _cmd_data_import(args) -> int:
 def _cmd_data_list(args) -> int:
     from .datasets import list_datasets
 
-    rows = list_datasets()
+    rows = list_datasets(args.profile)
     if args.json:
         print(json.dumps(rows, indent=1))
     else:
@@ -141,6 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=_cmd_data_import)
     p = data.add_parser("list", help="every dataset the project has, present or to be generated")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--profile", choices=PROFILE_NAMES, default="quick",
+                   help="whose generated sets to list (the committed demonstrations are quick's)")
     p.set_defaults(fn=_cmd_data_list)
     p = data.add_parser("manifest", help="write (or --check) data/MANIFEST.json, the sha256 of every data file")
     p.add_argument("--check", action="store_true")

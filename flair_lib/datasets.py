@@ -14,6 +14,7 @@ from pathlib import Path
 
 from .data import DataFormatError, import_flair_pickle, read_manifest, save_demoset, sha256_file
 from .paths import data_dir, repo_root, shared_dir
+from .profiles import get_profile
 from .results import write_json_atomic
 
 KINDS = ("demonstrations", "test set", "scalability set")
@@ -28,6 +29,7 @@ class DatasetEntry:
     n_demonstrations: int
     make: Callable[[str, bool], None] | None  # (profile, overwrite) -> writes the dataset
     note: str = ""
+    committed: bool = True  # under data/ (else in the cache, per profile)
 
 
 def _import_reference_ll(profile: str, overwrite: bool) -> None:
@@ -57,12 +59,37 @@ REGISTRY: list[DatasetEntry] = [
 ]
 
 
-def list_datasets() -> list[dict]:
-    """One row per registered dataset: name, domain, kind, counts, path and whether it is present."""
+def _diayn_entries(profile: str) -> list[DatasetEntry]:
+    from . import diayn_data
+
+    d = get_profile(profile).demos
+    out = []
+    for domain in diayn_data.CONTROL_DOMAINS:
+        counts = {"diayn": d.skills, "scalability": d.scalability_base + d.scalability_mixtures,
+                  "test_set": d.skills * (d.skill_iterations[domain] // d.snapshot_every)}  # one per snapshot policy
+        for which, kind in diayn_data.SETS.items():
+            n = counts[which]
+            path = diayn_data.set_path(domain, which, profile)
+            committed = path.is_relative_to(repo_root() / "data")
+            out.append(DatasetEntry(
+                name=f"{domain}_{which}", domain=domain, kind=kind,
+                path=path.relative_to(repo_root()) if path.is_relative_to(repo_root()) else path,
+                n_demonstrations=n, make=None, committed=committed,
+                note=f"DIAYN + environment reward skills, profile {profile!r}"))
+    return out
+
+
+def registry(profile: str = "quick") -> list[DatasetEntry]:
+    """Every dataset: the reference import and the profile's DIAYN sets."""
+    return REGISTRY + _diayn_entries(profile)
+
+
+def list_datasets(profile: str = "quick") -> list[dict]:
+    """One row per dataset: name, domain, kind, counts, path and whether it is present."""
     rows = []
-    for e in REGISTRY:
+    for e in registry(profile):
         path = repo_root() / e.path
-        row = {"name": e.name, "domain": e.domain, "kind": e.kind, "path": str(e.path),
+        row = {"name": e.name, "domain": e.domain, "kind": e.kind, "path": str(e.path), "committed": e.committed,
                "n_demonstrations": e.n_demonstrations, "n_trajectories": None, "present": False, "note": e.note}
         try:
             man = read_manifest(path)
@@ -76,9 +103,12 @@ def list_datasets() -> list[dict]:
 
 
 def make_data(profile: str, overwrite: bool = False) -> None:
+    from . import diayn_data
+
     for e in REGISTRY:
         if e.make is not None:
             e.make(profile, overwrite)
+    diayn_data.make_all(profile, overwrite)
     write_data_manifest()
 
 

@@ -39,3 +39,8 @@ def get_domain(name: str) -> DomainSpec:
         return DOMAINS[name]
     except KeyError:
         raise KeyError(f"unknown domain {name!r}; expected one of {sorted(DOMAINS)}") from None
+
+
+# FLAIR's KL threshold per domain (NOTES.md, settings table): below it a mixture "explains" a
+# demonstration. Used also to call two demonstrations near-duplicates.
+EPSILON: dict[str, float] = {"inverted_pendulum": 1.0, "lunar_lander": 40.0, "bipedal_walker": 8.0}

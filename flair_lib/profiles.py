@@ -62,6 +62,23 @@ class Learning:
 
 
 @dataclass(frozen=True)
+class Demos:
+    """``make data`` and ``demonstrations``: DIAYN + environment-reward skills (``flair_lib.demos``)
+    and the sets recorded from them. Per-domain values are dicts keyed by domain."""
+
+    skill_iterations: dict  # domain -> skill-training iterations (after the warm start)
+    diversity_weight: dict  # domain -> lambda on log q(z|s') - log p(z), per step
+    skills: int = 10  # the paper's ten demonstrations per domain
+    episodes_per_skill: int = 4  # per iteration
+    trajectories: int = 3  # per demonstration (the original Lunar Lander file: 3 x 500 steps)
+    snapshot_every: int = 10  # iterations between the test set's policy snapshots
+    test_trajectories: int = 10  # per snapshot policy (the paper: 10 every 100 iterations)
+    scalability_base: int = 5
+    scalability_mixtures: int = 95
+    scalability_trajectories: int = 3
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     seed: int
@@ -69,6 +86,7 @@ class Profile:
     reference_demos: ReferenceDemos
     throughput: Throughput
     learning: Learning
+    demos: Demos
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -77,6 +95,11 @@ class Profile:
 def _per_domain(ip: int, ll: int, bw: int) -> dict:
     return {"inverted_pendulum": ip, "lunar_lander": ll, "bipedal_walker": bw}
 
+
+# DIAYN's diversity weight lambda per domain: small beside each domain's penalty for failing (IP: ~1.5
+# a step once fallen) so that skills differ while solving the task; 0.02 on Inverted Pendulum kept ten
+# warm-started skills balanced (0.2 from scratch made them fall); the same for the others (untuned)
+_DIVERSITY = _per_domain(0.02, 0.02, 0.02)
 
 _SEED = 20221214  # one seed for every profile: the CoRL 2022 presentation date
 
@@ -89,6 +112,9 @@ PROFILES: dict[str, Profile] = {
         throughput=Throughput(ip_episodes=8, box2d_episodes=4, baseline_episodes=2, horizon_fraction=0.05),
         learning=Learning(expert_iterations=_per_domain(2, 2, 2), airl_iterations=_per_domain(2, 2, 2), episodes=2,
                           demos=2, trajectories_per_demo=1, eval_episodes=2, fusion_size=100),
+        demos=Demos(skill_iterations=_per_domain(2, 2, 2), diversity_weight=_DIVERSITY, skills=3, episodes_per_skill=1,
+                    trajectories=1, snapshot_every=1, test_trajectories=1, scalability_base=2, scalability_mixtures=3,
+                    scalability_trajectories=1),
     ),
     "quick": Profile(
         name="quick",
@@ -97,6 +123,7 @@ PROFILES: dict[str, Profile] = {
         reference_demos=ReferenceDemos(trajectories_plotted=3),
         throughput=Throughput(ip_episodes=500, box2d_episodes=16, baseline_episodes=4, horizon_fraction=0.5),
         learning=Learning(expert_iterations=_per_domain(250, 300, 300), airl_iterations=_per_domain(400, 200, 200)),
+        demos=Demos(skill_iterations=_per_domain(100, 100, 100), diversity_weight=_DIVERSITY, test_trajectories=2),
     ),
     "paper": Profile(
         name="paper",
@@ -106,6 +133,8 @@ PROFILES: dict[str, Profile] = {
         # the paper's batches: 2000 IP candidates (the random-search cap), 9 x 3 rollouts for LL/BW
         throughput=Throughput(ip_episodes=2000, box2d_episodes=27, baseline_episodes=4, horizon_fraction=1.0),
         learning=Learning(expert_iterations=_per_domain(600, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800)),
+        # 10 skills x 100 snapshots x 10 trajectories: the paper's 10,000 test trajectories
+        demos=Demos(skill_iterations=_per_domain(1000, 1000, 1000), diversity_weight=_DIVERSITY),
     ),
 }
 

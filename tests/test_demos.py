@@ -1,0 +1,71 @@
+"""DIAYN skills and the demonstration sets made from them (tiny budgets)."""
+
+import numpy as np
+import pytest
+
+from flair_lib import datasets, demos
+from flair_lib.demos import SkillConfig, SkillTrainer
+
+
+def _trainer(skills=2, seed=0):
+    return SkillTrainer("inverted_pendulum", SkillConfig(iterations=2, skills=skills, episodes_per_skill=1,
+                                                         warm_start=False, value_warmup=1, snapshot_every=1,
+                                                         horizon=50), seed)
+
+
+def test_diversity_reward_is_log_q_minus_log_p():
+    t = _trainer(skills=3)
+    s = np.random.default_rng(0).normal(size=(3, 5, 4)).astype(np.float32)
+    z = np.array([0, 1, 2])
+    r = t.diversity_reward(s, z)
+    assert r.shape == (3, 5)
+    import torch
+    logq = torch.log_softmax(t.disc(torch.as_tensor(s.reshape(-1, 4))), -1).detach().numpy().reshape(3, 5, 3)
+    np.testing.assert_allclose(r, logq[np.arange(3)[:, None], np.arange(5)[None], z[:, None]] + np.log(3), rtol=1e-5)
+
+
+def test_skill_training_is_deterministic_and_snapshots():
+    a, b = _trainer(), _trainer()
+    ha = [a.iteration(i) for i in range(2)]
+    hb = [b.iteration(i) for i in range(2)]
+    assert ha == hb
+    assert len(a.snapshots) == 2 * 2  # every iteration (snapshot_every=1) x 2 skills
+    for pa, pb in zip(a.policies, b.policies, strict=True):
+        for x, y in zip(pa.parameters(), pb.parameters(), strict=True):
+            assert (x == y).all()
+
+
+def test_warm_start_needs_the_expert():
+    with pytest.raises(ValueError, match="warm_start"):
+        SkillTrainer("inverted_pendulum", SkillConfig(iterations=1, skills=2), 0, init=None)
+
+
+def test_scalability_weights_one_hot_then_simplex():
+    w = demos.scalability_weights(5, 95, seed=3)
+    assert w.shape == (100, 5)
+    np.testing.assert_array_equal(w[:5], np.eye(5))
+    assert (w >= 0).all() and np.allclose(w.sum(1), 1)
+    np.testing.assert_array_equal(w, demos.scalability_weights(5, 95, seed=3))
+
+
+def test_recorded_sets_have_the_contracted_shapes():
+    t = _trainer()
+    t.iteration(0)
+    sk = demos.Skills("inverted_pendulum", t.policies, t.policies, [], "test")
+    ds = demos.record_demonstrations(sk, trajectories=2, seed=0, name="d", horizon=50)
+    assert ds.n_demonstrations == 2 and ds.observations.shape == (4, 50, 4)
+    assert np.allclose(ds.returns, ds.rewards.sum(1))
+    sc = demos.record_scalability_set(sk, base=2, mixtures=3, trajectories=1, seed=0, name="s", horizon=50)
+    assert sc.n_demonstrations == 5 and np.asarray(sc.mixture_weights).shape == (5, 2)
+    te = demos.record_test_set(sk, trajectories_per_policy=1, seed=0, name="t", horizon=50)
+    assert te.n_demonstrations == 2 and te.returns.shape == (2,)
+    assert te.strategy_labels == ["skill 0, iteration 1", "skill 1, iteration 1"]
+
+
+def test_data_list_names_every_kind_for_every_domain():
+    rows = datasets.list_datasets("smoke")
+    for domain in ("inverted_pendulum", "lunar_lander", "bipedal_walker"):
+        kinds = {r["kind"] for r in rows if r["domain"] == domain}
+        assert {"demonstrations", "test set", "scalability set"} <= kinds
+    fields = {"name", "domain", "kind", "n_demonstrations", "n_trajectories", "path", "present"}
+    assert all(set(r) >= fields for r in rows)
