@@ -167,6 +167,9 @@ class Skills:
     history: list[dict[str, float]]
     key: str  # the cache key: the provenance of everything made from these skills
     snapshot_every: int = 1  # training iterations between snapshots
+    # per skill, the index into ``snapshots`` that ``policies`` holds (-1: the final policy); see
+    # ``flair_lib.diayn_data.select_successful``
+    selected: list[int] | None = None
 
 
 def _params_hash(p: GaussianMLPPolicy) -> str:

@@ -11,11 +11,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from . import demos as demos_mod
 from .data import DataFormatError, DemoSet, load_demoset, save_demoset
-from .experts import ExpertConfig, train_expert
+from .experts import ExpertConfig, normalised, random_return, train_expert
 from .paths import cache_dir, repo_root
+from .policies import MixturePolicy
 from .profiles import get_profile
+from .rollout import rollout
+from .seeding import seed_sequence
 
 COMMITTED_PROFILE = "quick"  # the profile whose demonstrations are committed under data/demos/
 CONTROL_DOMAINS = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
@@ -37,11 +42,42 @@ def skill_config(domain: str, profile: str) -> demos_mod.SkillConfig:
 
 
 def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills:
-    """The profile's skills of ``domain`` (warm-started from the profile's TRPO expert); cached."""
+    """The profile's skills of ``domain`` (warm-started from the profile's TRPO expert); cached.
+
+    Each skill is then its *last snapshot that still solves the task* (``select_successful``):
+    the diversity reward keeps pushing skills apart during training and, on Inverted Pendulum,
+    pushed some of them over after ~40 iterations (measured), so the final policy of a skill is not
+    always one that solves the task."""
     p = get_profile(profile)
     ecfg = ExpertConfig(iterations=p.learning.expert_iterations[domain], episodes_per_iteration=p.learning.episodes)
     expert, _, _ = train_expert(domain, ecfg, seed=p.seed, progress=progress)
-    return demos_mod.train_skills(domain, skill_config(domain, profile), p.seed, init=expert, progress=progress)
+    sk = demos_mod.train_skills(domain, skill_config(domain, profile), p.seed, init=expert, progress=progress)
+    ret = rollout(domain, expert, p.learning.eval_episodes, seed_sequence(p.seed, "eval-expert", domain)).returns
+    chosen = select_successful(sk, random_return(domain, p.learning.eval_episodes, p.seed), float(ret.mean()),
+                               p.demos.success_threshold, p.demos.selection_episodes, p.seed)
+    sk.selected = chosen
+    sk.policies = [sk.snapshots[j] if j >= 0 else sk.policies[k] for k, j in enumerate(chosen)]
+    return sk
+
+
+def select_successful(sk: demos_mod.Skills, random: float, expert: float, threshold: float, episodes: int,
+                      seed: int) -> list[int]:
+    """Per skill, the index into ``sk.snapshots`` of its last snapshot whose normalised return (random
+    0, expert 1) over ``episodes`` rollouts is at least ``threshold``; -1 keeps the final policy
+    (when it passes, or when no snapshot does)."""
+    k = len(sk.policies)
+    cands = sk.snapshots + sk.policies  # the final policies last
+    traj = rollout(sk.domain, MixturePolicy.for_candidates(cands, np.eye(len(cands)), repeats=episodes),
+                   len(cands) * episodes, seed_sequence(seed, "skill-selection"))
+    ok = normalised(traj.returns.reshape(len(cands), episodes).mean(1), random, expert) >= threshold
+    chosen = []
+    for z in range(k):
+        mine = [j for j in range(z, len(sk.snapshots), k)]
+        if ok[len(sk.snapshots) + z] or not any(ok[j] for j in mine):
+            chosen.append(-1)
+        else:
+            chosen.append(max(j for j in mine if ok[j]))
+    return chosen
 
 
 def _record(sk: demos_mod.Skills, which: str, domain: str, profile: str) -> DemoSet:
@@ -55,6 +91,10 @@ def _record(sk: demos_mod.Skills, which: str, domain: str, profile: str) -> Demo
         ds = demos_mod.record_scalability_set(sk, d.scalability_base, d.scalability_mixtures,
                                               d.scalability_trajectories, p.seed, name)
     ds.provenance["profile"] = profile
+    k = len(sk.policies)
+    # the training iteration each demonstration's policy comes from
+    ds.provenance["skill_iteration"] = [(j // k + 1) * sk.snapshot_every if j >= 0 else len(sk.history)
+                                        for j in sk.selected or [-1] * k]
     return ds
 
 

@@ -76,6 +76,8 @@ class Demos:
     scalability_base: int = 5
     scalability_mixtures: int = 95
     scalability_trajectories: int = 3
+    success_threshold: float = 0.9  # normalised return a skill snapshot needs to count as solving the task
+    selection_episodes: int = 3  # rollouts per snapshot to judge that
 
 
 @dataclass(frozen=True)
