@@ -18,3 +18,6 @@ parts:
     chapters:
       - file: notebooks/reference_demonstrations
       - file: notebooks/demonstrations
+  - caption: FLAIR
+    chapters:
+      - file: notebooks/table2_mixture_optimisers

@@ -81,6 +81,20 @@ class Demos:
 
 
 @dataclass(frozen=True)
+class MixtureOptimisers:
+    """``table2_mixture_optimisers``: the four optimisers on Inverted Pendulum (supplementary Table 2)."""
+
+    cap: int  # candidates per search (the paper's random-search cap: 2000)
+    seeds: int  # independent searches per optimiser and demonstration (the paper: one trial)
+    batch: int = 30  # the paper's IP batch
+    rollouts: int = 1  # per candidate (IP: 1)
+    epsilon: float = 1.0  # IP's threshold: a search stops at the first batch with a candidate below it
+    mixtures: int = 4  # demonstrations that are mixtures of the pool (from the scalability set)
+    novel: int = 4  # demonstrations of skills outside the pool
+    bootstrap: int = 2000  # resamples for the confidence intervals
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     seed: int
@@ -89,6 +103,7 @@ class Profile:
     throughput: Throughput
     learning: Learning
     demos: Demos
+    mixture_optimisers: MixtureOptimisers
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -117,6 +132,7 @@ PROFILES: dict[str, Profile] = {
         demos=Demos(skill_iterations=_per_domain(2, 2, 2), diversity_weight=_DIVERSITY, skills=3, episodes_per_skill=1,
                     trajectories=1, snapshot_every=1, test_trajectories=1, scalability_base=2, scalability_mixtures=3,
                     scalability_trajectories=1),
+        mixture_optimisers=MixtureOptimisers(cap=6, seeds=1, batch=3, mixtures=1, novel=1, bootstrap=100),
     ),
     "quick": Profile(
         name="quick",
@@ -126,6 +142,7 @@ PROFILES: dict[str, Profile] = {
         throughput=Throughput(ip_episodes=500, box2d_episodes=16, baseline_episodes=4, horizon_fraction=0.5),
         learning=Learning(expert_iterations=_per_domain(250, 300, 300), airl_iterations=_per_domain(400, 200, 200)),
         demos=Demos(skill_iterations=_per_domain(100, 100, 100), diversity_weight=_DIVERSITY, test_trajectories=2),
+        mixture_optimisers=MixtureOptimisers(cap=300, seeds=3),
     ),
     "paper": Profile(
         name="paper",
@@ -137,6 +154,7 @@ PROFILES: dict[str, Profile] = {
         learning=Learning(expert_iterations=_per_domain(600, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800)),
         # 10 skills x 100 snapshots x 10 trajectories: the paper's 10,000 test trajectories
         demos=Demos(skill_iterations=_per_domain(1000, 1000, 1000), diversity_weight=_DIVERSITY),
+        mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
     ),
 }
 
