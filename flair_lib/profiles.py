@@ -76,8 +76,11 @@ class Demos:
     scalability_base: int = 5
     scalability_mixtures: int = 95
     scalability_trajectories: int = 3
-    success_threshold: float = 0.9  # normalised return a skill snapshot needs to count as solving the task
-    selection_episodes: int = 3  # rollouts per snapshot to judge that
+    # normalised return (random 0, expert 1) a skill snapshot needs, on average over
+    # ``selection_episodes`` rollouts, to count as solving the task. 0.99, not 0.9: the random
+    # policy's returns are so low (IP -1559) that 0.9 still admitted pendulums that fell (-111)
+    success_threshold: float = 0.99
+    selection_episodes: int = 5
 
 
 @dataclass(frozen=True)

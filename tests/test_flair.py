@@ -1,0 +1,99 @@
+"""MSRD + BCD and the lifelong loop, on tiny budgets."""
+
+import numpy as np
+import pytest
+import torch
+
+from flair_lib import flair
+from flair_lib.data import DemoSet
+from flair_lib.irl.airl import AIRLConfig
+from flair_lib.irl.msrd import MSRD, MSRDConfig, cosine_distance, predicted_weights
+from flair_lib.mixture import SearchConfig
+from flair_lib.policies import GaussianMLPPolicy, MixturePolicy
+from flair_lib.rollout import rollout
+
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
+
+
+def _demos(n=3, seed=0) -> DemoSet:
+    pols = [GaussianMLPPolicy(4, 1, init_log_std=-2, generator=torch.Generator().manual_seed(seed + k)) for k in range(n)]
+    tr = rollout("inverted_pendulum", MixturePolicy.for_candidates(pols, np.eye(n)), n, seed)
+    return DemoSet(name="t", domain="inverted_pendulum", observations=tr.observations,
+                   next_observations=tr.next_observations, actions=tr.actions, demo_index=np.arange(n),
+                   provenance={"source": "tests"})
+
+
+def _cfg(start_msrd=2, epsilon=-1e9):
+    return flair.FlairConfig(airl=AIRLConfig(iterations=1, episodes_per_iteration=1, fusion_size=4),
+                             msrd=MSRDConfig(iterations=1, episodes_per_iteration=1),
+                             search=SearchConfig(batch=2, cap=4, epsilon=epsilon), start_msrd=start_msrd)
+
+
+def test_loop_records_every_decision_and_keeps_weights_consistent():
+    ds = _demos()
+    learner = flair.run("inverted_pendulum", ds, [2, 0, 1], _cfg(), seed=1, progress=False)
+    assert [r["demo"] for r in learner.records] == [2, 0, 1]
+    assert learner.records[0]["decision"] == "new strategy" and learner.records[0]["reason"] == "first demonstration"
+    k = len(learner.strategies)
+    assert all(len(w) == k for w in learner.weights) and len(learner.weights) == 3
+    assert all(np.isclose(w.sum(), 1) for w in learner.weights)
+    for r in learner.records[1:]:
+        assert r["decision"] in ("mixture", "new strategy") and len(r["kl"]) == len(r["candidates"]) > 0
+        assert r["mixture_episodes"] > 0 and r["wall_s"] > 0
+    for j, p in enumerate(learner.pure):  # a strategy's pure demonstration is one-hot on it
+        np.testing.assert_array_equal(learner.weights[p], np.eye(k)[j])
+
+
+def test_low_epsilon_accepts_mixtures_without_new_strategies():
+    learner = flair.run("inverted_pendulum", _demos(), [0, 1, 2], _cfg(start_msrd=9, epsilon=1e9), seed=1,
+                        progress=False)
+    assert len(learner.strategies) == 1
+    assert [r["decision"] for r in learner.records[1:]] == ["mixture", "mixture"]
+
+
+def test_resume_after_interruption_gives_the_same_record(tmp_path, monkeypatch):
+    ds, order = _demos(), [0, 1, 2]
+    full = flair.run("inverted_pendulum", ds, order, _cfg(), seed=1, progress=False)
+    ck = tmp_path / "flair.pt"
+    real, calls = flair.Flair.observe, {"n": 0}
+
+    def dies_on_third(self, *a):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(self, *a)
+
+    monkeypatch.setattr(flair.Flair, "observe", dies_on_third)
+    with pytest.raises(KeyboardInterrupt):
+        flair.run("inverted_pendulum", ds, order, _cfg(), seed=1, checkpoint=ck, progress=False)
+    monkeypatch.setattr(flair.Flair, "observe", real)
+    resumed = flair.run("inverted_pendulum", ds, order, _cfg(), seed=1, checkpoint=ck, progress=False)
+    strip = lambda recs: [{k: v for k, v in r.items() if k != "wall_s"} for r in recs]  # noqa: E731
+    assert strip(resumed.records) == strip(full.records)
+    with pytest.raises(ValueError, match="another run"):
+        flair.run("inverted_pendulum", ds, [2, 1, 0], _cfg(), seed=1, checkpoint=ck, progress=False)
+
+
+def test_msrd_bcd_step_and_weights_shape_are_checked():
+    ds = _demos(2)
+    pols = [GaussianMLPPolicy(4, 1, init_log_std=-2, generator=torch.Generator().manual_seed(k)) for k in range(2)]
+    demos = [flair.demo_arrays(ds, i) for i in range(2)]
+    with pytest.raises(ValueError, match="weights"):
+        MSRD("inverted_pendulum", pols, demos, np.eye(3), [0, 1], MSRDConfig(), 0)
+    m = MSRD("inverted_pendulum", pols, demos, np.eye(2), [0, 1], MSRDConfig(iterations=1, episodes_per_iteration=1), 0)
+    before = [p.clone() for p in m.task.parameters()]
+    stats = m.iteration(0)
+    assert set(stats) == {"return", "disc_acc", "bcd_loss"}
+    assert any((a != b).any() for a, b in zip(before, m.task.parameters(), strict=True))  # distilled once
+    assert m.strategy_rewards(demos[0][0]).shape == (2, *demos[0][0].shape[:2])
+
+
+def test_equation_3_labels_and_cosine_distance():
+    r = np.array([[0.0, -np.log(2)], [-np.log(4), 0.0]])  # strategy i's mean reward on demonstration j
+    c = predicted_weights(r)  # (demonstrations, strategies)
+    np.testing.assert_allclose(c, [[1.0, 0.25], [0.5, 1.0]])
+    np.testing.assert_allclose(cosine_distance(np.array([[1.0, 0.0]]), np.array([[2.0, 0.0]])), [0.0], atol=1e-12)
+    np.testing.assert_allclose(cosine_distance(np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]])), [1.0])
