@@ -22,6 +22,7 @@ from .policies import MixturePolicy
 from .profiles import get_profile
 from .rollout import rollout
 from .seeding import seed_sequence
+from .trpo import TRPOConfig
 
 COMMITTED_PROFILE = "quick"  # the profile whose demonstrations are committed under data/demos/
 CONTROL_DOMAINS = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
@@ -39,7 +40,8 @@ def skill_config(domain: str, profile: str) -> demos_mod.SkillConfig:
     d = get_profile(profile).demos
     return demos_mod.SkillConfig(iterations=d.skill_iterations[domain], skills=d.skills,
                                  episodes_per_skill=d.episodes_per_skill,
-                                 diversity_weight=d.diversity_weight[domain], snapshot_every=d.snapshot_every)
+                                 diversity_weight=d.diversity_weight[domain], snapshot_every=d.snapshot_every,
+                                 trpo=TRPOConfig(max_kl=d.max_kl[domain]))
 
 
 def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills:

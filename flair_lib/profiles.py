@@ -68,6 +68,7 @@ class Demos:
 
     skill_iterations: dict  # domain -> skill-training iterations (after the warm start)
     diversity_weight: dict  # domain -> lambda on log q(z|s') - log p(z), per step
+    max_kl: dict  # domain -> the skills' TRPO trust region (see _SKILL_MAX_KL)
     skills: int = 10  # the paper's ten demonstrations per domain
     episodes_per_skill: int = 4  # per iteration
     trajectories: int = 3  # per demonstration (the original Lunar Lander file: 3 x 500 steps)
@@ -117,9 +118,17 @@ def _per_domain(ip: int, ll: int, bw: int) -> dict:
 
 
 # DIAYN's diversity weight lambda per domain: small beside each domain's penalty for failing (IP: ~1.5
-# a step once fallen) so that skills differ while solving the task; 0.02 on Inverted Pendulum kept ten
-# warm-started skills balanced (0.2 from scratch made them fall); the same for the others (untuned)
-_DIVERSITY = _per_domain(0.02, 0.02, 0.02)
+# a step once fallen) so that skills differ while solving the task. IP 0.02: warm-started skills
+# stayed balanced for ~40 iterations (0.2 from scratch made them fall). LL 0.2: its shaping rewards
+# are ~10x larger a step; after 40 iterations pairwise KL 10-25 with returns 25-48 (measured).
+# BW 0.05: set between the two, not tuned.
+_DIVERSITY = _per_domain(0.02, 0.2, 0.05)
+
+# the skills' TRPO trust region per domain: fine-tuning a warm-started Inverted Pendulum expert with
+# the paper's 0.01 knocked balanced skills over within 10-20 iterations even at lambda 0.002; 0.001
+# kept them up (both measured). Lunar Lander tolerates 0.01 and needs it to diverge at all (at 0.001
+# and lambda 0.02 its discriminator stayed at chance, 0.09 for 10 skills, after 85 iterations).
+_SKILL_MAX_KL = _per_domain(0.001, 0.01, 0.003)
 
 _SEED = 20221214  # one seed for every profile: the CoRL 2022 presentation date
 
@@ -132,7 +141,7 @@ PROFILES: dict[str, Profile] = {
         throughput=Throughput(ip_episodes=8, box2d_episodes=4, baseline_episodes=2, horizon_fraction=0.05),
         learning=Learning(expert_iterations=_per_domain(2, 2, 2), airl_iterations=_per_domain(2, 2, 2), episodes=2,
                           demos=2, trajectories_per_demo=1, eval_episodes=2, fusion_size=100),
-        demos=Demos(skill_iterations=_per_domain(2, 2, 2), diversity_weight=_DIVERSITY, skills=3, episodes_per_skill=1,
+        demos=Demos(skill_iterations=_per_domain(2, 2, 2), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL, skills=3, episodes_per_skill=1,
                     trajectories=1, snapshot_every=1, test_trajectories=1, scalability_base=2, scalability_mixtures=3,
                     scalability_trajectories=1),
         mixture_optimisers=MixtureOptimisers(cap=6, seeds=1, batch=3, mixtures=1, novel=1, bootstrap=100),
@@ -144,7 +153,7 @@ PROFILES: dict[str, Profile] = {
         reference_demos=ReferenceDemos(trajectories_plotted=3),
         throughput=Throughput(ip_episodes=500, box2d_episodes=16, baseline_episodes=4, horizon_fraction=0.5),
         learning=Learning(expert_iterations=_per_domain(250, 300, 300), airl_iterations=_per_domain(400, 200, 200)),
-        demos=Demos(skill_iterations=_per_domain(100, 100, 100), diversity_weight=_DIVERSITY, test_trajectories=2),
+        demos=Demos(skill_iterations=_per_domain(100, 100, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL, test_trajectories=2),
         mixture_optimisers=MixtureOptimisers(cap=300, seeds=3),
     ),
     "paper": Profile(
@@ -156,7 +165,7 @@ PROFILES: dict[str, Profile] = {
         throughput=Throughput(ip_episodes=2000, box2d_episodes=27, baseline_episodes=4, horizon_fraction=1.0),
         learning=Learning(expert_iterations=_per_domain(600, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800)),
         # 10 skills x 100 snapshots x 10 trajectories: the paper's 10,000 test trajectories
-        demos=Demos(skill_iterations=_per_domain(1000, 1000, 1000), diversity_weight=_DIVERSITY),
+        demos=Demos(skill_iterations=_per_domain(1000, 1000, 1000), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL),
         mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
     ),
 }

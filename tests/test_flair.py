@@ -19,7 +19,8 @@ def own_cache(tmp_path, monkeypatch):
 
 
 def _demos(n=3, seed=0) -> DemoSet:
-    pols = [GaussianMLPPolicy(4, 1, init_log_std=-2, generator=torch.Generator().manual_seed(seed + k)) for k in range(n)]
+    pols = [GaussianMLPPolicy(4, 1, init_log_std=-2, generator=torch.Generator().manual_seed(seed + k))
+            for k in range(n)]
     tr = rollout("inverted_pendulum", MixturePolicy.for_candidates(pols, np.eye(n)), n, seed)
     return DemoSet(name="t", domain="inverted_pendulum", observations=tr.observations,
                    next_observations=tr.next_observations, actions=tr.actions, demo_index=np.arange(n),

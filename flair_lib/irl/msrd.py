@@ -76,7 +76,8 @@ class MSRD:
         self.strategy_opt = [torch.optim.Adam([*self.strategy[j].parameters(), *self.shaping[j].parameters()],
                                               lr=cfg.strategy_lr) for j in range(len(policies))]
         self.bcd_opt = [torch.optim.Adam(self.strategy[j].parameters(), lr=cfg.bcd_lr) for j in range(len(policies))]
-        self.trpo = [TRPO(p, cfg.trpo, generator=torch_generator(seed, "msrd-value", j)) for j, p in enumerate(policies)]
+        self.trpo = [TRPO(p, cfg.trpo, generator=torch_generator(seed, "msrd-value", j))
+                     for j, p in enumerate(policies)]
 
     @torch.no_grad()
     def rewards(self, states: np.ndarray, j: int | None = None) -> np.ndarray:
