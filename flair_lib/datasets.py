@@ -30,6 +30,7 @@ class DatasetEntry:
     make: Callable[[str, bool], None] | None  # (profile, overwrite) -> writes the dataset
     note: str = ""
     committed: bool = True  # under data/ (else in the cache, per profile)
+    n_trajectories: int | None = None  # expected, when known before the set exists
 
 
 def _import_reference_ll(profile: str, overwrite: bool) -> None:
@@ -67,6 +68,7 @@ def _diayn_entries(profile: str) -> list[DatasetEntry]:
     for domain in diayn_data.CONTROL_DOMAINS:
         counts = {"diayn": d.skills, "scalability": d.scalability_base + d.scalability_mixtures,
                   "test_set": d.skills * (d.skill_iterations[domain] // d.snapshot_every)}  # one per snapshot policy
+        per = {"diayn": d.trajectories, "scalability": d.scalability_trajectories, "test_set": d.test_trajectories}
         for which, kind in diayn_data.SETS.items():
             n = counts[which]
             path = diayn_data.set_path(domain, which, profile)
@@ -74,7 +76,7 @@ def _diayn_entries(profile: str) -> list[DatasetEntry]:
             out.append(DatasetEntry(
                 name=f"{domain}_{which}", domain=domain, kind=kind,
                 path=path.relative_to(repo_root()) if path.is_relative_to(repo_root()) else path,
-                n_demonstrations=n, make=None, committed=committed,
+                n_demonstrations=n, make=None, committed=committed, n_trajectories=n * per[which],
                 note=f"DIAYN + environment reward skills, profile {profile!r}"))
     return out
 
@@ -90,7 +92,8 @@ def list_datasets(profile: str = "quick") -> list[dict]:
     for e in registry(profile):
         path = repo_root() / e.path
         row = {"name": e.name, "domain": e.domain, "kind": e.kind, "path": str(e.path), "committed": e.committed,
-               "n_demonstrations": e.n_demonstrations, "n_trajectories": None, "present": False, "note": e.note}
+               "n_demonstrations": e.n_demonstrations, "n_trajectories": e.n_trajectories, "present": False,
+               "note": e.note}
         try:
             man = read_manifest(path)
             row.update(present=True, n_demonstrations=man["n_demonstrations"],
