@@ -142,8 +142,8 @@ PROFILES: dict[str, Profile] = {
         learning=Learning(expert_iterations=_per_domain(2, 2, 2), airl_iterations=_per_domain(2, 2, 2), episodes=2,
                           demos=2, trajectories_per_demo=1, eval_episodes=2, fusion_size=100),
         demos=Demos(skill_iterations=_per_domain(2, 2, 2), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
-                    skills=3, episodes_per_skill=1, trajectories=1, snapshot_every=1, test_trajectories=1, scalability_base=2, scalability_mixtures=3,
-                    scalability_trajectories=1),
+                    skills=3, episodes_per_skill=1, trajectories=1, snapshot_every=1, test_trajectories=1,
+                    scalability_base=2, scalability_mixtures=3, scalability_trajectories=1),
         mixture_optimisers=MixtureOptimisers(cap=6, seeds=1, batch=3, mixtures=1, novel=1, bootstrap=100),
     ),
     "quick": Profile(
