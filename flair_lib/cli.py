@@ -3,6 +3,7 @@
     flair data check PATH                         validate a dataset folder
     flair data import-flair-pickle PKL --domain lunar_lander --out DIR
     flair data list [--json]                      every dataset the project has
+    flair lifelong --domain D [--profile P]       FLAIR's lifelong loop on D's demonstrations
     flair data manifest [--check]                 sha256 sums of the committed files under data/
     flair notebooks run --profile P [--only N]    execute the book's notebooks with papermill
     flair notebooks check                         committed notebooks are clean and listed
@@ -116,6 +117,28 @@ def _cmd_claims(args) -> int:
     return 0
 
 
+def _cmd_lifelong(args) -> int:
+    from . import diayn_data, flair
+    from .paths import cache_dir, results_dir
+    from .profiles import get_profile
+    from .results import to_jsonable, write_json_atomic
+
+    p = get_profile(args.profile)
+    ds = diayn_data.load(args.domain, "diayn", args.profile)
+    cfg = flair.config_from_profile(args.domain, args.profile, bcd=not args.no_bcd)
+    order = flair.arrival_order(ds.n_demonstrations, p.seed)
+    tag = f"{args.domain}{'_no_bcd' if args.no_bcd else ''}"
+    ck = cache_dir() / "lifelong" / args.profile / f"{tag}.pt"
+    ck.parent.mkdir(parents=True, exist_ok=True)
+    learner = flair.run(args.domain, ds, order, cfg, p.seed, checkpoint=ck)
+    out = results_dir(args.profile) / "lifelong" / f"{tag}.json"
+    write_json_atomic(out, to_jsonable({"domain": args.domain, "profile": args.profile, "order": order,
+                                        "strategies": len(learner.strategies), "records": learner.records}))
+    decisions = [r["decision"] for r in learner.records]
+    print(f"{tag}: {len(learner.strategies)} strategies; {decisions.count('mixture')} mixtures; wrote {out}")
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from .bench import main as bench_main
 
@@ -170,6 +193,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=_cmd_claims)
 
+    p = sub.add_parser("lifelong", help="run FLAIR's lifelong loop on a domain's DIAYN demonstrations (resumable)")
+    p.add_argument("--domain", required=True, choices=["inverted_pendulum", "lunar_lander", "bipedal_walker"])
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--no-bcd", action="store_true", help="the ablation: MSRD without Between-Class Discrimination")
+    p.set_defaults(fn=_cmd_lifelong)
     p = sub.add_parser("bench", help="speed benchmarks (ratios measured in one process)")
     p.add_argument("--out", default="results/bench.json")
     p.set_defaults(fn=_cmd_bench)

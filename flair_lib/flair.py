@@ -189,3 +189,26 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
             save_checkpoint(checkpoint, {"learner": learner.state(), "meta": meta})
     bar.close()
     return learner
+
+
+def config_from_profile(domain: str, profile: str, bcd: bool = True) -> FlairConfig:
+    """The loop's settings for ``domain`` at ``profile`` (``flair_lib.profiles.Lifelong``)."""
+    from dataclasses import replace
+
+    from .profiles import get_profile
+
+    p = get_profile(profile)
+    lf, lr = p.lifelong, p.learning
+    airl = AIRLConfig(iterations=lf.airl_iterations[domain], episodes_per_iteration=lr.episodes,
+                      fusion_size=lr.fusion_size)
+    msrd = replace(MSRDConfig(iterations=lf.msrd_iterations[domain], episodes_per_iteration=lr.episodes), bcd=bcd)
+    return FlairConfig(airl=airl, msrd=msrd, search=SearchConfig(batch=lf.batch[domain], cap=lf.cap[domain],
+                                                                 epsilon=lf.epsilon[domain]),
+                       rollouts=lf.rollouts[domain])
+
+
+def arrival_order(n: int, seed: int) -> list[int]:
+    """The seeded order in which the demonstrations arrive."""
+    from .seeding import rng
+
+    return [int(i) for i in rng(seed, "arrival-order").permutation(n)]

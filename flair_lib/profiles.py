@@ -99,6 +99,25 @@ class MixtureOptimisers:
 
 
 @dataclass(frozen=True)
+class Lifelong:
+    """The lifelong loop (``flair_lib.flair``) per domain; the paper's values are NOTES.md's table."""
+
+    airl_iterations: dict  # a new strategy's AIRL
+    msrd_iterations: dict  # MSRD + BCD after each demonstration (from 3 strategies on)
+    cap: dict  # mixture candidates at most
+    epsilon: dict | None = None  # FLAIR's KL threshold; None: flair_lib.domains.EPSILON (the paper's)
+    rollouts: dict | None = None  # per candidate; None: the paper's (IP 1, LL/BW 3)
+    batch: dict | None = None  # candidates rolled out together; None: the paper's (IP 30, LL/BW 9)
+
+    def __post_init__(self):
+        from .domains import EPSILON
+
+        object.__setattr__(self, "epsilon", self.epsilon or dict(EPSILON))
+        object.__setattr__(self, "rollouts", self.rollouts or _per_domain(1, 3, 3))
+        object.__setattr__(self, "batch", self.batch or _per_domain(30, 9, 9))
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     seed: int
@@ -108,6 +127,7 @@ class Profile:
     learning: Learning
     demos: Demos
     mixture_optimisers: MixtureOptimisers
+    lifelong: Lifelong
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -145,6 +165,8 @@ PROFILES: dict[str, Profile] = {
                     skills=3, episodes_per_skill=1, trajectories=1, snapshot_every=1, test_trajectories=1,
                     scalability_base=2, scalability_mixtures=3, scalability_trajectories=1),
         mixture_optimisers=MixtureOptimisers(cap=6, seeds=1, batch=3, mixtures=1, novel=1, bootstrap=100),
+        lifelong=Lifelong(airl_iterations=_per_domain(2, 2, 2), msrd_iterations=_per_domain(1, 1, 1),
+                          cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3)),
     ),
     "quick": Profile(
         name="quick",
@@ -156,6 +178,8 @@ PROFILES: dict[str, Profile] = {
         demos=Demos(skill_iterations=_per_domain(100, 100, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
                     test_trajectories=2),
         mixture_optimisers=MixtureOptimisers(cap=300, seeds=3),
+        lifelong=Lifelong(airl_iterations=_per_domain(400, 200, 200), msrd_iterations=_per_domain(20, 10, 10),
+                          cap=_per_domain(300, 90, 90)),
     ),
     "paper": Profile(
         name="paper",
@@ -168,6 +192,8 @@ PROFILES: dict[str, Profile] = {
         # 10 skills x 100 snapshots x 10 trajectories: the paper's 10,000 test trajectories
         demos=Demos(skill_iterations=_per_domain(1000, 1000, 1000), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL),
         mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
+        lifelong=Lifelong(airl_iterations=_per_domain(600, 1000, 1800), msrd_iterations=_per_domain(400, 100, 100),
+                          cap=_per_domain(2000, 900, 900)),
     ),
 }
 
