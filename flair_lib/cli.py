@@ -119,9 +119,9 @@ def _cmd_claims(args) -> int:
 
 def _cmd_lifelong(args) -> int:
     from . import diayn_data, flair
-    from .paths import cache_dir, results_dir
+    from .paths import cache_dir
     from .profiles import get_profile
-    from .results import to_jsonable, write_json_atomic
+    from .results import Run
 
     p = get_profile(args.profile)
     ds = diayn_data.load(args.domain, "diayn", args.profile)
@@ -130,10 +130,12 @@ def _cmd_lifelong(args) -> int:
     tag = f"{args.domain}{'_no_bcd' if args.no_bcd else ''}"
     ck = cache_dir() / "lifelong" / args.profile / f"{tag}.pt"
     ck.parent.mkdir(parents=True, exist_ok=True)
+    run = Run(f"lifelong_{tag}", p)  # provenance (profile, seed, commit, versions) with the record
     learner = flair.run(args.domain, ds, order, cfg, p.seed, checkpoint=ck)
-    out = results_dir(args.profile) / "lifelong" / f"{tag}.json"
-    write_json_atomic(out, to_jsonable({"domain": args.domain, "profile": args.profile, "order": order,
-                                        "strategies": len(learner.strategies), "records": learner.records}))
+    run.log("order", order)
+    run.log("strategies", len(learner.strategies))
+    run.log("records", learner.records)
+    out = run.save()
     decisions = [r["decision"] for r in learner.records]
     print(f"{tag}: {len(learner.strategies)} strategies; {decisions.count('mixture')} mixtures; wrote {out}")
     return 0
