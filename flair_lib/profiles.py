@@ -141,14 +141,16 @@ def _per_domain(ip: int, ll: int, bw: int) -> dict:
 # a step once fallen) so that skills differ while solving the task. IP 0.02: warm-started skills
 # stayed balanced for ~40 iterations (0.2 from scratch made them fall). LL 0.2: its shaping rewards
 # are ~10x larger a step; after 40 iterations pairwise KL 10-25 with returns 25-48 (measured).
-# BW 0.05: set between the two, not tuned.
-_DIVERSITY = _per_domain(0.02, 0.2, 0.05)
+# BW 0.5 (with trust region 0.01): at 0.05 / 0.003 nine of ten walkers were near-duplicates (pairwise
+# KL 0.7-4, below FLAIR's epsilon 8); at 0.5 / 0.01 pairwise KL 2.3-27 (both measured, quick).
+_DIVERSITY = _per_domain(0.02, 0.2, 0.5)
 
 # the skills' TRPO trust region per domain: fine-tuning a warm-started Inverted Pendulum expert with
 # the paper's 0.01 knocked balanced skills over within 10-20 iterations even at lambda 0.002; 0.001
 # kept them up (both measured). Lunar Lander tolerates 0.01 and needs it to diverge at all (at 0.001
-# and lambda 0.02 its discriminator stayed at chance, 0.09 for 10 skills, after 85 iterations).
-_SKILL_MAX_KL = _per_domain(0.001, 0.01, 0.003)
+# and lambda 0.02 its discriminator stayed at chance, 0.09 for 10 skills, after 85 iterations); so
+# does Bipedal Walker (see _DIVERSITY).
+_SKILL_MAX_KL = _per_domain(0.001, 0.01, 0.01)
 
 _SEED = 20221214  # one seed for every profile: the CoRL 2022 presentation date
 
