@@ -66,13 +66,14 @@ def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills
 def select_successful(sk: demos_mod.Skills, random: float, expert: float, threshold: float, episodes: int,
                       seed: int) -> list[int]:
     """Per skill, the index into ``sk.snapshots`` of its last snapshot whose normalised return (random
-    0, expert 1) over ``episodes`` rollouts is at least ``threshold``; -1 keeps the final policy
-    (when it passes, or when no snapshot does)."""
+    0, expert 1) is at least ``threshold`` in *every one* of ``episodes`` rollouts (a mean let
+    through walkers that fell in one rollout of five); -1 keeps the final policy (when it passes, or
+    when no snapshot does)."""
     k = len(sk.policies)
     cands = sk.snapshots + sk.policies  # the final policies last
     traj = rollout(sk.domain, MixturePolicy.for_candidates(cands, np.eye(len(cands)), repeats=episodes),
                    len(cands) * episodes, seed_sequence(seed, "skill-selection"))
-    ok = normalised(traj.returns.reshape(len(cands), episodes).mean(1), random, expert) >= threshold
+    ok = (normalised(traj.returns.reshape(len(cands), episodes), random, expert) >= threshold).all(axis=1)
     chosen = []
     for z in range(k):
         mine = [j for j in range(z, len(sk.snapshots), k)]

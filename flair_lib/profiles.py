@@ -77,8 +77,8 @@ class Demos:
     scalability_base: int = 5
     scalability_mixtures: int = 95
     scalability_trajectories: int = 3
-    # normalised return (random 0, expert 1) a skill snapshot needs, on average over
-    # ``selection_episodes`` rollouts, to count as solving the task. 0.99, not 0.9: the random
+    # normalised return (random 0, expert 1) a skill snapshot needs in every one of
+    # ``selection_episodes`` rollouts to count as solving the task. 0.99, not 0.9: the random
     # policy's returns are so low (IP -1559) that 0.9 still admitted pendulums that fell (-111)
     success_threshold: float = 0.99
     selection_episodes: int = 5
@@ -140,10 +140,12 @@ def _per_domain(ip: int, ll: int, bw: int) -> dict:
 # DIAYN's diversity weight lambda per domain: small beside each domain's penalty for failing (IP: ~1.5
 # a step once fallen) so that skills differ while solving the task. IP 0.02: warm-started skills
 # stayed balanced for ~40 iterations (0.2 from scratch made them fall). LL 0.2: its shaping rewards
-# are ~10x larger a step; after 40 iterations pairwise KL 10-25 with returns 25-48 (measured).
+# are ~10x larger a step; at 0.2 pairwise KL was 10-25 after 100 iterations and at 1.0 10-24, every
+# pair below FLAIR's epsilon of 40 either way (the original authors' demonstrations: 23-95). Quick's
+# 100 iterations are too few for LL skills to separate further; the data is made with 1.0.
 # BW 0.5 (with trust region 0.01): at 0.05 / 0.003 nine of ten walkers were near-duplicates (pairwise
 # KL 0.7-4, below FLAIR's epsilon 8); at 0.5 / 0.01 pairwise KL 2.3-27 (both measured, quick).
-_DIVERSITY = _per_domain(0.02, 0.2, 0.5)
+_DIVERSITY = _per_domain(0.02, 1.0, 0.5)
 
 # the skills' TRPO trust region per domain: fine-tuning a warm-started Inverted Pendulum expert with
 # the paper's 0.01 knocked balanced skills over within 10-20 iterations even at lambda 0.002; 0.001
