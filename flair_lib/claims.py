@@ -187,7 +187,8 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True) ->
             text = c.text.replace("|", "\\|") + (" ¹" if c.origin != "supplementary" else "")
             prof = a.profile or "—"
             if a.profile and link_results:
-                prof = f"[{a.profile}](results/{a.profile}/{c.notebook}.json)"
+                # raw HTML: a Markdown link to a file outside the book's sources is a broken MyST xref
+                prof = f'<a href="results/{a.profile}/{c.notebook}.json">{a.profile}</a>'
             verdict = a.verdict
             if c.direction and a.direction_holds is not None:
                 verdict += " (direction holds)" if a.direction_holds else " (direction fails)"
