@@ -30,7 +30,7 @@ from .irl.airl import AIRLConfig
 from .irl.msrd import MSRD, MSRDConfig
 from .mixture import MixtureObjective, SearchConfig, make_optimiser, search
 from .policies import GaussianMLPPolicy
-from .seeding import seed_sequence
+from .seeding import int_seed
 
 
 @dataclass(frozen=True)
@@ -41,10 +41,6 @@ class FlairConfig:
     rollouts: int = 1  # per candidate mixture (the paper: 1 for IP, 3 for LL / BW)
     optimiser: str = "random"
     start_msrd: int = 3
-
-
-def _int_seed(seed: int, *names) -> int:
-    return int(seed_sequence(seed, *names).generate_state(1)[0])
 
 
 @dataclass
@@ -64,7 +60,7 @@ class Flair:
 
     def _kl_objective(self, states: np.ndarray, policies, tag) -> MixtureObjective:
         return MixtureObjective(self.domain, policies, states[:, :-1].reshape(-1, states.shape[-1]),
-                                rollouts=self.cfg.rollouts, seed=_int_seed(self.seed, "flair-kl", *tag))
+                                rollouts=self.cfg.rollouts, seed=int_seed(self.seed, "flair-kl", *tag))
 
     def _new_strategy(self, demo_id: int, states, actions):
         model, _, _ = experts.train_airl(self.domain, states, actions, self.cfg.airl, self.seed,
@@ -86,7 +82,7 @@ class Flair:
         else:
             k = len(self.strategies)
             obj = self._kl_objective(states, self.strategies, ("mixture", demo_id))
-            res = search(obj, make_optimiser(cfg.optimiser, k, _int_seed(self.seed, "flair-opt", demo_id),
+            res = search(obj, make_optimiser(cfg.optimiser, k, int_seed(self.seed, "flair-opt", demo_id),
                                              batch=cfg.search.batch), cfg.search)
             rec.update(candidates=res.weights.tolist(), kl=res.kl.tolist(), best_kl=res.best_kl,
                        mixture_episodes=res.episodes)
@@ -125,7 +121,7 @@ class Flair:
     def _run_msrd(self, demo_id: int) -> None:
         old = self.msrd
         self.msrd = MSRD(self.domain, self.strategies, self.demos, np.stack(self.weights), self.pure, self.cfg.msrd,
-                         _int_seed(self.seed, "flair-msrd", demo_id))
+                         int_seed(self.seed, "flair-msrd", demo_id))
         if old is not None:  # keep what was learnt: the task reward and the earlier strategies' nets
             self.msrd.task.load_state_dict(old.task.state_dict())
             for j in range(len(old.strategy)):

@@ -35,3 +35,8 @@ def torch_generator(seed: int, *keys: object):
     g = torch.Generator()
     g.manual_seed(int(seed_sequence(seed, *keys).generate_state(1, dtype=np.uint64)[0] >> 1))
     return g
+
+
+def int_seed(seed: int, *keys: object) -> int:
+    """A plain ``int`` seed for the named stream, for libraries that take one (cma, pymoo, bayes_opt)."""
+    return int(seed_sequence(seed, *keys).generate_state(1)[0])

@@ -118,10 +118,9 @@ class MSRD:
     def _bcd(self, j: int, r: np.random.Generator) -> float:
         """Lemma 1 on strategy j's reward against every other demonstration."""
         others = [i for i in range(len(self.demos)) if i != self.pure[j]]
-        if not others:
+        if not others or self.cfg.bcd_steps < 1:
             return 0.0
         pure_states = self.demos[self.pure[j]][0]
-        loss = torch.tensor(0.0)
         for _ in range(self.cfg.bcd_steps):
             tau_j = torch.as_tensor(pure_states[r.integers(0, len(pure_states))], dtype=torch.float32)
             with torch.no_grad():
