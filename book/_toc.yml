@@ -21,3 +21,4 @@ parts:
   - caption: FLAIR
     chapters:
       - file: notebooks/table2_mixture_optimisers
+      - file: notebooks/table6_bcd_ablation

@@ -3,7 +3,8 @@
     flair data check PATH                         validate a dataset folder
     flair data import-flair-pickle PKL --domain lunar_lander --out DIR
     flair data list [--json]                      every dataset the project has
-    flair lifelong --domain D [--profile P]       FLAIR's lifelong loop on D's demonstrations
+    flair lifelong --domain D [--profile P] [--no-bcd] [--demos diayn|reference]
+                                                  FLAIR's lifelong loop on D's demonstrations
     flair data manifest [--check]                 sha256 sums of the committed files under data/
     flair notebooks run --profile P [--only N]    execute the book's notebooks with papermill
     flair notebooks check                         committed notebooks are clean and listed
@@ -118,21 +119,14 @@ def _cmd_claims(args) -> int:
 
 
 def _cmd_lifelong(args) -> int:
-    from . import diayn_data, flair
-    from .paths import cache_dir
+    from . import flair
     from .profiles import get_profile
     from .results import Run
 
-    p = get_profile(args.profile)
-    ds = diayn_data.load(args.domain, "diayn", args.profile)
-    cfg = flair.config_from_profile(args.domain, args.profile, bcd=not args.no_bcd)
-    order = flair.arrival_order(ds.n_demonstrations, p.seed)
-    tag = f"{args.domain}{'_no_bcd' if args.no_bcd else ''}"
-    ck = cache_dir() / "lifelong" / args.profile / f"{tag}.pt"
-    ck.parent.mkdir(parents=True, exist_ok=True)
-    run = Run(f"lifelong_{tag}", p)  # provenance (profile, seed, commit, versions) with the record
-    learner = flair.run(args.domain, ds, order, cfg, p.seed, checkpoint=ck)
-    run.log("order", order)
+    tag = flair.run_tag(args.domain, not args.no_bcd, args.demos)
+    run = Run(f"lifelong_{tag}", get_profile(args.profile))  # provenance (profile, seed, commit, versions)
+    learner = flair.lifelong(args.domain, args.profile, bcd=not args.no_bcd, demos=args.demos)
+    run.log("order", learner.demo_ids)
     run.log("strategies", len(learner.strategies))
     run.log("records", learner.records)
     out = run.save()
@@ -199,6 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--domain", required=True, choices=["inverted_pendulum", "lunar_lander", "bipedal_walker"])
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
     p.add_argument("--no-bcd", action="store_true", help="the ablation: MSRD without Between-Class Discrimination")
+    p.add_argument("--demos", default="diayn", choices=["diayn", "reference"],
+                   help="ours (DIAYN) or, on lunar_lander, the original authors' demonstrations")
     p.set_defaults(fn=_cmd_lifelong)
     p = sub.add_parser("bench", help="speed benchmarks (ratios measured in one process)")
     p.add_argument("--out", default="results/bench.json")

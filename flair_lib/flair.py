@@ -159,8 +159,48 @@ class Flair:
 
 
 def demo_arrays(ds, i: int) -> tuple[np.ndarray, np.ndarray]:
-    """(states (N, H + 1, d), actions (N, H, a)) of demonstration ``i`` of a ``DemoSet``."""
+    """(states (N, H + 1, d), actions (N, H, a)) of demonstration ``i`` of a ``DemoSet``. A set
+    without ``next_observations`` (the authors' Lunar Lander file) has no s_H: its last step is dropped."""
+    if ds.next_observations is None:
+        sel = ds.demo_index == i
+        return ds.observations[sel], ds.actions[sel][:, :-1]
     return experts.demo_arrays(ds, [i])
+
+
+DEMO_SETS = ("diayn", "reference")  # ours (flair_lib.diayn_data), or the authors' (Lunar Lander only)
+
+
+def load_demos(domain: str, demos: str, profile: str):
+    """The ten demonstrations FLAIR learns from: ``diayn`` (ours, at ``profile``) or ``reference``
+    (the original authors' Lunar Lander strategies, ``data/reference``)."""
+    from . import diayn_data
+    from .data import load_demoset
+    from .paths import repo_root
+
+    if demos == "diayn":
+        return diayn_data.load(domain, "diayn", profile)
+    if demos == "reference" and domain == "lunar_lander":
+        return load_demoset(repo_root() / "data" / "reference" / "lunar_lander_flair_original")
+    raise ValueError(f"demos: expected 'diayn' or, for lunar_lander only, 'reference'; got {demos!r} for {domain}")
+
+
+def run_tag(domain: str, bcd: bool = True, demos: str = "diayn") -> str:
+    """The name of a lifelong run: its checkpoint and its results file ``lifelong_<tag>.json``."""
+    return f"{domain}{'_reference' if demos == 'reference' else ''}{'' if bcd else '_no_bcd'}"
+
+
+def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", progress: bool = True) -> Flair:
+    """FLAIR at ``profile`` on a domain's ten demonstrations in the profile's seeded order,
+    checkpointed under ``FLAIR_CACHE/lifelong/<profile>/<tag>.pt`` (a finished run loads at once)."""
+    from .paths import cache_dir
+    from .profiles import get_profile
+
+    p = get_profile(profile)
+    ds = load_demos(domain, demos, profile)
+    ck = cache_dir() / "lifelong" / profile / f"{run_tag(domain, bcd, demos)}.pt"
+    ck.parent.mkdir(parents=True, exist_ok=True)
+    return run(domain, ds, arrival_order(ds.n_demonstrations, p.seed), config_from_profile(domain, profile, bcd),
+               p.seed, checkpoint=ck, progress=progress)
 
 
 def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoint: Path | None = None,
@@ -200,7 +240,7 @@ def config_from_profile(domain: str, profile: str, bcd: bool = True) -> FlairCon
     msrd = replace(MSRDConfig(iterations=lf.msrd_iterations[domain], episodes_per_iteration=lr.episodes), bcd=bcd)
     return FlairConfig(airl=airl, msrd=msrd, search=SearchConfig(batch=lf.batch[domain], cap=lf.cap[domain],
                                                                  epsilon=lf.epsilon[domain]),
-                       rollouts=lf.rollouts[domain])
+                       rollouts=lf.rollouts[domain], start_msrd=lf.start_msrd)
 
 
 def arrival_order(n: int, seed: int) -> list[int]:

@@ -57,6 +57,7 @@ class Learning:
     episodes: int = 10  # per iteration: the paper's 10 episodes (10,000 IP steps)
     demos: int = 4  # expert demonstrations (half stochastic, half deterministic)
     trajectories_per_demo: int = 3
+    start_msrd: int = 3  # MSRD + BCD from this many strategies on (the code's 3)
     eval_episodes: int = 10
     fusion_size: int = 10000  # trajectories (the paper's fusion size)
 
@@ -108,6 +109,10 @@ class Lifelong:
     epsilon: dict | None = None  # FLAIR's KL threshold; None: flair_lib.domains.EPSILON (the paper's)
     rollouts: dict | None = None  # per candidate; None: the paper's (IP 1, LL/BW 3)
     batch: dict | None = None  # candidates rolled out together; None: the paper's (IP 30, LL/BW 9)
+    start_msrd: int = 3  # MSRD + BCD from this many strategies on (the code's 3)
+    eval_episodes: int = 10  # rollouts per demonstration when scoring a finished run (flair_lib.metrics)
+    roc_pools: int = 4  # Figure 9: random pools of other demonstrations' strategies per demonstration
+    roc_max_pool: int = 4  # Figure 9: strategies in a pool at most
 
     def __post_init__(self):
         from .domains import EPSILON
@@ -170,7 +175,9 @@ PROFILES: dict[str, Profile] = {
                     scalability_base=2, scalability_mixtures=3, scalability_trajectories=1),
         mixture_optimisers=MixtureOptimisers(cap=6, seeds=1, batch=3, mixtures=1, novel=1, bootstrap=100),
         lifelong=Lifelong(airl_iterations=_per_domain(2, 2, 2), msrd_iterations=_per_domain(1, 1, 1),
-                          cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3)),
+                          cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3),
+                          eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2,
+                          epsilon=_per_domain(-1e9, -1e9, -1e9)),  # smoke: always try a new strategy
     ),
     "quick": Profile(
         name="quick",

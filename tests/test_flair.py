@@ -7,7 +7,8 @@ import torch
 from flair_lib import flair
 from flair_lib.data import DemoSet
 from flair_lib.irl.airl import AIRLConfig
-from flair_lib.irl.msrd import MSRD, MSRDConfig, cosine_distance, predicted_weights
+from flair_lib.irl.msrd import MSRD, MSRDConfig
+from flair_lib.metrics import cosine_distance, predicted_weights
 from flair_lib.mixture import SearchConfig
 from flair_lib.policies import GaussianMLPPolicy, MixturePolicy
 from flair_lib.rollout import rollout
@@ -48,7 +49,7 @@ def test_loop_records_every_decision_and_keeps_weights_consistent():
         np.testing.assert_array_equal(learner.weights[p], np.eye(k)[j])
 
 
-def test_low_epsilon_accepts_mixtures_without_new_strategies():
+def test_large_epsilon_accepts_mixtures_without_new_strategies():
     learner = flair.run("inverted_pendulum", _demos(), [0, 1, 2], _cfg(start_msrd=9, epsilon=1e9), seed=1,
                         progress=False)
     assert len(learner.strategies) == 1

@@ -1,4 +1,4 @@
-"""Inverse reinforcement learning: AIRL (``airl``); MSRD and BCD come with the FLAIR issue."""
+"""Inverse reinforcement learning: AIRL (``airl``) and MSRD with BCD (``msrd``)."""
 
 from .airl import AIRL, AIRLConfig, AIRLDiscriminator, FusionBuffer, StateReward
 

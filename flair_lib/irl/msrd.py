@@ -170,19 +170,3 @@ class MSRD:
         for t, s in zip(self.trpo, st["trpo"], strict=True):
             t.load_state_dict(s)
 
-
-def predicted_weights(strategy_rewards: np.ndarray) -> np.ndarray:
-    """Supplementary Equation 3's labels: ``C[i, j] = exp(R_S_i(tau_j)) / max_k exp(R_S_i(tau_k))``
-    from ``strategy_rewards[i, j]``, strategy i's reward on demonstration j *averaged over steps*
-    (as BCD trains ``exp(mean_t r_S)`` to match the weights; the supplementary writes R without
-    saying sum or mean). Returned transposed, ``(demonstrations, strategies)``, to compare with
-    the mixture weights row by row."""
-    r = np.asarray(strategy_rewards, dtype=np.float64)
-    c = np.exp(r - r.max(axis=1, keepdims=True))  # the max over k, in log space for stability
-    return c.T
-
-
-def cosine_distance(w: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Equation 3, row by row: ``1 - w . c / (|w| |c|)``."""
-    w, c = np.atleast_2d(w), np.atleast_2d(c)
-    return 1 - (w * c).sum(1) / (np.linalg.norm(w, axis=1) * np.linalg.norm(c, axis=1))
