@@ -22,3 +22,4 @@ parts:
     chapters:
       - file: notebooks/table2_mixture_optimisers
       - file: notebooks/table6_bcd_ablation
+      - file: notebooks/figure9_threshold_roc
