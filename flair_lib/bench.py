@@ -27,6 +27,8 @@ class BenchSettings:
     naive_episodes: int = 5
     box2d_episodes: int = 32
     airl_iterations: int = 20  # timed AIRL iterations on IP (10 episodes x 1000 steps each)
+    flair_candidates: int = 2000  # one mixture-optimisation step at the paper's IP cap ...
+    flair_airl_iterations: int = 600  # ... against one new AIRL strategy at the paper's IP budget
     seed: int = 0
 
 
@@ -50,6 +52,10 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         v[f"{key}_two_core_steps_per_s"], _ = tp.engine(domain, m, s.box2d_episodes, s.seed, workers=2)
     print(f"IP AIRL: {s.airl_iterations} training iterations against the bare rollout of the same batches ...")
     v["ip_airl_steps_per_s"], v["ip_engine_rollout_steps_per_s"] = tp.airl_training(s.airl_iterations, s.seed)
+    print(f"IP FLAIR: one mixture step ({s.flair_candidates} candidates) against one new AIRL strategy "
+          f"({s.flair_airl_iterations} iterations), both in full ...")
+    fast = tp.mixture_step_vs_new_strategy(s.seed, s.flair_candidates, airl_iterations=s.flair_airl_iterations)
+    v.update({f"ip_flair_{k}": val for k, val in fast.items()})
     ratios = {
         "ip_physics_limit_over_engine": v["ip_physics_limit_steps_per_s"] / v["ip_engine_mixture_steps_per_s"],
         "ip_engine_over_naive": v["ip_engine_mixture_steps_per_s"] / v["ip_naive_steps_per_s"],
@@ -60,6 +66,9 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         # `imitation`'s AIRL (SB3 PPO generator) trained at 1,250-1,700 steps/s on this machine, as the
         # issue reports; it is not installed here, so the upper figure is the (generous) reference.
         "ip_airl_over_imitation_reference": v["ip_airl_steps_per_s"] / IMITATION_AIRL_STEPS_PER_S,
+        # the "fast" in FLAIR: a new strategy's cost over a mixture step's (worst case: the cap)
+        "ip_new_strategy_over_mixture_step_wall": fast["new_strategy_s"] / fast["mixture_step_s"],
+        "ip_new_strategy_over_mixture_step_episodes": fast["new_strategy_episodes"] / fast["mixture_step_episodes"],
     }
     targets = {
         "ip_physics_limit_over_engine": ("<=", 1.5),
@@ -77,9 +86,10 @@ def main(out: Path = Path("results/bench.json"), settings: BenchSettings = Bench
     doc = {"format": "flair-bench", "created": datetime.now(UTC).isoformat(timespec="seconds"),
            "settings": settings.__dict__, "environment": environment(), **res}
     write_json_atomic(out, doc)
-    print(f"\n{'measurement':40s} {'steps/s':>12s}")
+    print(f"\n{'measurement':40s} {'value':>12s}")
     for k, val in res["values"].items():
-        print(f"{k:40s} {val:12,.0f}")
+        unit = "steps/s" if k.endswith("steps_per_s") else ("s" if k.endswith("_s") else "episodes")
+        print(f"{k:40s} {val:12,.1f} {unit}")
     print(f"\n{'ratio':40s} {'value':>8s}  target")
     for k, val in res["ratios"].items():
         t = res["targets"].get(k)

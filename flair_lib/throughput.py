@@ -129,3 +129,27 @@ def airl_training(iterations: int, seed: int, episodes: int = 10) -> tuple[float
         rollout("inverted_pendulum", model.policy, episodes, seed + i)
     bare = iterations * episodes * h / (time.perf_counter() - t0)
     return train, bare
+
+
+def mixture_step_vs_new_strategy(seed: int, candidates: int = 2000, batch: int = 30, k: int = 3,
+                                 airl_iterations: int = 600, episodes: int = 10) -> dict[str, float]:
+    """FLAIR's 'fast' on Inverted Pendulum: one mixture-optimisation step at the paper's settings
+    (random search over ``k`` strategies, batches of ``batch`` candidates, one rollout each, run to
+    the cap of ``candidates`` with no early stop: the worst case) against training one new AIRL
+    strategy for ``airl_iterations`` (``episodes`` each). Wall seconds and episodes of both; both
+    are measured in full, not extrapolated."""
+    from .irl.airl import AIRL, AIRLConfig
+    from .mixture import MixtureObjective, RandomSearch, SearchConfig, search
+
+    pols = strategies("inverted_pendulum", k, hidden=(32, 32), seed=seed)
+    demo = rollout("inverted_pendulum", pols[0], 3, seed)
+    obj = MixtureObjective("inverted_pendulum", pols, demo.state_samples(), rollouts=1, seed=seed)
+    res = search(obj, RandomSearch(k, seed), SearchConfig(batch=batch, cap=candidates, epsilon=float("-inf")))
+    model = AIRL("inverted_pendulum", demo.states, demo.actions,
+                 AIRLConfig(iterations=airl_iterations, episodes_per_iteration=episodes), seed)
+    t0 = time.perf_counter()
+    for i in range(airl_iterations):
+        model.iteration(i)
+    airl_s = time.perf_counter() - t0
+    return {"mixture_step_s": res.wall_s, "mixture_step_episodes": float(res.episodes),
+            "new_strategy_s": airl_s, "new_strategy_episodes": float(airl_iterations * episodes)}

@@ -54,3 +54,11 @@ def test_one_strategy_has_only_the_trivial_mixture():
 def test_unknown_optimiser_is_a_clear_error():
     with pytest.raises(ValueError, match="expected one of"):
         make_optimiser("adam", 3, 0)
+
+
+def test_fast_benchmark_counts_the_episodes_of_both_sides():
+    from flair_lib.throughput import mixture_step_vs_new_strategy
+
+    out = mixture_step_vs_new_strategy(0, candidates=5, batch=2, k=2, airl_iterations=2, episodes=1)
+    assert out["mixture_step_episodes"] == 5 and out["new_strategy_episodes"] == 2
+    assert out["mixture_step_s"] > 0 and out["new_strategy_s"] > 0
