@@ -203,13 +203,14 @@ def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", 
                p.seed, checkpoint=ck, progress=progress)
 
 
-def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoint: Path | None = None,
+def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoint: Path | str | None = None,
         progress: bool = True) -> Flair:
     """FLAIR over the demonstrations of ``ds`` in ``order``, checkpointing after each one and
     resuming from ``checkpoint`` if it exists (with the same data, order and configuration)."""
     from tqdm.auto import tqdm
 
     learner = Flair(domain, cfg, seed)
+    checkpoint = None if checkpoint is None else Path(checkpoint)
     meta = {"order": [int(i) for i in order], "config": repr(asdict(cfg)), "seed": seed}
     if checkpoint is not None and (ck := load_checkpoint(checkpoint)) is not None:
         if ck["meta"] != meta:

@@ -99,3 +99,38 @@ def test_equation_3_labels_and_cosine_distance():
     np.testing.assert_allclose(c, [[1.0, 0.25], [0.5, 1.0]])
     np.testing.assert_allclose(cosine_distance(np.array([[1.0, 0.0]]), np.array([[2.0, 0.0]])), [0.0], atol=1e-12)
     np.testing.assert_allclose(cosine_distance(np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]])), [1.0])
+
+
+_CHILD = """
+import sys
+from flair_lib import flair
+from tests.test_flair import _cfg, _demos
+flair.run("inverted_pendulum", _demos(), [0, 1, 2], _cfg(), seed=1, checkpoint=sys.argv[1], progress=False)
+"""
+
+
+def test_sigkilled_lifelong_run_resumes_and_matches(tmp_path, monkeypatch):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from flair_lib.cache import load_checkpoint
+
+    ck = tmp_path / "flair.pt"
+    root = Path(__file__).resolve().parents[1]
+    child = subprocess.Popen([sys.executable, "-c", _CHILD, str(ck)], cwd=root, env=dict(os.environ))
+    deadline = time.time() + 120
+    while not Path(f"{ck}.sha256").exists() and time.time() < deadline and child.poll() is None:
+        time.sleep(0.02)
+    child.send_signal(signal.SIGKILL)
+    child.wait()
+    done = len(load_checkpoint(ck)["learner"]["records"])
+    assert 0 < done < 3, "the child was killed mid-run"
+    resumed = flair.run("inverted_pendulum", _demos(), [0, 1, 2], _cfg(), seed=1, checkpoint=ck, progress=False)
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "straight"))
+    straight = flair.run("inverted_pendulum", _demos(), [0, 1, 2], _cfg(), seed=1, progress=False)
+    strip = lambda recs: [{k: v for k, v in r.items() if k != "wall_s"} for r in recs]  # noqa: E731
+    assert strip(resumed.records) == strip(straight.records)
