@@ -1,0 +1,200 @@
+"""The simulated table-tennis robot (supplementary §1.1-1.3) as a gymnasium environment.
+
+Everything here is a simulation standing in for the paper's real robot. The scene is our own MJCF
+(``flair_lib/assets/table_tennis.xml``): a regulation table, a 7-DOF arm with Barrett-WAM-like
+kinematics, a paddle at the wrist, a 40 mm / 2.7 g ball with MuJoCo's ellipsoid air-drag model and a
+table bounce tuned to the ITTF rebound, and a ball feeder.
+
+Control as on the robot: the policy acts at 100 Hz with the change of the desired joint positions
+relative to the current ones; a PD position loop with gravity compensation runs at 500 Hz on 1 kHz
+physics. An episode starts at the first frame a camera sees the ball and lasts 1 s (100 steps).
+Observation (17): joint positions (7), joint velocities (7), the EKF's ball position (3), never the
+true ball. After the episode the ball flies on (arm held) to score the strike (``outcome``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib.resources import files
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from ..vision import BALL_RADIUS, TABLE_HALF, TABLE_Z, BallEKF, StereoCamera, default_cameras
+
+SCENE = files("flair_lib") / "assets" / "table_tennis.xml"
+JOINTS = [f"j{i}" for i in range(1, 8)]
+# a ready pose: paddle in front of the robot at about the height the ball arrives
+HOME = np.array([0.0, 0.9, 0.0, 1.4, 0.0, -0.6, 0.0])
+KP = np.array([200.0, 300.0, 100.0, 100.0, 20.0, 20.0, 5.0])  # WAM-like position gains, N m / rad
+KD = np.array([7.0, 15.0, 5.0, 2.5, 0.3, 0.3, 0.05])
+NET_TOP = TABLE_Z + 0.1525
+
+
+@dataclass(frozen=True)
+class FeederConfig:
+    """Fixed launch from the far side (plus small noise); lands on the robot's half."""
+
+    pos: tuple[float, float, float] = (1.6, 0.0, 1.1)
+    speed: float = 6.0  # m/s
+    elevation: float = 0.2  # rad above horizontal
+    azimuth: float = 0.0
+    speed_sigma: float = 0.1
+    angle_sigma: float = 0.01
+    spin_sigma: float = 5.0  # rad/s, each axis
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    physics_hz: int = 1000
+    pd_hz: int = 500
+    policy_hz: int = 100
+    horizon: int = 100  # 1 s
+    max_delta: float = 0.2  # rad per step, bound on the action
+    camera_start_x: float = 1.0  # the cameras first see the ball once it is nearer than this
+    target: tuple[float, float] = (0.9, 0.0)  # the landing spot on the far side (x, y)
+
+
+class TableTennisEnv(gym.Env):
+    """gymnasium API: ``reset(seed=...)`` -> (obs, info); ``step(action)`` -> 5-tuple."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+
+    def __init__(self, feeder: FeederConfig = FeederConfig(), robot: RobotConfig = RobotConfig(),
+                 cameras: list[StereoCamera] | None = None, outliers: bool = True, render_mode: str | None = None):
+        self.model = mujoco.MjModel.from_xml_path(str(SCENE))
+        self.data = mujoco.MjData(self.model)
+        self.feeder, self.robot = feeder, robot
+        self.cameras = default_cameras() if cameras is None else cameras
+        self.outliers, self.render_mode = outliers, render_mode
+        self.qadr = np.array([self.model.joint(j).qposadr[0] for j in JOINTS])
+        self.vadr = np.array([self.model.joint(j).dofadr[0] for j in JOINTS])
+        self.lo, self.hi = self.model.jnt_range[[self.model.joint(j).id for j in JOINTS]].T
+        self.ball_geom = self.model.geom("ball").id
+        self.paddle_geom = self.model.geom("paddle").id
+        self.table_geom = self.model.geom("table").id
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (17,), np.float64)
+        self.action_space = gym.spaces.Box(-robot.max_delta, robot.max_delta, (7,), np.float64)
+        self.substeps = robot.physics_hz // robot.policy_hz
+        self.pd_every = robot.physics_hz // robot.pd_hz
+        self._renderer = None
+
+    # -- simulation --
+    @property
+    def q(self) -> np.ndarray:
+        return self.data.qpos[self.qadr].copy()
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self.data.qvel[self.vadr].copy()
+
+    @property
+    def ball(self) -> np.ndarray:
+        return self.data.qpos[:3].copy()
+
+    def _physics_step(self) -> None:
+        if self._k % self.pd_every == 0:  # the 500 Hz position loop, gravity and Coriolis compensated
+            tau = KP * (self.q_des - self.q) - KD * self.qd + self.data.qfrc_bias[self.vadr]
+            self.data.ctrl[:] = np.clip(tau, *self.model.actuator_ctrlrange.T)
+        mujoco.mj_step(self.model, self.data)
+        self._k += 1
+        self.t = self._k / self.robot.physics_hz
+        self._contacts()
+        for cam_i, cam in enumerate(self.cameras):  # camera frames that fall in this physics step
+            for ft in cam.frame_times(self.t - 1.0 / self.robot.physics_hz, self.t):
+                det = cam.detect(self.ball, self.rng, self.outliers)
+                if det is not None:
+                    self.detections.append((ft, cam_i, *det))
+                    self.ekf.update(ft, det[0], det[1])
+
+    def _contacts(self) -> None:
+        for c in self.data.contact[: self.data.ncon]:
+            pair = {c.geom1, c.geom2}
+            if self.ball_geom in pair:
+                other = (pair - {self.ball_geom}).pop() if len(pair) == 2 else None
+                if other == self.paddle_geom:
+                    self.hit_time = self.hit_time if self.hit_time is not None else self.t
+                elif other == self.table_geom:
+                    self.table_contacts.append((self.t, *self.ball))
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.rng = self.np_random
+        mujoco.mj_resetData(self.model, self.data)
+        f = self.feeder
+        start = (options or {}).get("q0", HOME)
+        self.data.qpos[self.qadr] = start
+        self.q_des = np.asarray(start, dtype=float).copy()
+        sp = f.speed + self.rng.normal(0, f.speed_sigma)
+        el = f.elevation + self.rng.normal(0, f.angle_sigma)
+        az = f.azimuth + self.rng.normal(0, f.angle_sigma)
+        self.data.qpos[:3] = f.pos
+        self.data.qpos[3:7] = [1, 0, 0, 0]
+        self.data.qvel[:3] = sp * np.array([-np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        self.data.qvel[3:6] = self.rng.normal(0, f.spin_sigma, 3)
+        mujoco.mj_forward(self.model, self.data)
+        self._k, self.t, self.steps = 0, 0.0, 0
+        self.ekf, self.detections, self.hit_time, self.table_contacts = BallEKF(), [], None, []
+        self.truth = []
+        while self.ball[0] > self.robot.camera_start_x or self.ekf.x is None:  # until the cameras have it
+            self._physics_step()
+            if self.t > 2.0:
+                raise RuntimeError("the cameras never saw the ball: check the feeder and camera settings")
+        self.t0 = self.t
+        return self._obs(), self._info()
+
+    def _obs(self) -> np.ndarray:
+        est = self.ekf.position(self.t)
+        if est is not None:  # while the tracker restarts, the policy keeps the last estimate
+            self._ball_est = est
+        return np.concatenate([self.q, self.qd, self._ball_est])
+
+    def _info(self) -> dict:
+        return {"ball_true": self.ball, "t": self.t, "hit": self.hit_time is not None}
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, dtype=float), -self.robot.max_delta, self.robot.max_delta)
+        self.q_des = np.clip(self.q + a, self.lo, self.hi)
+        for _ in range(self.substeps):
+            self._physics_step()
+        self.truth.append((self.t, *self.ball))
+        self.steps += 1
+        truncated = self.steps >= self.robot.horizon
+        return self._obs(), 0.0, False, truncated, self._info()
+
+    # -- scoring a strike --
+    def outcome(self, max_flight: float = 1.5) -> dict:
+        """Fly the ball on (arm held at its last targets) until it lands or ``max_flight`` seconds
+        pass: contact, over the net, landing point on the far side, distance to the target spot."""
+        n_before = len(self.table_contacts)
+        crossed_net, end = False, self.t + max_flight
+        prev_x = self.ball[0]
+        while self.t < end:
+            self._physics_step()
+            x = self.ball[0]
+            if prev_x < 0 <= x and self.ball[2] > NET_TOP + BALL_RADIUS:
+                crossed_net = True
+            prev_x = x
+            if len(self.table_contacts) > n_before and self.table_contacts[-1][1] > 0:
+                break
+            if self.ball[2] < TABLE_Z - 0.1:  # fell past the table
+                break
+        landing = next((c[1:3] for c in self.table_contacts[n_before:] if c[1] > 0), None)
+        on_table = landing is not None and abs(landing[0]) <= TABLE_HALF[0] and abs(landing[1]) <= TABLE_HALF[1]
+        dist = float(np.hypot(landing[0] - self.robot.target[0], landing[1] - self.robot.target[1])) \
+            if landing is not None else np.nan
+        return {"contact": self.hit_time is not None, "over_net": crossed_net,
+                "landed": bool(on_table and crossed_net), "landing": None if landing is None else list(landing),
+                "target_distance": dist}
+
+    def render(self):
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, 480, 640)
+        self._renderer.update_scene(self.data, camera="side_view")
+        return self._renderer.render()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
