@@ -16,7 +16,7 @@
     <geom contype="0" conaffinity="0" rgba="0.75 0.75 0.78 1"/>
     <default class="hard">
       <!-- direct (stiffness, damping) contact; with the ball this gives the ITTF bounce, measured in tests -->
-      <geom contype="1" conaffinity="1" solref="-100000 -21" solimp="0.99 0.99 0.001" friction="0.25 0.005 0.0001"/>
+      <geom contype="1" conaffinity="1" solref="-100000 -16" solimp="0.99 0.99 0.001" friction="0.25 0.005 0.0001"/>
     </default>
   </default>
   <asset>
