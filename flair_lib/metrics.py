@@ -14,7 +14,7 @@ trajectory and the trajectory's ground-truth return.
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pandas as pd

@@ -104,7 +104,7 @@ class BallEKF:
     drag_k: float = DRAG_K
     gravity: float = 9.81
     e_normal: float = 0.89  # the scene's: 30.5 cm drop, 24.0 cm rebound (tests)
-    e_tangent: float = 0.8
+    e_tangent: float = 0.95  # the scene's horizontal speed kept through a bounce without spin (measured)
     accel_sigma: float = 2.0  # process noise, m/s^2 (spin, drag error)
     gate_p: float = 0.999
     step: float = 0.002  # integration step of the prediction

@@ -12,7 +12,7 @@
     <quality shadowsize="2048"/>
   </visual>
   <default>
-    <joint damping="0.2" armature="0.02"/>
+    <joint damping="0.2" armature="0.05"/>
     <geom contype="0" conaffinity="0" rgba="0.75 0.75 0.78 1"/>
     <default class="hard">
       <!-- direct (stiffness, damping) contact; with the ball this gives the ITTF bounce, measured in tests -->
@@ -46,10 +46,12 @@
       <geom name="ball" class="hard" type="sphere" size="0.02" mass="0.0027" rgba="1 0.55 0.1 1" priority="1"
             fluidshape="ellipsoid" fluidcoef="0.25 0.25 1.5 1.0 1.0"/>
     </body>
-    <!-- the arm on a pedestal behind the robot's end of the table -->
-    <body name="pedestal" pos="-2.05 0 0">
-      <geom type="cylinder" pos="0 0 0.45" size="0.12 0.45" rgba="0.3 0.3 0.3 1"/>
-      <body name="wam_base" pos="0 0 0.95">
+    <!-- the arm on a pedestal behind the robot's end of the table, shoulder at 1.3 m: with the WAM's
+         +-1.6 rad wrist pitch, a lower or nearer base could not face the blade to the far side over the
+         hitting region (reachability scanned with random-restart IK) -->
+    <body name="pedestal" pos="-2.3 0 0">
+      <geom type="cylinder" pos="0 0 0.6" size="0.12 0.6" rgba="0.3 0.3 0.3 1"/>
+      <body name="wam_base" pos="0 0 1.25">
         <geom type="box" size="0.12 0.12 0.05" rgba="0.4 0.4 0.4 1"/>
         <!-- Barrett-WAM-like chain: shoulder (yaw, pitch, roll), elbow, wrist (roll, pitch, roll);
              upper arm 0.55 m with the WAM's 0.045 m elbow offset, forearm 0.30 m, flange 0.06 m -->
@@ -66,13 +68,13 @@
                 <joint name="j4" axis="0 1 0" range="-0.9 3.1"/>
                 <geom type="sphere" size="0.055" mass="1.5"/>
                 <body name="link5" pos="-0.045 0 0">
-                  <joint name="j5" axis="0 0 1" range="-4.76 1.24"/>
+                  <joint name="j5" armature="0.005" axis="0 0 1" range="-4.76 1.24"/>
                   <geom type="capsule" fromto="0 0 0.03 0 0 0.27" size="0.04" mass="1.2"/>
                   <body name="link6" pos="0 0 0.3">
-                    <joint name="j6" axis="0 1 0" range="-1.6 1.6"/>
+                    <joint name="j6" armature="0.005" axis="0 1 0" range="-1.6 1.6"/>
                     <geom type="sphere" size="0.04" mass="0.4"/>
                     <body name="link7">
-                      <joint name="j7" axis="0 0 1" range="-3.0 3.0"/>
+                      <joint name="j7" armature="0.005" axis="0 0 1" range="-3.0 3.0"/>
                       <geom type="cylinder" pos="0 0 0.03" size="0.04 0.03" mass="0.2"/>
                       <!-- paddle holder: handle along z, blade normal along x -->
                       <body name="paddle" pos="0 0 0.06">

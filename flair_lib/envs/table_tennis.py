@@ -25,10 +25,13 @@ from ..vision import BALL_RADIUS, TABLE_HALF, TABLE_Z, BallEKF, StereoCamera, de
 
 SCENE = files("flair_lib") / "assets" / "table_tennis.xml"
 JOINTS = [f"j{i}" for i in range(1, 8)]
-# a ready pose: paddle in front of the robot at about the height the ball arrives
-HOME = np.array([0.0, 0.9, 0.0, 1.4, 0.0, -0.6, 0.0])
-KP = np.array([200.0, 300.0, 100.0, 100.0, 20.0, 20.0, 5.0])  # WAM-like position gains, N m / rad
-KD = np.array([7.0, 15.0, 5.0, 2.5, 0.3, 0.3, 0.05])
+# the ready pose: blade facing the far side at (-1.55, 0, 1.05), where the ball arrives; the IK solution
+# farthest from every joint limit over 40 random restarts (0.90 rad)
+HOME = np.array([0.177, 1.103, -0.354, 1.599, -2.028, -0.332, -0.983])
+# position gains (N m / rad) and damping (N m s / rad): stiffer than the WAM's defaults so that the
+# 500 Hz loop tracks a fast swing (the wrist's blade angle within a few degrees)
+KP = np.array([400.0, 400.0, 200.0, 150.0, 50.0, 50.0, 20.0])
+KD = np.array([20.0, 20.0, 8.0, 5.0, 1.0, 1.0, 0.3])
 NET_TOP = TABLE_Z + 0.1525
 
 
@@ -101,6 +104,10 @@ class TableTennisEnv(gym.Env):
         self._k += 1
         self.t = self._k / self.robot.physics_hz
         self._contacts()
+        x = self.data.qpos[0]
+        if self._prev_x < 0 <= x:  # crossing the net's plane towards the far side
+            self.net_crossings.append((self.t, float(self.data.qpos[2])))
+        self._prev_x = x
         for cam_i, cam in enumerate(self.cameras):  # camera frames that fall in this physics step
             for ft in cam.frame_times(self.t - 1.0 / self.robot.physics_hz, self.t):
                 det = cam.detect(self.ball, self.rng, self.outliers)
@@ -113,8 +120,8 @@ class TableTennisEnv(gym.Env):
             pair = {c.geom1, c.geom2}
             if self.ball_geom in pair:
                 other = (pair - {self.ball_geom}).pop() if len(pair) == 2 else None
-                if other == self.paddle_geom:
-                    self.hit_time = self.hit_time if self.hit_time is not None else self.t
+                if other == self.paddle_geom and self.hit_time is None:
+                    self.hit_time = self.t
                 elif other == self.table_geom:
                     self.table_contacts.append((self.t, *self.ball))
 
@@ -136,6 +143,7 @@ class TableTennisEnv(gym.Env):
         mujoco.mj_forward(self.model, self.data)
         self._k, self.t, self.steps = 0, 0.0, 0
         self.ekf, self.detections, self.hit_time, self.table_contacts = BallEKF(), [], None, []
+        self.net_crossings, self._prev_x, self.hit_velocity = [], float(self.data.qpos[0]), None
         self.truth = []
         while self.ball[0] > self.robot.camera_start_x or self.ekf.x is None:  # until the cameras have it
             self._physics_step()
@@ -167,20 +175,17 @@ class TableTennisEnv(gym.Env):
     def outcome(self, max_flight: float = 1.5) -> dict:
         """Fly the ball on (arm held at its last targets) until it lands or ``max_flight`` seconds
         pass: contact, over the net, landing point on the far side, distance to the target spot."""
-        n_before = len(self.table_contacts)
-        crossed_net, end = False, self.t + max_flight
-        prev_x = self.ball[0]
-        while self.t < end:
-            self._physics_step()
-            x = self.ball[0]
-            if prev_x < 0 <= x and self.ball[2] > NET_TOP + BALL_RADIUS:
-                crossed_net = True
-            prev_x = x
-            if len(self.table_contacts) > n_before and self.table_contacts[-1][1] > 0:
-                break
+        end = self.t + max_flight
+        while self.t < end and self.hit_time is not None:
+            if any(c[1] > 0 and c[0] > self.hit_time for c in self.table_contacts[-1:]):
+                break  # landed on the far side
             if self.ball[2] < TABLE_Z - 0.1:  # fell past the table
                 break
-        landing = next((c[1:3] for c in self.table_contacts[n_before:] if c[1] > 0), None)
+            self._physics_step()
+        after = [c for c in self.table_contacts if self.hit_time is not None and c[0] > self.hit_time]
+        crossed_net = any(z > NET_TOP + BALL_RADIUS for t, z in self.net_crossings
+                          if self.hit_time is not None and t > self.hit_time)
+        landing = next((c[1:3] for c in after if c[1] > 0), None)
         on_table = landing is not None and abs(landing[0]) <= TABLE_HALF[0] and abs(landing[1]) <= TABLE_HALF[1]
         dist = float(np.hypot(landing[0] - self.robot.target[0], landing[1] - self.robot.target[1])) \
             if landing is not None else np.nan
