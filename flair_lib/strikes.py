@@ -7,11 +7,13 @@ with a null-space pull towards the ready pose) turns the path into joint positio
 what a person guiding the arm by hand would have recorded. Five noisy versions of each strike are
 replayed on the simulated robot and the best is kept, as the paper did.
 
-Status (issue 7, in progress): the IK reaches every waypoint (errors of a few mm) and push and
-slice now touch the ball, but the joint trajectories still jump by up to ~0.35 rad between 100 Hz
-steps at the start of a swing and the PD loop lags the blade angle by up to ~40 degrees, so no strike
-yet returns the ball over the net. Next: time-parametrise the swing under joint-velocity limits and
-smooth the IK branch, then score the five noisy demonstrations.
+Status (issue 7, in progress). Measured so far: with the blade normal along the flange axis the
+IK reaches every hitting pose we scanned (18 of 18 positions and tilts at x = -1.45 m, errors below
+5 mm), but the ready pose is only 0.18 rad from the nearest joint limit, and the swings' follow-through
+drives the elbow straight and the wrist pitch to its limit, so joint trajectories jump and no strike
+yet returns the ball over the net. Next: a hitting plane farther from the shoulder (or the arm
+nearer the table's end), swings time-parametrised under joint-velocity limits, then the five noisy
+demonstrations per strike.
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ class IK:
         self.handle = np.asarray(handle, dtype=float)
 
     def frame(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Paddle centre (3,) and orientation (3, 3: columns normal, side, handle) at joints ``q``."""
+        """Paddle centre (3,) and orientation (3, 3: columns handle, side, normal) at joints ``q``."""
         self.data.qpos[self.qadr] = q
         mujoco.mj_kinematics(self.model, self.data)
         return self.data.site_xpos[self.site].copy(), self.data.site_xmat[self.site].reshape(3, 3).copy()
@@ -89,25 +91,29 @@ class IK:
     def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Paddle centre (3,) and blade normal (3,) at joint positions ``q``."""
         p, r = self.frame(q)
-        return p, r[:, 0]
+        return p, r[:, 2]
 
     def target_rotation(self, normal: np.ndarray) -> np.ndarray:
         n = normal / np.linalg.norm(normal)
         h = self.handle - (self.handle @ n) * n
         h /= np.linalg.norm(h)
-        return np.stack([n, np.cross(h, n), h], axis=1)
+        return np.stack([h, np.cross(n, h), n], axis=1)
 
     def solve(self, pos: np.ndarray, normal: np.ndarray, q0: np.ndarray) -> tuple[np.ndarray, float]:
         """Joint positions reaching ``pos`` with blade normal ``normal``; and the position error (m)."""
         q = np.array(q0, dtype=float)
         jp, jr = np.zeros((3, self.model.nv)), np.zeros((3, self.model.nv))
         r_des = self.target_rotation(normal)
+        best = (np.inf, q.copy())  # joint limits can break the null-space motion: keep the best iterate
         for _ in range(self.iterations):
             p, r = self.frame(q)
             mujoco.mj_comPos(self.model, self.data)
             mujoco.mj_jacSite(self.model, self.data, jp, jr, self.site)
             e_rot = 0.5 * sum(np.cross(r[:, i], r_des[:, i]) for i in range(3))
             e = np.concatenate([pos - p, e_rot])
+            score = np.linalg.norm(e[:3]) + 0.1 * np.linalg.norm(e[3:])
+            if score < best[0]:
+                best = (score, q.copy())
             if np.linalg.norm(e[:3]) < 1e-4 and np.linalg.norm(e[3:]) < 1e-3:
                 break
             j = np.vstack([jp[:, self.vadr], jr[:, self.vadr]])
@@ -115,6 +121,7 @@ class IK:
             dq = j.T @ np.linalg.solve(jjt, e)
             dq += (np.eye(7) - j.T @ np.linalg.solve(jjt, j)) @ (self.null_gain * (HOME - q))
             q = np.clip(q + np.clip(dq, -self.max_step, self.max_step), self.lo, self.hi)
+        q = best[1]
         return q, float(np.linalg.norm(pos - self.frame(q)[0]))
 
 

@@ -46,12 +46,11 @@
       <geom name="ball" class="hard" type="sphere" size="0.02" mass="0.0027" rgba="1 0.55 0.1 1" priority="1"
             fluidshape="ellipsoid" fluidcoef="0.25 0.25 1.5 1.0 1.0"/>
     </body>
-    <!-- the arm on a pedestal behind the robot's end of the table, shoulder at 1.3 m: with the WAM's
-         +-1.6 rad wrist pitch, a lower or nearer base could not face the blade to the far side over the
-         hitting region (reachability scanned with random-restart IK) -->
-    <body name="pedestal" pos="-2.3 0 0">
-      <geom type="cylinder" pos="0 0 0.6" size="0.12 0.6" rgba="0.3 0.3 0.3 1"/>
-      <body name="wam_base" pos="0 0 1.25">
+    <!-- the arm on a pedestal behind the robot's end of the table, shoulder at 1.0 m; with the blade
+         normal along the flange axis every hitting pose we scanned is reachable (random-restart IK) -->
+    <body name="pedestal" pos="-2.05 0 0">
+      <geom type="cylinder" pos="0 0 0.45" size="0.12 0.45" rgba="0.3 0.3 0.3 1"/>
+      <body name="wam_base" pos="0 0 0.95">
         <geom type="box" size="0.12 0.12 0.05" rgba="0.4 0.4 0.4 1"/>
         <!-- Barrett-WAM-like chain: shoulder (yaw, pitch, roll), elbow, wrist (roll, pitch, roll);
              upper arm 0.55 m with the WAM's 0.045 m elbow offset, forearm 0.30 m, flange 0.06 m -->
@@ -76,13 +75,13 @@
                     <body name="link7">
                       <joint name="j7" armature="0.005" axis="0 0 1" range="-3.0 3.0"/>
                       <geom type="cylinder" pos="0 0 0.03" size="0.04 0.03" mass="0.2"/>
-                      <!-- paddle holder: handle along z, blade normal along x -->
-                      <body name="paddle" pos="0 0 0.06">
-                        <geom type="capsule" fromto="0 0 0 0 0 0.1" size="0.014" mass="0.05" rgba="0.6 0.4 0.2 1"/>
-                        <geom name="paddle" class="hard" type="cylinder" pos="0 0 0.175" size="0.075 0.006"
-                              euler="0 1.5708 0" mass="0.12" rgba="0.8 0.1 0.1 1" solref="-60000 -30"
-                              friction="0.9 0.005 0.0001"/>
-                        <site name="paddle_centre" pos="0 0 0.175" size="0.01"/>
+                      <!-- paddle holder: the blade's normal is the flange axis (z), its handle along x, so
+                           that an arm pointing forward faces the blade forward with the wrist mid-range -->
+                      <body name="paddle" pos="0 0 0.07">
+                        <geom type="capsule" fromto="0 0 0 0.09 0 0" size="0.014" mass="0.05" rgba="0.6 0.4 0.2 1"/>
+                        <geom name="paddle" class="hard" type="cylinder" pos="0.165 0 0" size="0.075 0.006"
+                              mass="0.12" rgba="0.8 0.1 0.1 1" solref="-60000 -30" friction="0.9 0.005 0.0001"/>
+                        <site name="paddle_centre" pos="0.165 0 0" size="0.01"/>
                       </body>
                     </body>
                   </body>

@@ -25,9 +25,10 @@ from ..vision import BALL_RADIUS, TABLE_HALF, TABLE_Z, BallEKF, StereoCamera, de
 
 SCENE = files("flair_lib") / "assets" / "table_tennis.xml"
 JOINTS = [f"j{i}" for i in range(1, 8)]
-# the ready pose: blade facing the far side at (-1.55, 0, 1.05), where the ball arrives; the IK solution
-# farthest from every joint limit over 40 random restarts (0.90 rad)
-HOME = np.array([0.177, 1.103, -0.354, 1.599, -2.028, -0.332, -0.983])
+# the ready pose: blade facing the far side, tilted up 0.3 rad, at (-1.4, 0, 1.0) where the ball arrives;
+# the IK solution farthest from every joint limit over 60 random restarts (only 0.18 rad: the hitting
+# region is close to the shoulder, see flair_lib/strikes.py)
+HOME = np.array([-0.541, 1.666, 2.149, 2.08, -3.184, 1.416, 1.042])
 # position gains (N m / rad) and damping (N m s / rad): stiffer than the WAM's defaults so that the
 # 500 Hz loop tracks a fast swing (the wrist's blade angle within a few degrees)
 KP = np.array([400.0, 400.0, 200.0, 150.0, 50.0, 50.0, 20.0])
