@@ -23,3 +23,6 @@ parts:
       - file: notebooks/table2_mixture_optimisers
       - file: notebooks/table6_bcd_ablation
       - file: notebooks/figure9_threshold_roc
+  - caption: Table tennis (simulated)
+    chapters:
+      - file: notebooks/table_tennis_vision

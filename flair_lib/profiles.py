@@ -123,6 +123,13 @@ class Lifelong:
 
 
 @dataclass(frozen=True)
+class TableTennis:
+    """The simulated table-tennis robot (``flair_lib.envs.table_tennis``)."""
+
+    vision_launches: int = 30  # feeder launches per condition in ``table_tennis_vision``
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     seed: int
@@ -133,6 +140,7 @@ class Profile:
     demos: Demos
     mixture_optimisers: MixtureOptimisers
     lifelong: Lifelong
+    table_tennis: TableTennis = TableTennis()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -178,6 +186,7 @@ PROFILES: dict[str, Profile] = {
                           cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3),
                           eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2,
                           epsilon=_per_domain(-1e9, -1e9, -1e9)),  # smoke: always try a new strategy
+        table_tennis=TableTennis(vision_launches=3),
     ),
     "quick": Profile(
         name="quick",
@@ -205,6 +214,7 @@ PROFILES: dict[str, Profile] = {
         mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
         lifelong=Lifelong(airl_iterations=_per_domain(600, 1000, 1800), msrd_iterations=_per_domain(400, 100, 100),
                           cap=_per_domain(2000, 900, 900)),
+        table_tennis=TableTennis(vision_launches=100),
     ),
 }
 

@@ -22,14 +22,13 @@
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.25 0.27 0.3" rgb2="0.3 0.32 0.35" width="256" height="256"/>
     <material name="floor" texture="grid" texrepeat="8 8"/>
-    <material name="table" rgba="0.05 0.25 0.45 1"/>
   </asset>
   <worldbody>
     <light pos="0 0 4" dir="0 0 -1" diffuse="0.8 0.8 0.8"/>
     <light pos="-2 2 3" dir="1 -1 -1" diffuse="0.4 0.4 0.4"/>
     <geom name="floor" class="hard" type="plane" size="6 6 0.1" material="floor"/>
     <!-- 2.74 m x 1.525 m top, surface at 0.76 m -->
-    <geom name="table" class="hard" type="box" pos="0 0 0.745" size="1.37 0.7625 0.015" material="table"/>
+    <geom name="table" class="hard" type="box" pos="0 0 0.745" size="1.37 0.7625 0.015" rgba="0.05 0.25 0.45 1"/>
     <geom name="table_line" type="box" pos="0 0 0.7601" size="1.37 0.0015 0.0001" rgba="1 1 1 1"/>
     <geom type="box" pos="-1.2 -0.6 0.37" size="0.03 0.03 0.36" rgba="0.2 0.2 0.2 1"/>
     <geom type="box" pos="-1.2 0.6 0.37" size="0.03 0.03 0.36" rgba="0.2 0.2 0.2 1"/>
