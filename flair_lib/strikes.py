@@ -7,13 +7,12 @@ with a null-space pull towards the ready pose) turns the path into joint positio
 what a person guiding the arm by hand would have recorded. Five noisy versions of each strike are
 replayed on the simulated robot and the best is kept, as the paper did.
 
-Status (issue 7, in progress). Measured so far: with the blade normal along the flange axis the
-IK reaches every hitting pose we scanned (18 of 18 positions and tilts at x = -1.45 m, errors below
-5 mm), but the ready pose is only 0.18 rad from the nearest joint limit, and the swings' follow-through
-drives the elbow straight and the wrist pitch to its limit, so joint trajectories jump and no strike
-yet returns the ball over the net. Next: a hitting plane farther from the shoulder (or the arm
-nearer the table's end), swings time-parametrised under joint-velocity limits, then the five noisy
-demonstrations per strike.
+Status (issue 7, in progress). Measured on one feeder launch (seed 0): the contact pose is solved
+first and the path by continuation from it; topspin then lands on the far side 27 cm from the target
+and lob touches the ball, but push and slice jump by up to 0.4 rad a step while blending from the
+ready pose (only 0.18 rad from a joint limit: the hitting plane is 0.6 m from the shoulder) and by
+2.8 rad where the continuation changes IK branch. Next: a ready pose and hitting plane with joint
+margin, blending sized to a joint-velocity limit, then the five noisy demonstrations per strike.
 """
 
 from __future__ import annotations
@@ -152,6 +151,11 @@ class Demonstration:
     ik_error: float  # worst paddle-position error of the IK along the path (m)
 
 
+def ik_restarts(ik: IK, n: int, r: np.random.Generator) -> list[np.ndarray]:
+    """``n`` random joint configurations inside 80% of the limits (IK starting points)."""
+    return [r.uniform(0.8 * ik.lo, 0.8 * ik.hi) for _ in range(n)]
+
+
 def min_jerk(tau: np.ndarray) -> np.ndarray:
     tau = np.clip(tau, 0.0, 1.0)
     return 10 * tau**3 - 15 * tau**4 + 6 * tau**5
@@ -174,15 +178,23 @@ def plan(env: TableTennisEnv, strike: Strike, r: np.random.Generator | None = No
     p_hit, t_hit = interception(env.ekf, env.t)
     dt = 1.0 / env.robot.policy_hz
     times = env.t0 + dt * np.arange(env.robot.horizon + 1)
-    path = paddle_path(strike, p_hit, t_hit + r.normal(0, noise[0]), times, offset=r.normal(0, noise[1], 3))
+    t_hit = t_hit + r.normal(0, noise[0])
+    path = paddle_path(strike, p_hit, t_hit, times, offset=r.normal(0, noise[1], 3))
     normal = blade_normal(strike.tilt + r.normal(0, noise[2]))
-    qs, q, worst = [], start, 0.0
-    for k, p in enumerate(path):
-        if k >= plan_step:
-            q, err = ik.solve(p, normal, q)
-            worst = max(worst, err)
-        qs.append(q)
-    qs = np.array(qs)
+    # the contact pose first (the best of a few starts), then the path by continuation away from it,
+    # backwards to the swing's start and forwards to its end: neighbouring waypoints stay on one branch
+    k_hit = int(np.clip(np.searchsorted(times, t_hit), plan_step, len(times) - 1))
+    starts = [start, HOME, *ik_restarts(ik, 6, r)]
+    sols = [ik.solve(path[k_hit], normal, q0) for q0 in starts]
+    good = [x for x in sols if x[1] < 0.005]  # of the accurate ones, the nearest to where the arm is
+    q_hit, err_hit = (min(good, key=lambda x: np.abs(x[0] - start).max()) if good else min(sols, key=lambda x: x[1]))
+    qs = np.tile(start, (len(times), 1)).astype(float)
+    qs[k_hit], worst = q_hit, err_hit
+    for order in (range(k_hit - 1, plan_step - 1, -1), range(k_hit + 1, len(times))):
+        q = q_hit
+        for k in order:
+            q, err = ik.solve(path[k], normal, q)
+            qs[k], worst = q, max(worst, err)
     w = min_jerk((np.arange(len(qs)) - plan_step) / blend_steps)[:, None]
     qs = start + w * (qs - start)  # hold, then blend into the swing
     return Demonstration(strike.name, qs, worst)
