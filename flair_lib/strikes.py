@@ -7,12 +7,13 @@ with a null-space pull towards the ready pose) turns the path into joint positio
 what a person guiding the arm by hand would have recorded. Five noisy versions of each strike are
 replayed on the simulated robot and the best is kept, as the paper did.
 
-Status (issue 7, in progress). Measured on one feeder launch (seed 0): the contact pose is solved
-first and the path by continuation from it; topspin then lands on the far side 27 cm from the target
-and lob touches the ball, but push and slice jump by up to 0.4 rad a step while blending from the
-ready pose (only 0.18 rad from a joint limit: the hitting plane is 0.6 m from the shoulder) and by
-2.8 rad where the continuation changes IK branch. Next: a ready pose and hitting plane with joint
-margin, blending sized to a joint-velocity limit, then the five noisy demonstrations per strike.
+Status (issue 7, in progress). Replaying each strike's noise-free demonstration on three feeder
+launches (seeds 0-2): push lands on the far side 3 of 3, lob 2 of 3; slice touches the ball 2 of 3
+but not over the net; topspin touches it 2 of 3 and its path leaves the arm's reach (IK error up to
+9 cm). The arm is short for the hitting plane: 0.9 m from the shoulder the blade can face the far
+side only in a small region, so the swings travel up and across more than forward. Next: shape slice
+and topspin within the reachable region (or a paddle holder extension with a re-scanned base),
+time-parametrise swings under joint-velocity limits, then the five noisy demonstrations per strike.
 """
 
 from __future__ import annotations
@@ -43,10 +44,10 @@ class Strike:
 
 
 STRIKES = {
-    "push": Strike("push", (1.0, 0.1), 1.2, 0.35, length=0.35),
-    "slice": Strike("slice", (1.0, -0.6), 1.8, 0.75),
-    "topspin": Strike("topspin", (1.0, 0.9), 2.6, -0.25),
-    "lob": Strike("lob", (0.5, 1.0), 1.6, 0.9),
+    "push": Strike("push", (1.0, 0.1), 0.7, 0.35, length=0.35),
+    "slice": Strike("slice", (1.0, -0.4), 1.2, 0.6, length=0.4),
+    "topspin": Strike("topspin", (0.5, 1.0), 1.5, 0.0, length=0.3),
+    "lob": Strike("lob", (0.5, 1.0), 1.0, 0.9, length=0.4),
 }
 
 

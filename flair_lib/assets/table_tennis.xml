@@ -45,9 +45,10 @@
       <geom name="ball" class="hard" type="sphere" size="0.02" mass="0.0027" rgba="1 0.55 0.1 1" priority="1"
             fluidshape="ellipsoid" fluidcoef="0.25 0.25 1.5 1.0 1.0"/>
     </body>
-    <!-- the arm on a pedestal behind the robot's end of the table, shoulder at 1.0 m; with the blade
-         normal along the flange axis every hitting pose we scanned is reachable (random-restart IK) -->
-    <body name="pedestal" pos="-2.05 0 0">
+    <!-- the arm on a pedestal behind the robot's end of the table, shoulder at 1.0 m, 0.9 m behind the
+         hitting plane (x = -1.45): of the placements we scanned with random-restart IK, the one whose
+         ready pose is farthest from the joint limits (0.85 rad); the blade normal is the flange axis -->
+    <body name="pedestal" pos="-2.35 0 0">
       <geom type="cylinder" pos="0 0 0.45" size="0.12 0.45" rgba="0.3 0.3 0.3 1"/>
       <body name="wam_base" pos="0 0 0.95">
         <geom type="box" size="0.12 0.12 0.05" rgba="0.4 0.4 0.4 1"/>
@@ -98,13 +99,14 @@
     <camera name="side_view" pos="-0.4 -3.6 1.5" xyaxes="1 0 0 0 0.25 0.97"/>
   </worldbody>
   <actuator>
-    <!-- joint torques; the position loop is in code -->
-    <motor name="m1" joint="j1" ctrlrange="-60 60"/>
-    <motor name="m2" joint="j2" ctrlrange="-60 60"/>
-    <motor name="m3" joint="j3" ctrlrange="-45 45"/>
-    <motor name="m4" joint="j4" ctrlrange="-30 30"/>
-    <motor name="m5" joint="j5" ctrlrange="-10 10"/>
-    <motor name="m6" joint="j6" ctrlrange="-10 10"/>
-    <motor name="m7" joint="j7" ctrlrange="-3 3"/>
+    <!-- joint torques (about twice the WAM's continuous limits: a strike is a peak effort); the position
+         loop is in code -->
+    <motor name="m1" joint="j1" ctrlrange="-120 120"/>
+    <motor name="m2" joint="j2" ctrlrange="-120 120"/>
+    <motor name="m3" joint="j3" ctrlrange="-90 90"/>
+    <motor name="m4" joint="j4" ctrlrange="-60 60"/>
+    <motor name="m5" joint="j5" ctrlrange="-20 20"/>
+    <motor name="m6" joint="j6" ctrlrange="-20 20"/>
+    <motor name="m7" joint="j7" ctrlrange="-6 6"/>
   </actuator>
 </mujoco>

@@ -25,10 +25,9 @@ from ..vision import BALL_RADIUS, TABLE_HALF, TABLE_Z, BallEKF, StereoCamera, de
 
 SCENE = files("flair_lib") / "assets" / "table_tennis.xml"
 JOINTS = [f"j{i}" for i in range(1, 8)]
-# the ready pose: blade facing the far side, tilted up 0.3 rad, at (-1.4, 0, 1.0) where the ball arrives;
-# the IK solution farthest from every joint limit over 60 random restarts (only 0.18 rad: the hitting
-# region is close to the shoulder, see flair_lib/strikes.py)
-HOME = np.array([-0.541, 1.666, 2.149, 2.08, -3.184, 1.416, 1.042])
+# the ready pose: blade facing the far side, tilted up 0.3 rad, handle down, at (-1.45, 0, 1.0) where the
+# ball arrives; the IK solution farthest from every joint limit over 30 random restarts (0.85 rad)
+HOME = np.array([0.27, 1.15, -0.85, 1.01, 0.13, -0.75, 0.68])
 # position gains (N m / rad) and damping (N m s / rad): stiffer than the WAM's defaults so that the
 # 500 Hz loop tracks a fast swing (the wrist's blade angle within a few degrees)
 KP = np.array([400.0, 400.0, 200.0, 150.0, 50.0, 50.0, 20.0])
