@@ -199,8 +199,8 @@ def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", 
     ds = load_demos(domain, demos, profile)
     ck = cache_dir() / "lifelong" / profile / f"{run_tag(domain, bcd, demos)}.pt"
     ck.parent.mkdir(parents=True, exist_ok=True)
-    return run(domain, ds, arrival_order(ds.n_demonstrations, p.seed), config_from_profile(domain, profile, bcd),
-               p.seed, checkpoint=ck, progress=progress)
+    order = arrival_order(ds.n_demonstrations, p.seed)[:p.lifelong.max_demos]
+    return run(domain, ds, order, config_from_profile(domain, profile, bcd), p.seed, checkpoint=ck, progress=progress)
 
 
 def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoint: Path | str | None = None,

@@ -58,6 +58,7 @@ class Learning:
     demos: int = 4  # expert demonstrations (half stochastic, half deterministic)
     trajectories_per_demo: int = 3
     start_msrd: int = 3  # MSRD + BCD from this many strategies on (the code's 3)
+    max_demos: int | None = None  # only the first arrivals (smoke: the reference set has ten)
     eval_episodes: int = 10
     fusion_size: int = 10000  # trajectories (the paper's fusion size)
 
@@ -110,6 +111,7 @@ class Lifelong:
     rollouts: dict | None = None  # per candidate; None: the paper's (IP 1, LL/BW 3)
     batch: dict | None = None  # candidates rolled out together; None: the paper's (IP 30, LL/BW 9)
     start_msrd: int = 3  # MSRD + BCD from this many strategies on (the code's 3)
+    max_demos: int | None = None  # only the first arrivals (smoke: the reference set has ten)
     eval_episodes: int = 10  # rollouts per demonstration when scoring a finished run (flair_lib.metrics)
     roc_pools: int = 4  # Figure 9: random pools of other demonstrations' strategies per demonstration
     roc_max_pool: int = 4  # Figure 9: strategies in a pool at most
@@ -184,7 +186,7 @@ PROFILES: dict[str, Profile] = {
         mixture_optimisers=MixtureOptimisers(cap=6, seeds=1, batch=3, mixtures=1, novel=1, bootstrap=100),
         lifelong=Lifelong(airl_iterations=_per_domain(2, 2, 2), msrd_iterations=_per_domain(1, 1, 1),
                           cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3),
-                          eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2,
+                          eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2, max_demos=3,
                           epsilon=_per_domain(-1e9, -1e9, -1e9)),  # smoke: always try a new strategy
         table_tennis=TableTennis(vision_launches=3),
     ),
