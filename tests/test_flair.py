@@ -134,3 +134,12 @@ def test_sigkilled_lifelong_run_resumes_and_matches(tmp_path, monkeypatch):
     straight = flair.run("inverted_pendulum", _demos(), [0, 1, 2], _cfg(), seed=1, progress=False)
     strip = lambda recs: [{k: v for k, v in r.items() if k != "wall_s"} for r in recs]  # noqa: E731
     assert strip(resumed.records) == strip(straight.records)
+
+
+def test_reference_demonstrations_without_last_state_drop_the_last_step():
+    ds = flair.load_demos("lunar_lander", "reference", "smoke")
+    states, actions = flair.demo_arrays(ds, 0)
+    assert states.shape[1] == actions.shape[1] + 1 == ds.horizon
+    with pytest.raises(ValueError, match="lunar_lander only"):
+        flair.load_demos("bipedal_walker", "reference", "smoke")
+    assert flair.run_tag("lunar_lander", bcd=False, demos="reference") == "lunar_lander_reference_no_bcd"
