@@ -100,3 +100,31 @@ def test_ekf_bounce_model_and_gate():
     ekf.predict(0.4)  # the ball hits the table at ~0.24 s and comes back up
     assert ekf.x[5] > 0 and ekf.x[2] > TABLE_Z
     assert not ekf.update(0.4, ekf.x[:3] + [0.0, 0.0, 1.0], cov)  # a far-off detection is gated out
+
+
+def test_ik_reaches_a_pose_and_the_interception_is_predicted():
+    from flair_lib import strikes
+
+    ik = strikes.IK()
+    p, r = ik.frame(HOME)
+    q, err = ik.solve(p, r[:, 2], HOME + 0.1)
+    assert err < 0.005
+    env = TableTennisEnv(outliers=False)
+    env.reset(seed=0, options={"q0": np.zeros(7)})
+    for _ in range(15):
+        env.step(np.zeros(7))
+    p_hit, t_hit = strikes.interception(env.ekf, env.t)
+    while env.ball[0] > strikes.HIT_X:
+        env.step(np.zeros(7))
+    assert abs(env.t - t_hit) < 0.03 and np.linalg.norm(env.ball[1:] - p_hit[1:]) < 0.08
+
+
+def test_a_push_demonstration_returns_the_ball():
+    from flair_lib import strikes
+
+    env = TableTennisEnv()
+    env.reset(seed=0)
+    demo = strikes.plan(env, strikes.STRIKES["push"])
+    out, pairs = strikes.replay(env, demo, seed=0)
+    assert len(pairs) == env.robot.horizon and pairs[0][0].shape == (17,)
+    assert out["contact"] and out["over_net"] and out["landed"]
