@@ -8,11 +8,11 @@ what a person guiding the arm by hand would have recorded. Five noisy versions o
 replayed on the simulated robot and the best is kept, as the paper did.
 
 Status (issue 7, in progress). Replaying each strike's noise-free demonstration on three feeder
-launches (seeds 0-2): push lands on the far side 3 of 3, lob 2 of 3; slice touches the ball 2 of 3
-but not over the net; topspin touches it 2 of 3 and its path leaves the arm's reach (IK error up to
-9 cm). The arm is short for the hitting plane: 0.9 m from the shoulder the blade can face the far
-side only in a small region, so the swings travel up and across more than forward. Next: shape slice
-and topspin within the reachable region (or a paddle holder extension with a re-scanned base),
+launches (seeds 0-2): push lands on the far side 3 of 3, lob 2 of 3, topspin 1 of 3 (touches 2);
+slice touches the ball on 2 of 3 but does not clear the net. The arm is short for the hitting plane:
+0.9 m from the shoulder the blade can face the far side only in a small region, so the swings travel
+up and across more than forward, and the EKF's interception (about 3 cm, 10 ms off when the swing is
+planned) plus the PD loop's lag decide contact. Next: shape slice within the reachable region,
 time-parametrise swings under joint-velocity limits, then the five noisy demonstrations per strike.
 """
 
@@ -46,7 +46,7 @@ class Strike:
 STRIKES = {
     "push": Strike("push", (1.0, 0.1), 0.7, 0.35, length=0.35),
     "slice": Strike("slice", (1.0, -0.4), 1.2, 0.6, length=0.4),
-    "topspin": Strike("topspin", (0.5, 1.0), 1.5, 0.0, length=0.3),
+    "topspin": Strike("topspin", (0.6, 1.0), 1.3, 0.1, length=0.2),
     "lob": Strike("lob", (0.5, 1.0), 1.0, 0.9, length=0.4),
 }
 
