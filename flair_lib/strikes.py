@@ -7,13 +7,14 @@ with a null-space pull towards the ready pose) turns the path into joint positio
 what a person guiding the arm by hand would have recorded. Five noisy versions of each strike are
 replayed on the simulated robot and the best is kept, as the paper did.
 
-Status (issue 7, in progress). Replaying each strike's noise-free demonstration on three feeder
-launches (seeds 0-2): push lands on the far side 3 of 3, lob 2 of 3, topspin 1 of 3 (touches 2);
-slice touches the ball on 2 of 3 but does not clear the net. The arm is short for the hitting plane:
-0.9 m from the shoulder the blade can face the far side only in a small region, so the swings travel
-up and across more than forward, and the EKF's interception (about 3 cm, 10 ms off when the swing is
-planned) plus the PD loop's lag decide contact. Next: shape slice within the reachable region,
-time-parametrise swings under joint-velocity limits, then the five noisy demonstrations per strike.
+Status (issue 7, in progress). Five noisy demonstrations per strike (``DEMO_NOISE``) replayed on
+three feeder launches (seeds 0-2), landed on the far side: push 15 of 15 (best of five: 3 of 3
+launches), lob 6 of 15 (2 of 3), topspin 2 of 15 (1 of 3), slice 0 of 15 (it touches the ball but
+does not clear the net). The arm is short for the hitting plane: 0.9 m from the shoulder the blade
+can face the far side only in a small region, so the swings travel up and across more than forward,
+and the EKF's interception (about 3 cm, 10 ms off when the swing is planned) plus the PD loop's lag
+decide contact. Next: shape slice and topspin within the reachable region, time-parametrise swings
+under joint-velocity limits, then the warm-start training of the strike policies.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import mujoco
 import numpy as np
 
 from .envs.table_tennis import HOME, JOINTS, SCENE, TableTennisEnv
+from .seeding import rng
 from .vision import BallEKF
 
 HIT_X = -1.45  # the plane in which the paddle meets the ball
@@ -172,7 +174,7 @@ def plan(env: TableTennisEnv, strike: Strike, r: np.random.Generator | None = No
     swing (minimum jerk, ``blend_steps``) and swings. ``noise`` = (timing s, position m, tilt rad)
     standard deviations of a human demonstrator."""
     ik = ik or IK()
-    r = r or np.random.default_rng(0)
+    r = r or rng(0, "strike-plan")
     start = env.q
     for _ in range(plan_step):
         env.step(np.zeros(7))
@@ -211,3 +213,30 @@ def replay(env: TableTennisEnv, demo: Demonstration, seed: int) -> tuple[dict, l
         pairs.append((obs, a))
         obs, *_ = env.step(a)
     return env.outcome(), pairs
+
+
+DEMO_NOISE = (0.01, 0.01, 0.03)  # a human demonstrator's timing (s), position (m) and tilt (rad) spread
+
+
+def score(outcome: dict) -> tuple:
+    """Order of preference for a replayed strike: landed on the far side, then over the net, then
+    contact, then nearer the target spot."""
+    dist = outcome["target_distance"]
+    return (outcome["landed"], outcome["over_net"], outcome["contact"], -(dist if np.isfinite(dist) else 1e9))
+
+
+def best_of_noisy(env: TableTennisEnv, strike: Strike, seed: int, n: int = 5,
+                  noise: tuple[float, float, float] = DEMO_NOISE, ik: IK | None = None
+                  ) -> tuple[Demonstration, list[dict]]:
+    """``n`` noisy kinesthetic demonstrations of ``strike`` for the feeder launch ``seed``, each
+    replayed on the robot; the best (``score``) is kept, as the paper did. Returns it and every
+    replay's outcome."""
+    ik = ik or IK()
+    r = rng(seed, "strike-noise", strike.name)
+    demos, outcomes = [], []
+    for _ in range(n):
+        env.reset(seed=seed)
+        demos.append(plan(env, strike, r, ik, noise))
+        outcomes.append(replay(env, demos[-1], seed)[0])
+    best = max(range(n), key=lambda i: score(outcomes[i]))
+    return demos[best], outcomes

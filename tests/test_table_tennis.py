@@ -128,3 +128,13 @@ def test_a_push_demonstration_returns_the_ball():
     out, pairs = strikes.replay(env, demo, seed=0)
     assert len(pairs) == env.robot.horizon and pairs[0][0].shape == (17,)
     assert out["contact"] and out["over_net"] and out["landed"]
+
+
+def test_best_of_five_noisy_demonstrations_is_the_best_replay():
+    from flair_lib import strikes
+
+    env = TableTennisEnv()
+    demo, outcomes = strikes.best_of_noisy(env, strikes.STRIKES["push"], seed=1, n=3)
+    assert len(outcomes) == 3 and demo.strike == "push"
+    out, _ = strikes.replay(env, demo, seed=1)
+    assert strikes.score(out) == max(strikes.score(o) for o in outcomes)
