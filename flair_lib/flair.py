@@ -167,9 +167,6 @@ def demo_arrays(ds, i: int) -> tuple[np.ndarray, np.ndarray]:
     return experts.demo_arrays(ds, [i])
 
 
-DEMO_SETS = ("diayn", "reference")  # ours (flair_lib.diayn_data), or the authors' (Lunar Lander only)
-
-
 def load_demos(domain: str, demos: str, profile: str):
     """The ten demonstrations FLAIR learns from: ``diayn`` (ours, at ``profile``) or ``reference``
     (the original authors' Lunar Lander strategies, ``data/reference``)."""

@@ -75,16 +75,22 @@ def cosine_distance(w: np.ndarray, c: np.ndarray) -> np.ndarray:
     return 1 - (w * c).sum(1) / (np.linalg.norm(w, axis=1) * np.linalg.norm(c, axis=1))
 
 
+def normalised_strategy_rewards(learner) -> np.ndarray | None:
+    """Figures 3-5's matrix for a finished ``flair.Flair``: ``predicted_weights`` of every strategy's
+    per-step mean reward on every demonstration, ``(demonstrations, strategies)``; None before MSRD."""
+    if learner.msrd is None:
+        return None
+    means = np.stack([[r.mean() for r in learner.msrd.strategy_rewards(s[:, :-1])] for s, _ in learner.demos], 1)
+    return predicted_weights(means)
+
+
 def evaluate_learner(learner, episodes: int, seed: int, test=None) -> tuple[pd.DataFrame, dict]:
     """Every metric of a finished ``flair.Flair``: a tidy frame with one row per demonstration (its
     position in arrival order, id, weights, return, log-likelihood, KL, cosine distance) and the
     per-method scalars (the task-reward correlation on ``test``, a ``DemoSet`` with returns, if the
     learner has a task reward; the number of strategies)."""
     rows, strat = [], learner.strategies
-    c = None
-    if learner.msrd is not None:
-        means = np.stack([[r.mean() for r in learner.msrd.strategy_rewards(s[:, :-1])] for s, _ in learner.demos], 1)
-        c = predicted_weights(means)  # (demonstrations, strategies)
+    c = normalised_strategy_rewards(learner)  # (demonstrations, strategies)
     for pos, ((states, actions), w) in enumerate(zip(learner.demos, learner.weights, strict=True)):
         ret, kl = return_and_kl(learner.domain, strat, w, states, episodes, int_seed(seed, "evaluate", pos))
         rows.append({"position": pos, "demo": learner.demo_ids[pos], "weights": np.round(w, 3).tolist(),

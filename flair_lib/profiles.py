@@ -57,8 +57,6 @@ class Learning:
     episodes: int = 10  # per iteration: the paper's 10 episodes (10,000 IP steps)
     demos: int = 4  # expert demonstrations (half stochastic, half deterministic)
     trajectories_per_demo: int = 3
-    start_msrd: int = 3  # MSRD + BCD from this many strategies on (the code's 3)
-    max_demos: int | None = None  # only the first arrivals (smoke: the reference set has ten)
     eval_episodes: int = 10
     fusion_size: int = 10000  # trajectories (the paper's fusion size)
 

@@ -9,22 +9,25 @@ replayed on the simulated robot and the best is kept, as the paper did.
 
 Status (issue 7, in progress). Five noisy demonstrations per strike (``DEMO_NOISE``) replayed on
 three feeder launches (seeds 0-2), landed on the far side: push 15 of 15 (best of five: 3 of 3
-launches), lob 6 of 15 (2 of 3), topspin 2 of 15 (1 of 3), slice 0 of 15 (it touches the ball but
-does not clear the net). The arm is short for the hitting plane: 0.9 m from the shoulder the blade
-can face the far side only in a small region, so the swings travel up and across more than forward,
-and the EKF's interception (about 3 cm, 10 ms off when the swing is planned) plus the PD loop's lag
-decide contact. Next: shape slice and topspin within the reachable region, time-parametrise swings
-under joint-velocity limits, then the warm-start training of the strike policies.
+launches), lob 3 of 15 (2 of 3), slice 1 of 15 (1 of 3), topspin 0 of 15. All but push are fragile:
+a change of which camera frames fall in which physics step (same noise model) moved lob from 6 to 3,
+topspin from 2 to 0 and slice from 0 to 1 landings. The arm is short for the hitting plane: 0.9 m
+from the shoulder the blade can face the far side only in a small region, so the swings travel up and
+across more than forward, and the EKF's interception (about 3 cm, 10 ms off when the swing is
+planned) plus the PD loop's lag decide contact. Next: shape slice and topspin within the reachable
+region, time-parametrise swings under joint-velocity limits, then the warm-start training of the
+strike policies.
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from .envs.table_tennis import HOME, JOINTS, SCENE, TableTennisEnv
+from .envs.table_tennis import HOME, SCENE, TableTennisEnv, arm_addresses
 from .seeding import rng
 from .vision import BallEKF
 
@@ -55,8 +58,7 @@ STRIKES = {
 
 def interception(ekf: BallEKF, t0: float, horizon: float = 1.0, x_hit: float = HIT_X) -> tuple[np.ndarray, float]:
     """Where and when the EKF predicts the ball to cross ``x_hit`` (after its bounce): ``(p (3,), t)``."""
-    f = BallEKF(**{k: getattr(ekf, k) for k in ("drag_k", "gravity", "e_normal", "e_tangent", "accel_sigma")})
-    f.x, f.P, f.t = ekf.x.copy(), ekf.P.copy(), ekf.t
+    f = copy.deepcopy(ekf)  # predict on a copy: the tracker itself goes on
     f.predict(t0)
     while f.t < t0 + horizon:
         prev = f.x.copy()
@@ -78,9 +80,7 @@ class IK:
         self.model = mujoco.MjModel.from_xml_path(str(SCENE))
         self.data = mujoco.MjData(self.model)
         self.site = self.model.site("paddle_centre").id
-        self.qadr = np.array([self.model.joint(j).qposadr[0] for j in JOINTS])
-        self.vadr = np.array([self.model.joint(j).dofadr[0] for j in JOINTS])
-        self.lo, self.hi = self.model.jnt_range[[self.model.joint(j).id for j in JOINTS]].T
+        self.qadr, self.vadr, self.lo, self.hi = arm_addresses(self.model)
         self.damping, self.iterations, self.null_gain, self.max_step = damping, iterations, null_gain, max_step
         self.handle = np.asarray(handle, dtype=float)
 
@@ -89,11 +89,6 @@ class IK:
         self.data.qpos[self.qadr] = q
         mujoco.mj_kinematics(self.model, self.data)
         return self.data.site_xpos[self.site].copy(), self.data.site_xmat[self.site].reshape(3, 3).copy()
-
-    def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Paddle centre (3,) and blade normal (3,) at joint positions ``q``."""
-        p, r = self.frame(q)
-        return p, r[:, 2]
 
     def target_rotation(self, normal: np.ndarray) -> np.ndarray:
         n = normal / np.linalg.norm(normal)

@@ -21,6 +21,7 @@ hand because the bounce and the per-detection covariance are not what general Ka
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy import stats
@@ -56,7 +57,7 @@ class StereoCamera:
     p_miss: float = 0.08
     p_outlier: float = 0.02
 
-    @property
+    @cached_property
     def rotation(self) -> np.ndarray:
         return look_at(self.pos, self.target)
 
@@ -73,12 +74,6 @@ class StereoCamera:
         cos = d @ self.rotation[:, 2] / np.linalg.norm(d)
         return cos > np.cos(np.radians(self.fov_deg / 2))
 
-    def frame_times(self, t0: float, t1: float) -> np.ndarray:
-        """This camera's frame times in [t0, t1)."""
-        dt = 1.0 / self.rate_hz
-        first = self.phase + np.ceil((t0 - self.phase) / dt - 1e-9) * dt
-        return np.arange(first, t1 - 1e-12, dt)
-
     def detect(self, p: np.ndarray, r: np.random.Generator, outliers: bool = True):
         """A detection ``(position (3,), covariance (3, 3), is_outlier)`` of a ball at ``p``, or None."""
         if outliers and r.random() < self.p_outlier:
@@ -88,13 +83,6 @@ class StereoCamera:
             return None
         cov = self.covariance(p)
         return r.multivariate_normal(p, cov), cov, False
-
-
-def default_cameras() -> list[StereoCamera]:
-    """Overhead and two side pairs looking at the robot's half (poses as in the MJCF scene)."""
-    return [StereoCamera("overhead", (-0.6, 0.0, 3.2), (-0.6, 0.0, 0.8), phase=0.0),
-            StereoCamera("left", (-0.9, 2.4, 1.8), (-0.6, 0.0, 0.9), phase=0.005),
-            StereoCamera("right", (-0.9, -2.4, 1.8), (-0.6, 0.0, 0.9), phase=0.011)]
 
 
 @dataclass

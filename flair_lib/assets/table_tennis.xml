@@ -92,10 +92,11 @@
         </body>
       </body>
     </body>
-    <!-- three stereo cameras at fixed, calibrated poses (rendering; the detections are simulated in code) -->
+    <!-- three stereo cameras at fixed, calibrated poses, aimed at the robot's half; flair_lib.vision
+         simulates their detections from these poses -->
     <camera name="overhead" pos="-0.6 0 3.2" xyaxes="0 -1 0 1 0 0"/>
-    <camera name="left" pos="-0.9 2.4 1.8" xyaxes="-1 0 0 0 -0.55 0.83"/>
-    <camera name="right" pos="-0.9 -2.4 1.8" xyaxes="1 0 0 0 0.55 0.83"/>
+    <camera name="left" pos="-0.9 2.4 1.8" xyaxes="-0.9923 -0.1240 0 0.0433 -0.3460 0.9372"/>
+    <camera name="right" pos="-0.9 -2.4 1.8" xyaxes="0.9923 -0.1240 0 0.0433 0.3460 0.9372"/>
     <camera name="side_view" pos="-0.4 -3.6 1.5" xyaxes="1 0 0 0 0.25 0.97"/>
   </worldbody>
   <actuator>

@@ -21,7 +21,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from ..vision import BALL_RADIUS, TABLE_HALF, TABLE_Z, BallEKF, StereoCamera, default_cameras
+from ..vision import BALL_RADIUS, TABLE_HALF, TABLE_Z, BallEKF, StereoCamera
 
 SCENE = files("flair_lib") / "assets" / "table_tennis.xml"
 JOINTS = [f"j{i}" for i in range(1, 8)]
@@ -33,6 +33,29 @@ HOME = np.array([0.27, 1.15, -0.85, 1.01, 0.13, -0.75, 0.68])
 KP = np.array([400.0, 400.0, 200.0, 150.0, 50.0, 50.0, 20.0])
 KD = np.array([20.0, 20.0, 8.0, 5.0, 1.0, 1.0, 0.3])
 NET_TOP = TABLE_Z + 0.1525
+# the scene's three stereo pairs and the time of each one's first frame (unsynchronised, as real cameras)
+CAMERA_PHASES = {"overhead": 0.0, "left": 0.005, "right": 0.011}
+
+
+def arm_addresses(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The arm joints' qpos and dof addresses and their lower and upper limits, each (7,)."""
+    ids = [model.joint(j).id for j in JOINTS]
+    lo, hi = model.jnt_range[ids].T
+    return model.jnt_qposadr[ids], model.jnt_dofadr[ids], lo, hi
+
+
+def scene_cameras(model: mujoco.MjModel) -> list[StereoCamera]:
+    """The detection cameras at the poses of the scene's cameras (one source for rendering and
+    detection); a MuJoCo camera looks along the negative z axis of its frame."""
+    out = []
+    for name, phase in CAMERA_PHASES.items():
+        i = model.camera(name).id
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.cam_quat[i])
+        pos = model.cam_pos[i].astype(float)
+        target = pos - rot.reshape(3, 3)[:, 2]
+        out.append(StereoCamera(name, tuple(pos.tolist()), tuple(target.tolist()), phase=phase))
+    return out
 
 
 @dataclass(frozen=True)
@@ -69,11 +92,9 @@ class TableTennisEnv(gym.Env):
         self.model = mujoco.MjModel.from_xml_path(str(SCENE))
         self.data = mujoco.MjData(self.model)
         self.feeder, self.robot = feeder, robot
-        self.cameras = default_cameras() if cameras is None else cameras
+        self.cameras = scene_cameras(self.model) if cameras is None else cameras
         self.outliers, self.render_mode = outliers, render_mode
-        self.qadr = np.array([self.model.joint(j).qposadr[0] for j in JOINTS])
-        self.vadr = np.array([self.model.joint(j).dofadr[0] for j in JOINTS])
-        self.lo, self.hi = self.model.jnt_range[[self.model.joint(j).id for j in JOINTS]].T
+        self.qadr, self.vadr, self.lo, self.hi = arm_addresses(self.model)
         self.ball_geom = self.model.geom("ball").id
         self.paddle_geom = self.model.geom("paddle").id
         self.table_geom = self.model.geom("table").id
@@ -108,8 +129,10 @@ class TableTennisEnv(gym.Env):
         if self._prev_x < 0 <= x:  # crossing the net's plane towards the far side
             self.net_crossings.append((self.t, float(self.data.qpos[2])))
         self._prev_x = x
-        for cam_i, cam in enumerate(self.cameras):  # camera frames that fall in this physics step
-            for ft in cam.frame_times(self.t - 1.0 / self.robot.physics_hz, self.t):
+        for cam_i, cam in enumerate(self.cameras):  # camera frames that fell in this physics step
+            while self._next_frame[cam_i] < self.t - 1e-12:
+                ft = self._next_frame[cam_i]
+                self._next_frame[cam_i] += 1.0 / cam.rate_hz
                 det = cam.detect(self.ball, self.rng, self.outliers)
                 if det is not None:
                     self.detections.append((ft, cam_i, *det))
@@ -142,6 +165,7 @@ class TableTennisEnv(gym.Env):
         self.data.qvel[3:6] = self.rng.normal(0, f.spin_sigma, 3)
         mujoco.mj_forward(self.model, self.data)
         self._k, self.t, self.steps = 0, 0.0, 0
+        self._next_frame = [cam.phase for cam in self.cameras]
         self.ekf, self.detections, self.hit_time, self.table_contacts = BallEKF(), [], None, []
         self.net_crossings, self._prev_x, self.hit_velocity = [], float(self.data.qpos[0]), None
         self.truth = []
