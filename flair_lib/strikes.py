@@ -7,16 +7,10 @@ with a null-space pull towards the ready pose) turns the path into joint positio
 what a person guiding the arm by hand would have recorded. Five noisy versions of each strike are
 replayed on the simulated robot and the best is kept, as the paper did.
 
-Status (issue 7, in progress). Five noisy demonstrations per strike (``DEMO_NOISE``) replayed on
-three feeder launches (seeds 0-2), landed on the far side: push 15 of 15 (best of five: 3 of 3
-launches), lob 3 of 15 (2 of 3), slice 1 of 15 (1 of 3), topspin 0 of 15. All but push are fragile:
-a change of which camera frames fall in which physics step (same noise model) moved lob from 6 to 3,
-topspin from 2 to 0 and slice from 0 to 1 landings. The arm is short for the hitting plane: 0.9 m
-from the shoulder the blade can face the far side only in a small region, so the swings travel up and
-across more than forward, and the EKF's interception (about 3 cm, 10 ms off when the swing is
-planned) plus the PD loop's lag decide contact. Next: shape slice and topspin within the reachable
-region, time-parametrise swings under joint-velocity limits, then the warm-start training of the
-strike policies.
+Measured (``best_of_noisy`` on feeder launches 0-4, five noisy demonstrations each, 25 replays per
+strike), landed on the far side: push 25, slice 20, topspin 22, lob 24. Before the swing was planned
+as key poses joined in joint space, and before the position loop interpolated its targets, the same
+count on launches 0-2 was 15 / 1 / 0 / 3 of 15: the paddle lagged its plan by 4-8 cm.
 """
 
 from __future__ import annotations
@@ -47,12 +41,18 @@ class Strike:
     length: float = 0.5
     backswing: float = 0.6
 
+    @property
+    def unit(self) -> np.ndarray:
+        """The direction of travel as a unit 3-vector (x, 0, z)."""
+        d = np.array([self.direction[0], 0.0, self.direction[1]])
+        return d / np.linalg.norm(d)
+
 
 STRIKES = {
     "push": Strike("push", (1.0, 0.1), 0.7, 0.35, length=0.35),
     "slice": Strike("slice", (1.0, -0.4), 1.2, 0.6, length=0.4),
-    "topspin": Strike("topspin", (0.6, 1.0), 1.3, 0.1, length=0.2),
-    "lob": Strike("lob", (0.5, 1.0), 1.0, 0.9, length=0.4),
+    "topspin": Strike("topspin", (0.6, 1.0), 1.8, 0.2, length=0.2),
+    "lob": Strike("lob", (0.5, 1.0), 1.0, 0.55, length=0.4),
 }
 
 
@@ -96,6 +96,16 @@ class IK:
         h /= np.linalg.norm(h)
         return np.stack([h, np.cross(n, h), n], axis=1)
 
+    def joint_velocity(self, q: np.ndarray, v: np.ndarray, damping: float = 0.05) -> np.ndarray:
+        """Joint velocity (7,) that moves the paddle centre at ``v`` (3,) without turning the blade:
+        the damped pseudo-inverse of the site Jacobian at ``q``."""
+        jp, jr = np.zeros((3, self.model.nv)), np.zeros((3, self.model.nv))
+        self.frame(q)
+        mujoco.mj_comPos(self.model, self.data)
+        mujoco.mj_jacSite(self.model, self.data, jp, jr, self.site)
+        j = np.vstack([jp[:, self.vadr], jr[:, self.vadr]])
+        return j.T @ np.linalg.solve(j @ j.T + damping**2 * np.eye(6), np.concatenate([v, np.zeros(3)]))
+
     def solve(self, pos: np.ndarray, normal: np.ndarray, q0: np.ndarray) -> tuple[np.ndarray, float]:
         """Joint positions reaching ``pos`` with blade normal ``normal``; and the position error (m)."""
         q = np.array(q0, dtype=float)
@@ -127,17 +137,13 @@ def blade_normal(tilt: float, yaw: float = 0.0) -> np.ndarray:
     return np.array([np.cos(tilt) * np.cos(yaw), np.cos(tilt) * np.sin(yaw), np.sin(tilt)])
 
 
-def paddle_path(strike: Strike, p_hit: np.ndarray, t_hit: float, times: np.ndarray,
-                offset: np.ndarray | None = None) -> np.ndarray:
-    """Paddle-centre positions at ``times`` (T,) -> (T, 3): a straight segment through ``p_hit``
-    (shifted by ``offset``) along the strike's direction, passed at ``speed`` around ``t_hit``,
-    held at its ends."""
-    d = np.array([strike.direction[0], 0.0, strike.direction[1]])
-    d /= np.linalg.norm(d)
-    before, after = strike.length * strike.backswing, strike.length * (1 - strike.backswing)
-    s = np.clip(strike.speed * (times - t_hit), -before, after)  # arc length from the contact point
-    centre = p_hit + (offset if offset is not None else 0.0)
-    return centre + s[:, None] * d - 0.02 * d  # meet the ball 2 cm before the path's centre (a hit, not a graze)
+def hermite(q0: np.ndarray, v0: np.ndarray, q1: np.ndarray, v1: np.ndarray, tau: np.ndarray,
+            duration: float) -> np.ndarray:
+    """Cubic Hermite segment in joint space: positions at ``tau`` in [0, 1] (T,) -> (T, 7), from
+    (``q0``, ``v0``) to (``q1``, ``v1``), velocities in rad/s over ``duration`` s."""
+    t = np.clip(tau, 0.0, 1.0)[:, None]
+    h00, h10, h01, h11 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t, -2 * t**3 + 3 * t**2, t**3 - t**2
+    return h00 * q0 + h10 * duration * v0 + h01 * q1 + h11 * duration * v1
 
 
 @dataclass
@@ -146,7 +152,9 @@ class Demonstration:
 
     strike: str
     q: np.ndarray
-    ik_error: float  # worst paddle-position error of the IK along the path (m)
+    ik_error: float  # worst paddle-position error of the IK at the key poses (m)
+    t_hit: float = float("nan")  # planned contact, seconds after the episode's start
+    p_hit: np.ndarray | None = None  # planned contact point (3,)
 
 
 def ik_restarts(ik: IK, n: int, r: np.random.Generator) -> list[np.ndarray]:
@@ -154,48 +162,77 @@ def ik_restarts(ik: IK, n: int, r: np.random.Generator) -> list[np.ndarray]:
     return [r.uniform(0.8 * ik.lo, 0.8 * ik.hi) for _ in range(n)]
 
 
-def min_jerk(tau: np.ndarray) -> np.ndarray:
-    tau = np.clip(tau, 0.0, 1.0)
-    return 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+def _key_poses(ik: IK, strike: Strike, p_hit: np.ndarray, normal: np.ndarray, q_near: np.ndarray,
+               r: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """IK at the backswing, contact and follow-through points: ``(q_back, q_hit, qd_hit, q_end, err)``."""
+    before, after = strike.length * strike.backswing, strike.length * (1 - strike.backswing)
+    sols = [ik.solve(p_hit, normal, q0) for q0 in (q_near, HOME, *ik_restarts(ik, 6, r))]
+    good = [x for x in sols if x[1] < 0.005]  # of the accurate ones, the nearest to where the arm is
+    q_hit, err = min(good, key=lambda x: np.abs(x[0] - q_near).max()) if good else min(sols, key=lambda x: x[1])
+    q_back, e_back = ik.solve(p_hit - before * strike.unit, normal, q_hit)
+    q_end, e_end = ik.solve(p_hit + after * strike.unit, normal, q_hit)
+    return q_back, q_hit, ik.joint_velocity(q_hit, strike.speed * strike.unit), q_end, max(err, e_back, e_end)
+
+
+def _swing(times: np.ndarray, knots: list[tuple[float, np.ndarray, np.ndarray]]) -> np.ndarray:
+    """Joint positions at ``times`` through ``knots`` = [(t, q, qd), ...], Hermite between them and
+    held after the last."""
+    qs = np.tile(knots[0][1], (len(times), 1)).astype(float)
+    for (ta, qa, va), (tb, qb, vb) in zip(knots[:-1], knots[1:], strict=True):
+        sel = (times >= ta) & (times <= tb)
+        qs[sel] = hermite(qa, va, qb, vb, (times[sel] - ta) / (tb - ta), tb - ta)
+    qs[times > knots[-1][0]] = knots[-1][1]
+    return qs
 
 
 def plan(env: TableTennisEnv, strike: Strike, r: np.random.Generator | None = None, ik: IK | None = None,
-         noise: tuple[float, float, float] = (0.0, 0.0, 0.0), plan_step: int = 15, blend_steps: int = 15
-         ) -> Demonstration:
+         noise: tuple[float, float, float] = (0.0, 0.0, 0.0), replan_steps: tuple[int, ...] = (15, 30),
+         earliest_backswing: float = 0.25) -> Demonstration:
     """The joint trajectory of ``strike`` for the ball of the current episode (call right after
-    ``reset``; the episode is used up). The demonstrator holds the ready pose while the tracker
-    settles (``plan_step`` steps: right after the cameras first see the ball its velocity is a
-    finite difference of noisy detections), predicts the interception, blends to the start of the
-    swing (minimum jerk, ``blend_steps``) and swings. ``noise`` = (timing s, position m, tilt rad)
-    standard deviations of a human demonstrator."""
+    ``reset``; the episode is used up).
+
+    The swing is three key poses from IK (backswing, contact, follow-through) joined by cubic
+    Hermite segments in joint space: at rest at the backswing, at the contact pose at the predicted
+    time with the joint velocity J^+ v that moves the paddle at the strike's speed and direction, at
+    rest again at the end. Three IK solves instead of one per waypoint: a Cartesian path solved
+    point by point jumped IK branches after contact (0.25 rad in one 10 ms step) and needed more
+    torque than the arm has. The demonstrator starts towards the backswing at once, aiming at the
+    feeder's line (y = 0: the EKF's first lateral prediction is off by up to 0.95 m), and re-plans
+    from the current pose and velocity after each of ``replan_steps`` (its lateral error is 1-6 cm
+    after 15 steps); the backswing is reached no earlier than ``earliest_backswing`` s (waiting for
+    the settled prediction left 0.1 s to get there, and the shoulder saturated).
+    ``noise`` = (timing s, position m, tilt rad) standard deviations of a human demonstrator."""
     ik = ik or IK()
     r = r or rng(0, "strike-plan")
-    start = env.q
-    for _ in range(plan_step):
-        env.step(np.zeros(7))
-    p_hit, t_hit = interception(env.ekf, env.t)
     dt = 1.0 / env.robot.policy_hz
-    times = env.t0 + dt * np.arange(env.robot.horizon + 1)
-    t_hit = t_hit + r.normal(0, noise[0])
-    path = paddle_path(strike, p_hit, t_hit, times, offset=r.normal(0, noise[1], 3))
-    normal = blade_normal(strike.tilt + r.normal(0, noise[2]))
-    # the contact pose first (the best of a few starts), then the path by continuation away from it,
-    # backwards to the swing's start and forwards to its end: neighbouring waypoints stay on one branch
-    k_hit = int(np.clip(np.searchsorted(times, t_hit), plan_step, len(times) - 1))
-    starts = [start, HOME, *ik_restarts(ik, 6, r)]
-    sols = [ik.solve(path[k_hit], normal, q0) for q0 in starts]
-    good = [x for x in sols if x[1] < 0.005]  # of the accurate ones, the nearest to where the arm is
-    q_hit, err_hit = (min(good, key=lambda x: np.abs(x[0] - start).max()) if good else min(sols, key=lambda x: x[1]))
-    qs = np.tile(start, (len(times), 1)).astype(float)
-    qs[k_hit], worst = q_hit, err_hit
-    for order in (range(k_hit - 1, plan_step - 1, -1), range(k_hit + 1, len(times))):
-        q = q_hit
-        for k in order:
-            q, err = ik.solve(path[k], normal, q)
-            qs[k], worst = q, max(worst, err)
-    w = min_jerk((np.arange(len(qs)) - plan_step) / blend_steps)[:, None]
-    qs = start + w * (qs - start)  # hold, then blend into the swing
-    return Demonstration(strike.name, qs, worst)
+    times = dt * np.arange(env.robot.horizon + 1)  # seconds since the episode's start
+    d_time, d_pos, d_tilt = r.normal(0, noise[0]), r.normal(0, noise[1], 3), r.normal(0, noise[2])
+    normal = blade_normal(strike.tilt + d_tilt)
+    before, after = strike.length * strike.backswing, strike.length * (1 - strike.backswing)
+    start, zero = env.q, np.zeros(7)
+
+    def knots(q_near, lateral=True):
+        p_hit, t_hit = interception(env.ekf, env.t)
+        p_hit[1] *= lateral
+        t_hit = t_hit - env.t0 + d_time
+        p_hit = p_hit + d_pos - 0.02 * strike.unit  # meet it 2 cm early: a hit, not a graze
+        q_back, q_hit, qd_hit, q_end, err = _key_poses(ik, strike, p_hit, normal, q_near, r)
+        t_back = max(t_hit - 2 * before / strike.speed, earliest_backswing)  # rest -> v covers length at v / 2
+        return [(t_back, q_back, zero), (t_hit, q_hit, qd_hit), (t_hit + 2 * after / strike.speed, q_end, zero)], \
+            err, p_hit, t_hit
+
+    plan_knots, err, p_hit, t_hit = knots(start, lateral=False)
+    qs = _swing(times, [(0.0, start, zero), *plan_knots])
+    done = 0
+    for step in replan_steps:
+        for k in range(done, step):
+            env.step(qs[k + 1] - env.q)
+        done = step
+        t_p, v_p = times[step], (qs[step + 1] - qs[step - 1]) / (2 * dt)
+        plan_knots, err, p_hit, t_hit = knots(plan_knots[1][1])
+        later = times >= t_p
+        qs[later] = _swing(times[later], [(t_p, qs[step], v_p), *[k for k in plan_knots if k[0] > t_p + dt]])
+    return Demonstration(strike.name, np.clip(qs, ik.lo, ik.hi), err, t_hit, p_hit)
 
 
 def replay(env: TableTennisEnv, demo: Demonstration, seed: int) -> tuple[dict, list]:

@@ -119,7 +119,15 @@ class TableTennisEnv(gym.Env):
 
     def _physics_step(self) -> None:
         if self._k % self.pd_every == 0:  # the 500 Hz position loop, gravity and Coriolis compensated
-            tau = KP * (self.q_des - self.q) - KD * self.qd + self.data.qfrc_bias[self.vadr]
+            # the 100 Hz target is interpolated over its step (position and velocity reference), as a
+            # robot's trajectory controller does: a plain PD on a step target lagged a fast swing by
+            # 4-8 cm on average (up to 27 cm) at the paddle, which decided whether it met the ball
+            frac = (self._k - self._k_target + self.pd_every) / self.substeps
+            if frac < 1.0:
+                ref, vref = self._ref0 + frac * (self.q_des - self._ref0), self._vref
+            else:
+                ref, vref = self.q_des, 0.0
+            tau = KP * (ref - self.q) + KD * (vref - self.qd) + self.data.qfrc_bias[self.vadr]
             self.data.ctrl[:] = np.clip(tau, *self.model.actuator_ctrlrange.T)
         mujoco.mj_step(self.model, self.data)
         self._k += 1
@@ -156,6 +164,7 @@ class TableTennisEnv(gym.Env):
         start = (options or {}).get("q0", HOME)
         self.data.qpos[self.qadr] = start
         self.q_des = np.asarray(start, dtype=float).copy()
+        self._ref0, self._vref, self._k_target = self.q_des.copy(), np.zeros(7), 0
         sp = f.speed + self.rng.normal(0, f.speed_sigma)
         el = f.elevation + self.rng.normal(0, f.angle_sigma)
         az = f.azimuth + self.rng.normal(0, f.angle_sigma)
@@ -187,7 +196,10 @@ class TableTennisEnv(gym.Env):
 
     def step(self, action):
         a = np.clip(np.asarray(action, dtype=float), -self.robot.max_delta, self.robot.max_delta)
-        self.q_des = np.clip(self.q + a, self.lo, self.hi)
+        self._ref0 = self.q
+        self.q_des = np.clip(self._ref0 + a, self.lo, self.hi)
+        self._vref = (self.q_des - self._ref0) * self.robot.policy_hz
+        self._k_target = self._k
         for _ in range(self.substeps):
             self._physics_step()
         self.truth.append((self.t, *self.ball))
