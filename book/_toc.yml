@@ -26,3 +26,4 @@ parts:
   - caption: Table tennis (simulated)
     chapters:
       - file: notebooks/table_tennis_vision
+      - file: notebooks/table_tennis_strikes

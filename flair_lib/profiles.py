@@ -127,6 +127,20 @@ class TableTennis:
     """The simulated table-tennis robot (``flair_lib.envs.table_tennis``)."""
 
     vision_launches: int = 30  # feeder launches per condition in ``table_tennis_vision``
+    demos_per_strike: int = 5  # noisy kinesthetic demonstrations, the best kept (the paper's five)
+    augment_episodes: int = 10  # warm-start phase 2 replays (the paper's 10)
+    dagger_iterations: int = 8  # warm-start phase 3, at most
+    dagger_episodes: int = 4  # rollouts per DAgger iteration
+    fit_epochs: int = 500  # full-batch Adam steps per fit
+    eval_episodes: int = 4  # policy rollouts after each fit (the warm-start learning curve)
+    strike_launches: int = 20  # fresh launches scoring each finished policy and the 90/10 mixture
+
+    def warm_start(self):
+        from .strike_policies import WarmStart
+
+        return WarmStart(epochs=self.fit_epochs, augment_episodes=self.augment_episodes,
+                         dagger_iterations=self.dagger_iterations, dagger_episodes=self.dagger_episodes,
+                         eval_episodes=self.eval_episodes)
 
 
 @dataclass(frozen=True)
@@ -186,7 +200,8 @@ PROFILES: dict[str, Profile] = {
                           cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3),
                           eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2, max_demos=3,
                           epsilon=_per_domain(-1e9, -1e9, -1e9)),  # smoke: always try a new strategy
-        table_tennis=TableTennis(vision_launches=3),
+        table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, augment_episodes=2, dagger_iterations=1,
+                                 dagger_episodes=1, fit_epochs=100, eval_episodes=1, strike_launches=2),
     ),
     "quick": Profile(
         name="quick",
@@ -214,7 +229,8 @@ PROFILES: dict[str, Profile] = {
         mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
         lifelong=Lifelong(airl_iterations=_per_domain(600, 1000, 1800), msrd_iterations=_per_domain(400, 100, 100),
                           cap=_per_domain(2000, 900, 900)),
-        table_tennis=TableTennis(vision_launches=100),
+        table_tennis=TableTennis(vision_launches=100, dagger_iterations=20, dagger_episodes=10, eval_episodes=10,
+                                 strike_launches=100),
     ),
 }
 

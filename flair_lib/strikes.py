@@ -50,9 +50,9 @@ class Strike:
 
 STRIKES = {
     "push": Strike("push", (1.0, 0.1), 0.7, 0.35, length=0.35),
-    "slice": Strike("slice", (1.0, -0.4), 1.2, 0.6, length=0.4),
+    "slice": Strike("slice", (1.0, -0.8), 1.8, 0.5, length=0.4),
     "topspin": Strike("topspin", (0.6, 1.0), 1.8, 0.2, length=0.2),
-    "lob": Strike("lob", (0.5, 1.0), 1.0, 0.55, length=0.4),
+    "lob": Strike("lob", (0.3, 1.0), 1.6, 0.65, length=0.4),
 }
 
 

@@ -138,3 +138,42 @@ def test_best_of_five_noisy_demonstrations_is_the_best_replay():
     assert len(outcomes) == 3 and demo.strike == "push"
     out, _ = strikes.replay(env, demo, seed=1)
     assert strikes.score(out) == max(strikes.score(o) for o in outcomes)
+
+
+def test_position_loop_tracks_a_ramp_within_a_step():
+    # the 500 Hz loop interpolates each 100 Hz target: a joint ramp commanded with Equation 1's
+    # actions (next target minus the current position) is followed: after the start-up transient
+    # (about 50 ms from rest, at most ~1.3 steps behind) within a quarter of one step
+    env = TableTennisEnv()
+    env.reset(seed=0)
+    target = env.q.copy()
+    errs = []
+    for _ in range(20):
+        target[3] += 0.02  # rad per 10 ms step: 2 rad/s at the elbow
+        env.step(target - env.q)
+        errs.append(abs(env.q[3] - target[3]))
+    assert max(errs) < 0.03 and max(errs[6:]) < 0.005
+
+
+@pytest.mark.parametrize("name", ["slice", "topspin", "lob"])
+def test_every_strike_demonstration_lands_on_a_known_launch(name):
+    from flair_lib import strikes
+
+    env = TableTennisEnv()
+    env.reset(seed=0)
+    demo = strikes.plan(env, strikes.STRIKES[name])
+    out, _ = strikes.replay(env, demo, seed=0)
+    assert out["contact"] and out["over_net"]
+    assert np.isfinite(out["apex"]) and len(out["exit_velocity"]) == 3
+
+
+def test_strike_styles_differ_in_the_ball_they_send():
+    from flair_lib import strikes
+
+    env = TableTennisEnv()
+    apex, speed = {}, {}
+    for name in ("topspin", "lob"):
+        env.reset(seed=0)
+        out, _ = strikes.replay(env, strikes.plan(env, strikes.STRIKES[name]), seed=0)
+        apex[name], speed[name] = out["apex"], out["exit_velocity"][0]
+    assert apex["lob"] > apex["topspin"] + 0.3 and speed["topspin"] > speed["lob"] + 0.5

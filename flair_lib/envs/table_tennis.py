@@ -137,6 +137,13 @@ class TableTennisEnv(gym.Env):
         if self._prev_x < 0 <= x:  # crossing the net's plane towards the far side
             self.net_crossings.append((self.t, float(self.data.qpos[2])))
         self._prev_x = x
+        if self.hit_time is not None:  # the strike's signature: exit velocity and spin, 20 ms after contact
+            if self.exit is None and self.t >= self.hit_time + 0.02:
+                rot = np.zeros(9)
+                mujoco.mju_quat2Mat(rot, self.data.qpos[3:7])
+                # a free joint's angular velocity is in the ball's own frame: turn it into the world's
+                self.exit = np.concatenate([self.data.qvel[:3], rot.reshape(3, 3) @ self.data.qvel[3:6]])
+            self.apex = max(self.apex, float(self.data.qpos[2]))
         for cam_i, cam in enumerate(self.cameras):  # camera frames that fell in this physics step
             while self._next_frame[cam_i] < self.t - 1e-12:
                 ft = self._next_frame[cam_i]
@@ -176,7 +183,7 @@ class TableTennisEnv(gym.Env):
         self._k, self.t, self.steps = 0, 0.0, 0
         self._next_frame = [cam.phase for cam in self.cameras]
         self.ekf, self.detections, self.hit_time, self.table_contacts = BallEKF(), [], None, []
-        self.net_crossings, self._prev_x, self.hit_velocity = [], float(self.data.qpos[0]), None
+        self.net_crossings, self._prev_x, self.exit, self.apex = [], float(self.data.qpos[0]), None, -np.inf
         self.truth = []
         while self.ball[0] > self.robot.camera_start_x or self.ekf.x is None:  # until the cameras have it
             self._physics_step()
@@ -225,9 +232,13 @@ class TableTennisEnv(gym.Env):
         on_table = landing is not None and abs(landing[0]) <= TABLE_HALF[0] and abs(landing[1]) <= TABLE_HALF[1]
         dist = float(np.hypot(landing[0] - self.robot.target[0], landing[1] - self.robot.target[1])) \
             if landing is not None else np.nan
+        exit_v = self.exit if self.exit is not None else np.full(6, np.nan)
         return {"contact": self.hit_time is not None, "over_net": crossed_net,
                 "landed": bool(on_table and crossed_net), "landing": None if landing is None else list(landing),
-                "target_distance": dist}
+                "target_distance": dist,
+                "exit_velocity": exit_v[:3].tolist(),  # m/s, world frame
+                "spin": float(exit_v[4]),  # rad/s about +y: > 0 topspin for a ball flying to +x
+                "apex": float(self.apex - TABLE_Z) if self.hit_time is not None else np.nan}  # m above the table
 
     def render(self):
         if self._renderer is None:
