@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import copy
 import sys
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -193,8 +193,9 @@ def launch_seed(seed: int, *keys: object) -> int:
 def train_strikes(cfg: WarmStart, seed: int, demos_per_strike: int = 5, max_launches: int = 5,
                   progress: bool = True) -> dict:
     """Every prototypical strike: the best of ``demos_per_strike`` noisy kinesthetic demonstrations
-    on its own launch (up to ``max_launches`` launches until one lands), then the three warm-start phases; cached by configuration, seed and code
-    (a finished strike is kept, so an interrupted run resumes at the strike it was on).
+    on its own launch (up to ``max_launches`` launches until one lands), then the three warm-start
+    phases; cached by configuration, seed and code (a finished strike is kept, so an interrupted
+    run resumes at the strike it was on).
     Returns ``{strike: {"policy", "demo", "history", "demo_outcomes", "demo_launch"}}``."""
     from . import cache, strikes, vision
     from .envs import table_tennis
