@@ -8,7 +8,9 @@ what a person guiding the arm by hand would have recorded. Five noisy versions o
 replayed on the simulated robot and the best is kept, as the paper did.
 
 Measured (``best_of_noisy`` on feeder launches 0-4, five noisy demonstrations each, 25 replays per
-strike), landed on the far side: push 25, slice 20, topspin 22, lob 24. Before the swing was planned
+strike, each planned for the launch it is replayed on), landed on the far side: push 25, slice 22,
+topspin 22, lob 24. One demonstration replayed on *other* launches lands far less often (the
+``table_tennis_strikes`` notebook): its swing is fixed while the ball varies. Before the swing was planned
 as key poses joined in joint space, and before the position loop interpolated its targets, the same
 count on launches 0-2 was 15 / 1 / 0 / 3 of 15: the paddle lagged its plan by 4-8 cm.
 """
