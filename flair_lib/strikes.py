@@ -223,13 +223,18 @@ def plan(env: TableTennisEnv, strike: Strike, r: np.random.Generator | None = No
         return [(t_back, q_back, zero), (t_hit, q_hit, qd_hit), (t_hit + 2 * after / strike.speed, q_end, zero)], \
             err, p_hit, t_hit
 
-    plan_knots, err, p_hit, t_hit = knots(start, lateral=False)
-    qs = _swing(times, [(0.0, start, zero), *plan_knots])
     done = 0
-    for step in replan_steps:
+    while env.ekf.x is None:  # the tracker has not started yet: hold still
+        env.step(zero)
+        done += 1
+    plan_knots, err, p_hit, t_hit = knots(start, lateral=False)
+    qs = _swing(times, [(times[done], start, zero), *plan_knots])
+    for step in (s for s in replan_steps if s > done):
         for k in range(done, step):
             env.step(qs[k + 1] - env.q)
         done = step
+        if env.ekf.x is None:  # the tracker is restarting: keep the plan
+            continue
         t_p, v_p = times[step], (qs[step + 1] - qs[step - 1]) / (2 * dt)
         plan_knots, err, p_hit, t_hit = knots(plan_knots[1][1])
         later = times >= t_p

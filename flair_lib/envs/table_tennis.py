@@ -185,7 +185,12 @@ class TableTennisEnv(gym.Env):
         self.ekf, self.detections, self.hit_time, self.table_contacts = BallEKF(), [], None, []
         self.net_crossings, self._prev_x, self.exit, self.apex = [], float(self.data.qpos[0]), None, -np.inf
         self.truth = []
-        while self.ball[0] > self.robot.camera_start_x or self.ekf.x is None:  # until the cameras have it
+        # the episode starts at the first camera frame that sees the ball (not when the EKF has its
+        # three detections: that wait varied by 20 ms and doubled the ball's timing spread)
+        while self.ball[0] > self.robot.camera_start_x:
+            self._physics_step()
+        crossed = self.t
+        while not any(not d[4] and d[0] >= crossed for d in self.detections):
             self._physics_step()
             if self.t > 2.0:
                 raise RuntimeError("the cameras never saw the ball: check the feeder and camera settings")
@@ -194,8 +199,10 @@ class TableTennisEnv(gym.Env):
 
     def _obs(self) -> np.ndarray:
         est = self.ekf.position(self.t)
-        if est is not None:  # while the tracker restarts, the policy keeps the last estimate
+        if est is not None:
             self._ball_est = est
+        elif self.ekf.x is None:  # no track yet, or it is restarting: the latest detection
+            self._ball_est = np.asarray(self.detections[-1][2], dtype=float)
         return np.concatenate([self.q, self.qd, self._ball_est])
 
     def _info(self) -> dict:
