@@ -27,3 +27,4 @@ parts:
     chapters:
       - file: notebooks/table_tennis_vision
       - file: notebooks/table_tennis_strikes
+      - file: notebooks/table1_user_study

@@ -144,6 +144,19 @@ class TableTennis:
 
 
 @dataclass(frozen=True)
+class UserStudy:
+    """``table1_user_study``: simulated participants (``flair_lib.user_study``); the paper's design."""
+
+    participants: int = 28
+    mixtures: int = 20  # FLAIR's policy mixtures of the four strike policies, shared by all
+    demos_per_participant: int = 5
+    mixture_rollouts: int = 5  # per mixture, for its state distribution
+    repeats: int = 4  # strikes of each policy a participant rates (3 policies: 12 strikes)
+    scratch_episodes: int = 20  # the learning-from-scratch budget on the robot (the paper's 20)
+    validation_studies: int = 500  # simulated studies per validation condition
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     seed: int
@@ -155,6 +168,7 @@ class Profile:
     mixture_optimisers: MixtureOptimisers
     lifelong: Lifelong
     table_tennis: TableTennis = TableTennis()
+    user_study: UserStudy = UserStudy()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -202,6 +216,8 @@ PROFILES: dict[str, Profile] = {
                           epsilon=_per_domain(-1e9, -1e9, -1e9)),  # smoke: always try a new strategy
         table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, augment_episodes=2, dagger_iterations=1,
                                  dagger_episodes=1, fit_epochs=100, eval_episodes=1, strike_launches=2),
+        user_study=UserStudy(participants=4, mixtures=3, demos_per_participant=2, mixture_rollouts=1, repeats=1,
+                             validation_studies=40),
     ),
     "quick": Profile(
         name="quick",

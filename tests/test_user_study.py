@@ -1,0 +1,43 @@
+"""The simulated participants and their questionnaire."""
+
+import numpy as np
+import pytest
+
+from flair_lib import user_study as us
+from flair_lib.seeding import rng
+
+
+def test_items_are_the_papers_ten_with_the_negative_ones_reverse_coded():
+    assert len(us.ITEMS) == 10
+    assert [i + 1 for i, (_, _, neg) in enumerate(us.ITEMS) if neg] == [4, 5, 6, 9, 10]
+    assert [c for _, c, _ in us.ITEMS] == ["strategy"] * 6 + ["task"] * 4
+    best = np.array([5, 5, 5, 1, 1, 1, 5, 5, 1, 1])  # full agreement with every positive item
+    assert us.score(best) == (30, 20) and us.score(6 - best) == (6, 4)
+    with pytest.raises(ValueError, match="1-5"):
+        us.score(np.zeros(10, int))
+
+
+def test_respondent_answers_follow_what_they_see():
+    r = rng(0, "t")
+    good = np.mean([us.score(us.respond(1.0, 1.0, 0.0, r)) for _ in range(200)], axis=0)
+    bad = np.mean([us.score(us.respond(0.0, 0.0, 0.0, r)) for _ in range(200)], axis=0)
+    assert good[0] > 27 and good[1] > 18 and bad[0] < 9 and bad[1] < 6
+    style_only = np.mean([us.score(us.respond(0.0, 1.0, 0.0, r)) for _ in range(200)], axis=0)
+    assert style_only[0] > 27 and style_only[1] < 6  # the two components are answered separately
+
+
+def test_participants_are_seeded_blends():
+    a, b = us.participants(5, rng(1, "p")), us.participants(5, rng(1, "p"))
+    assert a == b
+    for p in a:
+        assert np.isclose(sum(p.weights), 1.0) and p.strike.speed > 0 and p.strike.length > 0
+        assert np.isclose(np.hypot(*p.strike.direction), 1.0)
+
+
+def test_observed_style_is_one_for_ones_own_path_and_falls_with_distance():
+    path = np.zeros((101, 3))
+    ep = {"outcome": {"contact": True, "over_net": True, "landed": True, "target_distance": 0.0},
+          "paddle": path}
+    assert us.observe(ep, [path])["u_style"] == pytest.approx(1.0) and us.observe(ep, [path])["u_task"] == 1.0
+    far = us.observe({**ep, "paddle": path + 0.1}, [path])
+    assert far["u_style"] == pytest.approx(np.exp(-np.sqrt(3)), rel=1e-6)
