@@ -128,6 +128,7 @@ class TableTennis:
 
     vision_launches: int = 30  # feeder launches per condition in ``table_tennis_vision``
     demos_per_strike: int = 5  # noisy kinesthetic demonstrations, the best kept (the paper's five)
+    demo_replays: int = 4  # balls each is replayed on to pick the best (its own and new ones)
     augment_episodes: int = 10  # warm-start phase 2 replays (the paper's 10)
     dagger_iterations: int = 8  # warm-start phase 3, at most
     dagger_episodes: int = 4  # rollouts per DAgger iteration
@@ -214,8 +215,9 @@ PROFILES: dict[str, Profile] = {
                           cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3),
                           eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2, max_demos=3,
                           epsilon=_per_domain(-1e9, -1e9, -1e9)),  # smoke: always try a new strategy
-        table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, augment_episodes=2, dagger_iterations=1,
-                                 dagger_episodes=1, fit_epochs=100, eval_episodes=1, strike_launches=2),
+        table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, demo_replays=2, augment_episodes=2,
+                                 dagger_iterations=1, dagger_episodes=1, fit_epochs=100, eval_episodes=1,
+                                 strike_launches=2),
         user_study=UserStudy(participants=4, mixtures=3, demos_per_participant=2, mixture_rollouts=1, repeats=1,
                              validation_studies=40),
     ),

@@ -191,9 +191,10 @@ def launch_seed(seed: int, *keys: object) -> int:
 
 
 def train_strikes(cfg: WarmStart, seed: int, demos_per_strike: int = 5, max_launches: int = 5,
-                  progress: bool = True) -> dict:
-    """Every prototypical strike: the best of ``demos_per_strike`` noisy kinesthetic demonstrations
-    on its own launch (up to ``max_launches`` launches until one lands), then the three warm-start
+                  progress: bool = True, replays: int = 1) -> dict:
+    """Every prototypical strike: the best of ``demos_per_strike`` noisy kinesthetic demonstrations,
+    each replayed on its own ball and ``replays`` - 1 new ones (``strikes.best_of_noisy``; up to
+    ``max_launches`` demonstration launches until a replay lands), then the three warm-start
     phases; cached by configuration, seed and code (a finished strike is kept, so an interrupted
     run resumes at the strike it was on).
     Returns ``{strike: {"policy", "demo", "history", "demo_outcomes", "demo_launch"}}``."""
@@ -205,15 +206,17 @@ def train_strikes(cfg: WarmStart, seed: int, demos_per_strike: int = 5, max_laun
     out = {}
     for name, strike in strikes.STRIKES.items():
         key = cache.cache_key("strike", {"strike": asdict(strike), "warm_start": asdict(cfg), "seed": seed,
-                                         "demos": demos_per_strike, "launches": max_launches}, [], code)
+                                         "demos": demos_per_strike, "launches": max_launches, "replays": replays},
+                              [], code)
 
         def build(work, name=name, strike=strike):
             tries = []  # if none of a launch's demonstrations lands, the demonstrator tries another ball
             for j in range(max_launches):
                 demo_launch = launch_seed(seed, name, "demo", j)
-                demo, outcomes = strikes.best_of_noisy(env, strike, demo_launch, n=demos_per_strike, ik=ik)
+                demo, outcomes = strikes.best_of_noisy(env, strike, demo_launch, n=demos_per_strike, ik=ik,
+                                                       replays=replays)
                 tries.append(outcomes)
-                if any(o["landed"] for o in outcomes):
+                if any(o["replays_landed"] > 0 for o in outcomes):
                     break
             policy, hist = warm_start(env, demo, demo_launch, lambda k: launch_seed(seed, name, "train", k),
                                       cfg, seed, progress)

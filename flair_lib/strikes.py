@@ -265,17 +265,25 @@ def score(outcome: dict) -> tuple:
 
 
 def best_of_noisy(env: TableTennisEnv, strike: Strike, seed: int, n: int = 5,
-                  noise: tuple[float, float, float] = DEMO_NOISE, ik: IK | None = None
+                  noise: tuple[float, float, float] = DEMO_NOISE, ik: IK | None = None, replays: int = 1
                   ) -> tuple[Demonstration, list[dict]]:
     """``n`` noisy kinesthetic demonstrations of ``strike`` for the feeder launch ``seed``, each
-    replayed on the robot; the best (``score``) is kept, as the paper did. Returns it and every
-    replay's outcome."""
+    replayed on the robot; the best is kept, as the paper did. With ``replays`` = 1 a demonstration
+    is replayed on its own ball and ranked by ``score``. With more, it is also replayed on
+    ``replays`` - 1 new balls, as a replay on a real robot meets a new ball. It is then ranked by
+    the share of all its replays that landed (``replays_landed``), then by its own ball's score:
+    this keeps a demonstration that works for the feeder and not only for one ball. Returns the
+    kept demonstration and each demonstration's outcome on its own ball."""
     ik = ik or IK()
     r = rng(seed, "strike-noise", strike.name)
+    others = [int(x) for x in rng(seed, "replay-launches", strike.name).integers(0, 2**31, replays - 1)]
     demos, outcomes = [], []
     for _ in range(n):
         env.reset(seed=seed)
         demos.append(plan(env, strike, r, ik, noise))
-        outcomes.append(replay(env, demos[-1], seed)[0])
-    best = max(range(n), key=lambda i: score(outcomes[i]))
+        own = replay(env, demos[-1], seed)[0]
+        landed = [own["landed"], *(replay(env, demos[-1], launch)[0]["landed"] for launch in others)]
+        outcomes.append({**own, "replays_landed": float(np.mean(landed))})
+    best = max(range(n), key=lambda i: (outcomes[i]["replays_landed"], score(outcomes[i])) if replays > 1
+               else score(outcomes[i]))
     return demos[best], outcomes
