@@ -154,6 +154,11 @@ class UserStudy:
     mixture_rollouts: int = 5  # per mixture, for its state distribution
     repeats: int = 4  # strikes of each policy a participant rates (3 policies: 12 strikes)
     scratch_episodes: int = 20  # the learning-from-scratch budget on the robot (the paper's 20)
+    # how the budget is spent: phase 2 replays, DAgger iterations x rollouts, one evaluation per fit
+    # (5 + 3 x 2 + 5 = 16 episodes; the notebook checks the count the training records)
+    scratch_augment: int = 5
+    scratch_dagger_iterations: int = 3
+    scratch_dagger_episodes: int = 2
     validation_studies: int = 500  # simulated studies per validation condition
 
 

@@ -15,8 +15,6 @@ import numpy as np
 import pandas as pd
 import pingouin as pg
 
-COLUMNS = ("participant", "policy", "score")
-
 
 def _check(df: pd.DataFrame, dv: str = "score") -> None:
     missing = [c for c in ("participant", "policy", dv) if c not in df.columns]

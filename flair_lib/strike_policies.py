@@ -33,7 +33,7 @@ from tqdm.auto import tqdm
 from .envs.table_tennis import TableTennisEnv
 from .policies import mlp
 from .seeding import int_seed, rng, torch_generator
-from .strikes import Demonstration
+from .strikes import Demonstration, play
 
 
 @dataclass(frozen=True)
@@ -84,32 +84,6 @@ def mixture(policies: Sequence[StrikePolicy], weights: Sequence[float]) -> Calla
     return act
 
 
-def play(env: TableTennisEnv, act: Callable[[np.ndarray], np.ndarray] | None, launch: int,
-         demo: Demonstration | None = None, beta: float = 0.0, noise: float = 0.0,
-         r: np.random.Generator | None = None) -> dict:
-    """One episode on feeder launch ``launch``: observations (T, 17), joint positions (T + 1, 7),
-    executed actions (T, 7), the Equation 1 labels (T, 7) if ``demo`` is given, the paddle path
-    (T + 1, 3) and the strike's outcome. The executed action is ``beta * label + (1 - beta) *
-    act(obs)`` plus Gaussian ``noise`` (rad, from ``r``): ``beta = 1`` replays the demonstration,
-    ``beta = 0`` is the policy alone, in between DAgger's mixture of the two."""
-    obs, _ = env.reset(seed=launch)
-    site = env.model.site("paddle_centre").id
-    o, q, a, lab, paddle = [obs], [env.q], [], [], [env.data.site_xpos[site].copy()]
-    for t in range(env.robot.horizon):
-        label = demo.q[t + 1] - env.q if demo is not None else None
-        step = (beta * label if beta else 0.0) + ((1 - beta) * act(obs) if beta < 1 else 0.0)
-        if noise:
-            step = step + r.normal(0.0, noise, 7)
-        a.append(step), lab.append(label)
-        obs, *_ = env.step(step)
-        o.append(obs), q.append(env.q), paddle.append(env.data.site_xpos[site].copy())
-    ep = {"obs": np.array(o[:-1]), "q": np.array(q), "actions": np.array(a), "paddle": np.array(paddle),
-          "outcome": env.outcome()}
-    if demo is not None:  # labels beyond the action bound cannot be executed: taught as the bound
-        ep["labels"] = np.clip(np.array(lab), -env.robot.max_delta, env.robot.max_delta)
-    return ep
-
-
 def _fit(policy: StrikePolicy, obs: np.ndarray, labels: np.ndarray, cfg: WarmStart, seed: int) -> float:
     """Full-batch regression of ``policy`` on the pairs; returns the final mean absolute error."""
     x = torch.as_tensor(obs, dtype=torch.float64)
@@ -119,7 +93,6 @@ def _fit(policy: StrikePolicy, obs: np.ndarray, labels: np.ndarray, cfg: WarmSta
     # deviations DAgger visits into huge inputs (rad, rad/s and m alike: 0.1 is a small move of each)
     policy.obs_std.copy_(x.std(0).clamp_min(0.1))
     opt = torch.optim.Adam(policy.net.parameters(), lr=cfg.lr)
-    torch.manual_seed(int_seed(seed, "strike-fit"))  # Adam has no randomness; kept for any later change
     for _ in range(cfg.epochs):
         opt.zero_grad()
         loss = nn.functional.mse_loss(policy(x), y)
@@ -133,9 +106,10 @@ def warm_start(env: TableTennisEnv, demo: Demonstration, demo_launch: int, launc
                cfg: WarmStart, seed: int, progress: bool = True) -> tuple[StrikePolicy, list[dict]]:
     """Train one strike's policy through the three phases. ``launches(k)`` gives the k-th fresh feeder
     launch (each used once). Returns the policy and one history row per fit: phase, iteration,
-    pairs, training error, and on that fit's evaluation rollouts (the next DAgger iteration's data)
-    the label error and the share of strikes that landed on the far side; ``kept`` marks the fit
-    that is returned."""
+    pairs, training error, on that fit's own policy-only evaluation rollouts the label error and
+    the share of strikes that landed on the far side, and ``episodes``, the robot episodes used so
+    far (phase 2 replays, DAgger rollouts and evaluation rollouts; not the demonstration's own
+    replay); ``kept`` marks the fit that is returned."""
     policy = StrikePolicy(cfg.hidden, torch_generator(seed, "strike-policy", demo.strike))
     r = rng(seed, "strike-noise-injection", demo.strike)
     own = play(env, None, demo_launch, demo, beta=1.0)
@@ -152,7 +126,7 @@ def warm_start(env: TableTennisEnv, demo: Demonstration, demo_launch: int, launc
         label_err = float(np.mean([np.abs(e["actions"] - e["labels"]).mean() for e in eps]))
         landed = float(np.mean([e["outcome"]["landed"] for e in eps]))
         history.append({"phase": phase, "iteration": it, "pairs": int(sum(len(o) for o in obs)),
-                        "train_error": err, "label_error": label_err, "landed": landed})
+                        "train_error": err, "label_error": label_err, "landed": landed, "episodes": k})
         if best["score"] is None or (landed, -label_err) > best["score"]:
             best.update(score=(landed, -label_err), state=copy.deepcopy(policy.state_dict()), fit=len(history) - 1)
         bar.update(1)
@@ -195,8 +169,8 @@ def train_strikes(cfg: WarmStart, seed: int, demos_per_strike: int = 5, max_laun
     """Every prototypical strike: the best of ``demos_per_strike`` noisy kinesthetic demonstrations,
     each replayed on its own ball and ``replays`` - 1 new ones (``strikes.best_of_noisy``; up to
     ``max_launches`` demonstration launches until a replay lands), then the three warm-start
-    phases; cached by configuration, seed and code (a finished strike is kept, so an interrupted
-    run resumes at the strike it was on).
+    phases; cached by configuration, seed and code (each finished strike is kept, so an interrupted
+    run keeps those and restarts the strike it was on).
     Returns ``{strike: {"policy", "demo", "history", "demo_outcomes", "demo_launch"}}``."""
     from . import cache, strikes, vision
     from .envs import table_tennis

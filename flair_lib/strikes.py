@@ -18,6 +18,7 @@ count on launches 0-2 was 15 / 1 / 0 / 3 of 15: the paddle lagged its plan by 4-
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -156,7 +157,6 @@ class Demonstration:
     q: np.ndarray
     ik_error: float  # worst paddle-position error of the IK at the key poses (m)
     t_hit: float = float("nan")  # planned contact, seconds after the episode's start
-    p_hit: np.ndarray | None = None  # planned contact point (3,)
 
 
 def ik_restarts(ik: IK, n: int, r: np.random.Generator) -> list[np.ndarray]:
@@ -221,13 +221,13 @@ def plan(env: TableTennisEnv, strike: Strike, r: np.random.Generator | None = No
         q_back, q_hit, qd_hit, q_end, err = _key_poses(ik, strike, p_hit, normal, q_near, r)
         t_back = max(t_hit - 2 * before / strike.speed, earliest_backswing)  # rest -> v covers length at v / 2
         return [(t_back, q_back, zero), (t_hit, q_hit, qd_hit), (t_hit + 2 * after / strike.speed, q_end, zero)], \
-            err, p_hit, t_hit
+            err, t_hit
 
     done = 0
     while env.ekf.x is None:  # the tracker has not started yet: hold still
         env.step(zero)
         done += 1
-    plan_knots, err, p_hit, t_hit = knots(start, lateral=False)
+    plan_knots, err, t_hit = knots(start, lateral=False)
     qs = _swing(times, [(times[done], start, zero), *plan_knots])
     for step in (s for s in replan_steps if s > done):
         for k in range(done, step):
@@ -236,22 +236,43 @@ def plan(env: TableTennisEnv, strike: Strike, r: np.random.Generator | None = No
         if env.ekf.x is None:  # the tracker is restarting: keep the plan
             continue
         t_p, v_p = times[step], (qs[step + 1] - qs[step - 1]) / (2 * dt)
-        plan_knots, err, p_hit, t_hit = knots(plan_knots[1][1])
+        plan_knots, err, t_hit = knots(plan_knots[1][1])
         later = times >= t_p
         qs[later] = _swing(times[later], [(t_p, qs[step], v_p), *[k for k in plan_knots if k[0] > t_p + dt]])
-    return Demonstration(strike.name, np.clip(qs, ik.lo, ik.hi), err, t_hit, p_hit)
+    return Demonstration(strike.name, np.clip(qs, ik.lo, ik.hi), err, t_hit)
+
+
+def play(env: TableTennisEnv, act: Callable[[np.ndarray], np.ndarray] | None, launch: int,
+         demo: Demonstration | None = None, beta: float = 0.0, noise: float = 0.0,
+         r: np.random.Generator | None = None) -> dict:
+    """One episode on feeder launch ``launch``: observations (T, 17), joint positions (T + 1, 7),
+    executed actions (T, 7), the Equation 1 labels (T, 7) if ``demo`` is given, the paddle path
+    (T + 1, 3) and the strike's outcome. The executed action is ``beta * label + (1 - beta) *
+    act(obs)`` plus Gaussian ``noise`` (rad, from ``r``): ``beta = 1`` replays the demonstration,
+    ``beta = 0`` is the policy alone, in between DAgger's mixture of the two."""
+    obs, _ = env.reset(seed=launch)
+    site = env.model.site("paddle_centre").id
+    o, q, a, lab, paddle = [obs], [env.q], [], [], [env.data.site_xpos[site].copy()]
+    for t in range(env.robot.horizon):
+        label = demo.q[t + 1] - env.q if demo is not None else None
+        step = (beta * label if beta else 0.0) + ((1 - beta) * act(obs) if beta < 1 else 0.0)
+        if noise:
+            step = step + r.normal(0.0, noise, 7)
+        a.append(step), lab.append(label)
+        obs, *_ = env.step(step)
+        o.append(obs), q.append(env.q), paddle.append(env.data.site_xpos[site].copy())
+    ep = {"obs": np.array(o[:-1]), "q": np.array(q), "actions": np.array(a), "paddle": np.array(paddle),
+          "outcome": env.outcome()}
+    if demo is not None:  # labels beyond the action bound cannot be executed: taught as the bound
+        ep["labels"] = np.clip(np.array(lab), -env.robot.max_delta, env.robot.max_delta)
+    return ep
 
 
 def replay(env: TableTennisEnv, demo: Demonstration, seed: int) -> tuple[dict, list]:
     """Run the demonstration on the robot: the action at step t is ``q_demo[t + 1] - q_t`` (the
     supplementary's Equation 1). Returns the strike's outcome and the (observation, action) pairs."""
-    obs, _ = env.reset(seed=seed)
-    pairs = []
-    for t in range(env.robot.horizon):
-        a = demo.q[t + 1] - env.q
-        pairs.append((obs, a))
-        obs, *_ = env.step(a)
-    return env.outcome(), pairs
+    ep = play(env, None, seed, demo, beta=1.0)
+    return ep["outcome"], list(zip(ep["obs"], ep["actions"], strict=True))
 
 
 DEMO_NOISE = (0.01, 0.01, 0.03)  # a human demonstrator's timing (s), position (m) and tilt (rad) spread
@@ -271,8 +292,9 @@ def best_of_noisy(env: TableTennisEnv, strike: Strike, seed: int, n: int = 5,
     replayed on the robot; the best is kept, as the paper did. With ``replays`` = 1 a demonstration
     is replayed on its own ball and ranked by ``score``. With more, it is also replayed on
     ``replays`` - 1 new balls, as a replay on a real robot meets a new ball. It is then ranked by
-    the share of all its replays that landed (``replays_landed``), then by its own ball's score:
-    this keeps a demonstration that works for the feeder and not only for one ball. Returns the
+    the share of all its replays that landed (``replays_landed``), then by its own ball's score
+    (with one replay the share is its own ``landed``, so the order is ``score``'s): this keeps a
+    demonstration that works for the feeder and not only for one ball. Returns the
     kept demonstration and each demonstration's outcome on its own ball."""
     ik = ik or IK()
     r = rng(seed, "strike-noise", strike.name)
@@ -284,6 +306,5 @@ def best_of_noisy(env: TableTennisEnv, strike: Strike, seed: int, n: int = 5,
         own = replay(env, demos[-1], seed)[0]
         landed = [own["landed"], *(replay(env, demos[-1], launch)[0]["landed"] for launch in others)]
         outcomes.append({**own, "replays_landed": float(np.mean(landed))})
-    best = max(range(n), key=lambda i: (outcomes[i]["replays_landed"], score(outcomes[i])) if replays > 1
-               else score(outcomes[i]))
+    best = max(range(n), key=lambda i: (outcomes[i]["replays_landed"], score(outcomes[i])))
     return demos[best], outcomes

@@ -53,6 +53,7 @@ def test_warm_start_runs_the_three_phases_and_is_deterministic(push):
     assert [h["phase"] for h in h1] == ["bc", "augmented bc", "dagger"]
     assert sum(h["kept"] for h in h1) == 1
     assert h1[0]["pairs"] == env.robot.horizon and h1[-1]["pairs"] == 3 * env.robot.horizon
+    assert h1[-1]["episodes"] == 3 * TINY.eval_episodes + TINY.augment_episodes + TINY.dagger_episodes
     assert h1 == h2
     obs = np.random.default_rng(1).normal(size=(4, 17))
     np.testing.assert_array_equal(p1.act(obs), p2.act(obs))

@@ -189,8 +189,9 @@ class TableTennisEnv(gym.Env):
         # three detections: that wait varied by 20 ms and doubled the ball's timing spread)
         while self.ball[0] > self.robot.camera_start_x:
             self._physics_step()
-        crossed = self.t
-        while not any(not d[4] and d[0] >= crossed for d in self.detections):
+        crossed, seen = self.t, len(self.detections)
+        while not any(not d[4] and d[0] >= crossed for d in self.detections[seen:]):
+            seen = len(self.detections)  # only a step's new detections need a look
             self._physics_step()
             if self.t > 2.0:
                 raise RuntimeError("the cameras never saw the ball: check the feeder and camera settings")
