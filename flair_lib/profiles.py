@@ -160,6 +160,11 @@ class UserStudy:
     scratch_dagger_iterations: int = 3
     scratch_dagger_episodes: int = 2
     validation_studies: int = 500  # simulated studies per validation condition
+    # AIRL from scratch within the same 20 episodes (the paper: no usable policy), for the first
+    # this many participants (about 40 s each here)
+    airl_participants: int = 6
+    airl_episodes: int = 20  # the same budget as learning from scratch
+    airl_episodes_per_iteration: int = 5
 
 
 @dataclass(frozen=True)
@@ -224,7 +229,8 @@ PROFILES: dict[str, Profile] = {
                                  dagger_iterations=1, dagger_episodes=1, fit_epochs=100, eval_episodes=1,
                                  strike_launches=2),
         user_study=UserStudy(participants=4, mixtures=3, demos_per_participant=2, mixture_rollouts=1, repeats=1,
-                             validation_studies=40),
+                             validation_studies=40, airl_participants=1, airl_episodes=2,
+                             airl_episodes_per_iteration=1),
     ),
     "quick": Profile(
         name="quick",
@@ -254,6 +260,7 @@ PROFILES: dict[str, Profile] = {
                           cap=_per_domain(2000, 900, 900)),
         table_tennis=TableTennis(vision_launches=100, dagger_iterations=20, dagger_episodes=10, eval_episodes=10,
                                  strike_launches=100),
+        user_study=UserStudy(airl_participants=28),
     ),
 }
 

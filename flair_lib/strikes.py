@@ -7,12 +7,12 @@ with a null-space pull towards the ready pose) turns the path into joint positio
 what a person guiding the arm by hand would have recorded. Five noisy versions of each strike are
 replayed on the simulated robot and the best is kept, as the paper did.
 
-Measured (``best_of_noisy`` on feeder launches 0-4, five noisy demonstrations each, 25 replays per
-strike, each planned for the launch it is replayed on), landed on the far side: push 25, slice 22,
-topspin 22, lob 24. One demonstration replayed on *other* launches lands far less often (the
-``table_tennis_strikes`` notebook): its swing is fixed while the ball varies. Before the swing was planned
-as key poses joined in joint space, and before the position loop interpolated its targets, the same
-count on launches 0-2 was 15 / 1 / 0 / 3 of 15: the paddle lagged its plan by 4-8 cm.
+Measured (the quick profile's kept demonstrations, each replayed open-loop on 20 new launches),
+landed on the far side: push 15, slice 9, topspin 15, lob 17. One demonstration meets new balls with
+a fixed swing, so it lands less often than on its own ball. With the earlier re-plan schedule (steps
+15 and 30, inside the tracker's bounce transient), a push demonstration replayed on 20 new launches
+landed 8 times; with ``REPLAN_STEPS``, 18. Before the swing was planned as key poses joined in joint
+space, and before the position loop interpolated its targets, the paddle lagged its plan by 4-8 cm.
 """
 
 from __future__ import annotations
@@ -29,6 +29,13 @@ from .seeding import rng
 from .vision import BallEKF
 
 HIT_X = -1.45  # the plane in which the paddle meets the ball
+# when the demonstrator re-plans (policy steps; the ball bounces at about step 28 and reaches the
+# hitting plane at about 54). Measured (``prediction_error``, 20 launches): the EKF's predicted
+# crossing height is off by 0.5-1.6 cm (sd) before the bounce, 4.9-6.0 cm at steps 30-35 while the
+# filter absorbs the bounce, 2.0 cm at 40; the lateral error is 3-4 cm until the bounce and 1.6 cm at
+# 40. Re-planning at (15, 30), inside the transient, put the push's blade 6 cm above the ball and
+# replays on 20 new balls landed 8 times; at (15, 25, 40), 18 times.
+REPLAN_STEPS = (15, 25, 40)
 
 
 @dataclass(frozen=True)
@@ -51,9 +58,12 @@ class Strike:
         return d / np.linalg.norm(d)
 
 
+# slice's path is 0.3 m: at 0.4 its follow-through went down out of the arm's reach on some balls
+# (IK error up to 14 cm, no contact); its kept demonstrations then landed on 1-3 of 12 new launches
+# against 5-11 at 0.3
 STRIKES = {
     "push": Strike("push", (1.0, 0.1), 0.7, 0.35, length=0.35),
-    "slice": Strike("slice", (1.0, -0.8), 1.8, 0.5, length=0.4),
+    "slice": Strike("slice", (1.0, -0.8), 1.8, 0.5, length=0.3),
     "topspin": Strike("topspin", (0.6, 1.0), 1.8, 0.2, length=0.2),
     "lob": Strike("lob", (0.3, 1.0), 1.6, 0.65, length=0.4),
 }
@@ -70,6 +80,39 @@ def interception(ekf: BallEKF, t0: float, horizon: float = 1.0, x_hit: float = H
             a = (prev[0] - x_hit) / (prev[0] - f.x[0])
             return prev[:3] + a * (f.x[:3] - prev[:3]), f.t - 0.002 * (1 - a)
     raise ValueError("the ball does not reach the hitting plane within the horizon")
+
+
+def prediction_error(env: TableTennisEnv, launches: list[int], steps: tuple[int, ...]) -> np.ndarray:
+    """How far ``interception``'s prediction, made after each of ``steps`` policy steps, is from the
+    ball's true crossing of the hitting plane: ``(len(launches), len(steps), 3)`` errors in (y m, z m,
+    t s); NaN where the tracker had no estimate. The arm holds its ready pose and the paddle's
+    collisions are off during these episodes (restored afterwards), so the ball flies through."""
+    g = env.model.geom("paddle").id
+    saved = env.model.geom_contype[g], env.model.geom_conaffinity[g]
+    env.model.geom_contype[g] = env.model.geom_conaffinity[g] = 0
+    out = np.full((len(launches), len(steps), 3), np.nan)
+    try:
+        for i, launch in enumerate(launches):
+            env.reset(seed=launch)
+            preds = {}
+            for s in range(max(steps) + 1):
+                if s in steps and env.ekf.x is not None:
+                    p, t = interception(env.ekf, env.t)
+                    preds[s] = (p[1], p[2], t - env.t0)
+                env.step(np.zeros(7))
+            while env.ball[0] > HIT_X:  # fly on to the plane (at 100 Hz, then interpolate)
+                env.step(np.zeros(7))
+            tr = np.array(env.truth)
+            j = int(np.argmax(tr[:, 1] <= HIT_X))
+            a = (tr[j - 1, 1] - HIT_X) / (tr[j - 1, 1] - tr[j, 1])
+            c = tr[j - 1] + a * (tr[j] - tr[j - 1])
+            truth = np.array([c[2], c[3], c[0] - env.t0])
+            for k, s in enumerate(steps):
+                if s in preds:
+                    out[i, k] = np.array(preds[s]) - truth
+    finally:
+        env.model.geom_contype[g], env.model.geom_conaffinity[g] = saved
+    return out
 
 
 class IK:
@@ -188,7 +231,7 @@ def _swing(times: np.ndarray, knots: list[tuple[float, np.ndarray, np.ndarray]])
 
 
 def plan(env: TableTennisEnv, strike: Strike, r: np.random.Generator | None = None, ik: IK | None = None,
-         noise: tuple[float, float, float] = (0.0, 0.0, 0.0), replan_steps: tuple[int, ...] = (15, 30),
+         noise: tuple[float, float, float] = (0.0, 0.0, 0.0), replan_steps: tuple[int, ...] = REPLAN_STEPS,
          earliest_backswing: float = 0.25) -> Demonstration:
     """The joint trajectory of ``strike`` for the ball of the current episode (call right after
     ``reset``; the episode is used up).
@@ -200,8 +243,8 @@ def plan(env: TableTennisEnv, strike: Strike, r: np.random.Generator | None = No
     point by point jumped IK branches after contact (0.25 rad in one 10 ms step) and needed more
     torque than the arm has. The demonstrator starts towards the backswing at once, aiming at the
     feeder's line (y = 0: the EKF's first lateral prediction is off by up to 0.95 m), and re-plans
-    from the current pose and velocity after each of ``replan_steps`` (its lateral error is 1-6 cm
-    after 15 steps); the backswing is reached no earlier than ``earliest_backswing`` s (waiting for
+    from the current pose and velocity after each of ``replan_steps`` (``REPLAN_STEPS``: outside
+    the filter's bounce transient); the backswing is reached no earlier than ``earliest_backswing`` s (waiting for
     the settled prediction left 0.1 s to get there, and the shoulder saturated).
     ``noise`` = (timing s, position m, tilt rad) standard deviations of a human demonstrator."""
     ik = ik or IK()

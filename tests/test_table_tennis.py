@@ -177,3 +177,18 @@ def test_strike_styles_differ_in_the_ball_they_send():
         out, _ = strikes.replay(env, strikes.plan(env, strikes.STRIKES[name]), seed=0)
         apex[name], speed[name] = out["apex"], out["exit_velocity"][0]
     assert apex["lob"] > apex["topspin"] + 0.3 and speed["topspin"] > speed["lob"] + 0.5
+
+
+def test_prediction_error_is_measured_against_truth_and_leaves_the_paddle_solid():
+    # the demonstrator's re-plan schedule rests on this measurement: late predictions (the ball
+    # near the paddle) must be better than early ones, and the paddle must collide again afterwards
+    from flair_lib import strikes
+
+    env = TableTennisEnv()
+    g = env.model.geom("paddle").id
+    before = (int(env.model.geom_contype[g]), int(env.model.geom_conaffinity[g]))
+    err = strikes.prediction_error(env, [0, 1, 2, 3, 4], (10, 45))
+    assert err.shape == (5, 2, 3) and np.isfinite(err).all()
+    assert np.abs(err[:, 1, 0]).mean() < np.abs(err[:, 0, 0]).mean()  # lateral, late vs early
+    assert np.abs(err[:, 1]).max(axis=0)[:2].max() < 0.05  # within 5 cm once the ball is near
+    assert (int(env.model.geom_contype[g]), int(env.model.geom_conaffinity[g])) == before

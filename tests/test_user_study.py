@@ -41,3 +41,30 @@ def test_observed_style_is_one_for_ones_own_path_and_falls_with_distance():
     assert us.observe(ep, [path])["u_style"] == pytest.approx(1.0) and us.observe(ep, [path])["u_task"] == 1.0
     far = us.observe({**ep, "paddle": path + 0.1}, [path])
     assert far["u_style"] == pytest.approx(np.exp(-np.sqrt(3)), rel=1e-6)
+
+
+def test_airl_from_scratch_on_the_robot_spends_its_budget_and_is_deterministic():
+    from flair_lib import strikes
+    from flair_lib.envs.table_tennis import TableTennisEnv
+    from flair_lib.strike_policies import play
+    from flair_lib.table_tennis_airl import ScratchAIRL, TableTennisAIRL, demo_arrays
+
+    env, ik = TableTennisEnv(), strikes.IK()
+    demos = []
+    for launch in (0, 1):
+        env.reset(seed=launch)
+        demos.append(play(env, None, launch, strikes.plan(env, strikes.STRIKES["push"], ik=ik), beta=1.0))
+    states, actions = demo_arrays(demos)
+    assert states.shape == (2, 101, 17) and actions.shape == (2, 100, 7)
+    assert np.array_equal(states[:, -1], states[:, -2])  # the last next-state is the last state repeated
+    cfg = ScratchAIRL(episodes=2, episodes_per_iteration=1).config()
+    runs = []
+    for _ in range(2):
+        model = TableTennisAIRL(env, demos, lambda k: 100 + k, cfg, seed=3)
+        hist = model.fit()
+        runs.append(model.reward(states[0]))
+    assert len(hist) == 2 and model.k == 2 and hist[-1]["episodes"] == 2
+    assert model.act(states[0, 0]).shape == (7,)
+    np.testing.assert_array_equal(runs[0], runs[1])
+    with pytest.raises(ValueError, match="episodes"):
+        ScratchAIRL(episodes=1, episodes_per_iteration=5)
