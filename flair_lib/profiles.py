@@ -128,7 +128,7 @@ class TableTennis:
 
     vision_launches: int = 30  # feeder launches per condition in ``table_tennis_vision``
     demos_per_strike: int = 5  # noisy kinesthetic demonstrations, the best kept (the paper's five)
-    demo_replays: int = 4  # balls each is replayed on to pick the best (its own and new ones)
+    demo_replays: int = 8  # balls each is replayed on to pick the best (its own and 7 new ones)
     augment_episodes: int = 10  # warm-start phase 2 replays (the paper's 10)
     dagger_iterations: int = 8  # warm-start phase 3, at most
     dagger_episodes: int = 4  # rollouts per DAgger iteration

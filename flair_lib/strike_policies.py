@@ -167,10 +167,10 @@ def launch_seed(seed: int, *keys: object) -> int:
 def train_strikes(cfg: WarmStart, seed: int, demos_per_strike: int = 5, max_launches: int = 5,
                   progress: bool = True, replays: int = 1) -> dict:
     """Every prototypical strike: the best of ``demos_per_strike`` noisy kinesthetic demonstrations,
-    each replayed on its own ball and ``replays`` - 1 new ones (``strikes.best_of_noisy``; up to
-    ``max_launches`` demonstration launches until a replay lands), then the three warm-start
-    phases; cached by configuration, seed and code (each finished strike is kept, so an interrupted
-    run keeps those and restarts the strike it was on).
+    each on its own ball and replayed on it and ``replays`` - 1 new ones (``strikes.best_of_noisy``;
+    if none lands, another ``demos_per_strike`` balls, up to ``max_launches`` rounds), then the three
+    warm-start phases; cached by configuration, seed and code (each finished strike is kept, so an
+    interrupted run keeps those and restarts the strike it was on).
     Returns ``{strike: {"policy", "demo", "history", "demo_outcomes", "demo_launch"}}``."""
     from . import cache, strikes, vision
     from .envs import table_tennis
@@ -184,11 +184,10 @@ def train_strikes(cfg: WarmStart, seed: int, demos_per_strike: int = 5, max_laun
                               [], code)
 
         def build(work, name=name, strike=strike):
-            tries = []  # if none of a launch's demonstrations lands, the demonstrator tries another ball
+            tries = []  # if none of a round's demonstrations lands, the demonstrator tries more balls
             for j in range(max_launches):
-                demo_launch = launch_seed(seed, name, "demo", j)
-                demo, outcomes = strikes.best_of_noisy(env, strike, demo_launch, n=demos_per_strike, ik=ik,
-                                                       replays=replays)
+                balls = [launch_seed(seed, name, "demo", j, i) for i in range(demos_per_strike)]
+                demo, demo_launch, outcomes = strikes.best_of_noisy(env, strike, balls, ik=ik, replays=replays)
                 tries.append(outcomes)
                 if any(o["replays_landed"] > 0 for o in outcomes):
                     break

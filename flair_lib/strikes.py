@@ -4,8 +4,8 @@ A strike is a paddle path and a blade orientation around the ball's predicted in
 the paddle passes through that point at the predicted time, moving in the strike's direction with
 its face tilted the strike's way. Inverse kinematics (damped least squares on MuJoCo's site Jacobian,
 with a null-space pull towards the ready pose) turns the path into joint positions at 100 Hz, which is
-what a person guiding the arm by hand would have recorded. Five noisy versions of each strike are
-replayed on the simulated robot and the best is kept, as the paper did.
+what a person guiding the arm by hand would have recorded. Five noisy demonstrations of each strike,
+each on its own ball, are replayed on the simulated robot and the best is kept, as the paper did.
 
 Measured (the quick profile's kept demonstrations, each replayed open-loop on 20 new launches),
 landed on the far side: push 15, slice 9, topspin 15, lob 17. One demonstration meets new balls with
@@ -18,7 +18,7 @@ space, and before the position loop interpolated its targets, the paddle lagged 
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -60,11 +60,13 @@ class Strike:
 
 # slice's path is 0.3 m: at 0.4 its follow-through went down out of the arm's reach on some balls
 # (IK error up to 14 cm, no contact); its kept demonstrations then landed on 1-3 of 12 new launches
-# against 5-11 at 0.3
+# against 5-11 at 0.3. Topspin's blade is tilted 0.3 rad, not 0.2: at 0.2 its off-centre hits left the
+# blade flat (exit vz ~0 m/s on new balls) and went into the net; its kept demonstrations landed on
+# 6 and 14 of 20 new balls at 0.2, 13 and 17 at 0.3
 STRIKES = {
     "push": Strike("push", (1.0, 0.1), 0.7, 0.35, length=0.35),
     "slice": Strike("slice", (1.0, -0.8), 1.8, 0.5, length=0.3),
-    "topspin": Strike("topspin", (0.6, 1.0), 1.8, 0.2, length=0.2),
+    "topspin": Strike("topspin", (0.6, 1.0), 1.8, 0.3, length=0.2),
     "lob": Strike("lob", (0.3, 1.0), 1.6, 0.65, length=0.4),
 }
 
@@ -328,26 +330,30 @@ def score(outcome: dict) -> tuple:
     return (outcome["landed"], outcome["over_net"], outcome["contact"], -(dist if np.isfinite(dist) else 1e9))
 
 
-def best_of_noisy(env: TableTennisEnv, strike: Strike, seed: int, n: int = 5,
+def best_of_noisy(env: TableTennisEnv, strike: Strike, launches: Sequence[int],
                   noise: tuple[float, float, float] = DEMO_NOISE, ik: IK | None = None, replays: int = 1
-                  ) -> tuple[Demonstration, list[dict]]:
-    """``n`` noisy kinesthetic demonstrations of ``strike`` for the feeder launch ``seed``, each
-    replayed on the robot; the best is kept, as the paper did. With ``replays`` = 1 a demonstration
-    is replayed on its own ball and ranked by ``score``. With more, it is also replayed on
-    ``replays`` - 1 new balls, as a replay on a real robot meets a new ball. It is then ranked by
-    the share of all its replays that landed (``replays_landed``), then by its own ball's score
-    (with one replay the share is its own ``landed``, so the order is ``score``'s): this keeps a
-    demonstration that works for the feeder and not only for one ball. Returns the
-    kept demonstration and each demonstration's outcome on its own ball."""
+                  ) -> tuple[Demonstration, int, list[dict]]:
+    """One noisy kinesthetic demonstration of ``strike`` per feeder launch in ``launches`` (the paper's
+    five: each meets its own ball, as a person's five demonstrations do), each replayed on the robot;
+    the best is kept, as the paper did. With ``replays`` = 1 a demonstration is replayed on its own
+    ball and ranked by ``score``. With more, it is also replayed on ``replays`` - 1 new balls, the
+    same for every demonstration, as a replay on a real robot meets a new ball. It is then ranked by
+    the share of all its replays that landed (``replays_landed``), then by its own ball's score: this
+    keeps a demonstration that works for the feeder and not only for its own ball. (All five used
+    to be planned for one ball; when that ball was far from the feeder's usual line, every one of
+    them missed most new balls: a slice landed on 2 of 20 new balls from one such launch and on 19
+    from another.) Returns the kept demonstration, its launch and each demonstration's outcome on
+    its own ball."""
     ik = ik or IK()
-    r = rng(seed, "strike-noise", strike.name)
-    others = [int(x) for x in rng(seed, "replay-launches", strike.name).integers(0, 2**31, replays - 1)]
+    launches = [int(x) for x in launches]
+    r = rng(launches[0], "strike-noise", strike.name)
+    others = [int(x) for x in rng(launches[0], "replay-launches", strike.name).integers(0, 2**31, replays - 1)]
     demos, outcomes = [], []
-    for _ in range(n):
-        env.reset(seed=seed)
+    for launch in launches:
+        env.reset(seed=launch)
         demos.append(plan(env, strike, r, ik, noise))
-        own = replay(env, demos[-1], seed)[0]
-        landed = [own["landed"], *(replay(env, demos[-1], launch)[0]["landed"] for launch in others)]
-        outcomes.append({**own, "replays_landed": float(np.mean(landed))})
-    best = max(range(n), key=lambda i: (outcomes[i]["replays_landed"], score(outcomes[i])))
-    return demos[best], outcomes
+        own = replay(env, demos[-1], launch)[0]
+        landed = [own["landed"], *(replay(env, demos[-1], other)[0]["landed"] for other in others)]
+        outcomes.append({**own, "launch": launch, "replays_landed": float(np.mean(landed))})
+    best = max(range(len(demos)), key=lambda i: (outcomes[i]["replays_landed"], score(outcomes[i])))
+    return demos[best], launches[best], outcomes

@@ -14,8 +14,9 @@ only the learned reward (the robot gives none).
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -103,3 +104,29 @@ class TableTennisAIRL(AIRL):
     def act(self, obs: np.ndarray) -> np.ndarray:
         """The learned policy's mean action (``(17,) -> (7,)``), as the strike policies act."""
         return self.policy.act(obs, deterministic=True)
+
+
+def airl_from_scratch(env: TableTennisEnv, episodes: list[dict], index: int, budget: ScratchAIRL, seed: int):
+    """Participant ``index``'s AIRL policy trained on all of their replayed demonstrations within
+    ``budget``, on the launches of the stream ``("airl", index)``; cached by configuration, seed, the
+    demonstrations and the code. Returns ``(act, history)``: ``act`` is the policy's mean action."""
+    from . import cache, policies, strike_policies, strikes, trpo, user_study, vision
+    from .envs import table_tennis
+    from .irl import airl
+
+    code = cache.code_hash(strikes, vision, table_tennis, strike_policies, user_study, airl, trpo, policies, cache,
+                           sys.modules[__name__])
+    key = cache.cache_key("tt_airl", {"participant": index, "budget": asdict(budget), "seed": seed},
+                          [user_study.demos_digest(episodes)], code)
+    cfg = budget.config()
+
+    def build(work):
+        model = TableTennisAIRL(env, episodes, lambda j: strike_policies.launch_seed(seed, "airl", index, j), cfg,
+                                seed + index)
+        hist = model.fit()
+        return {"policy": model.policy.state_dict()}, {"history": hist}
+
+    tensors, meta, _ = cache.load_or_build(cache.Entry("tt_airl", key), build)
+    policy = policies.GaussianMLPPolicy(17, 7, cfg.policy_hidden, init_log_std=cfg.init_log_std)
+    policy.load_state_dict(tensors["policy"])
+    return (lambda obs: policy.act(obs, deterministic=True)), meta["history"]

@@ -28,7 +28,9 @@ from the target spot it landed; and how the paddle moved compared with their own
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import hashlib
+import sys
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -138,3 +140,38 @@ def score(raw: np.ndarray) -> tuple[int, int]:
     coded = np.array([6 - x if neg else x for x, (_, _, neg) in zip(raw, ITEMS, strict=True)])
     strat = int(sum(x for x, (_, c, _) in zip(coded, ITEMS, strict=True) if c == "strategy"))
     return strat, int(coded.sum() - strat)
+
+
+def demos_digest(episodes: list[dict]) -> str:
+    """sha256 of a participant's demonstrations (their joint trajectories): the input of their
+    cached policies."""
+    h = hashlib.sha256()
+    for e in episodes:
+        h.update(np.ascontiguousarray(e["demo"].q, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def learn_from_scratch(env, episodes: list[dict], index: int, cfg, seed: int):
+    """Participant ``index``'s learning-from-scratch policy: the three warm-start phases
+    (``strike_policies.warm_start`` with ``cfg``) on the demonstration whose own replay did best,
+    on the launches of the stream ``("scratch", index)``; cached by configuration, seed, the
+    demonstrations and the code. Returns ``(StrikePolicy, history)``."""
+    from . import cache, strike_policies, strikes, vision
+    from .envs import table_tennis
+    from .seeding import torch_generator
+
+    k = max(range(len(episodes)), key=lambda i: strikes.score(episodes[i]["outcome"]))
+    code = cache.code_hash(strikes, vision, table_tennis, strike_policies, cache, sys.modules[__name__])
+    key = cache.cache_key("scratch", {"participant": index, "warm_start": asdict(cfg), "seed": seed, "demo": k},
+                          [demos_digest(episodes)], code)
+
+    def build(work):
+        policy, hist = strike_policies.warm_start(
+            env, episodes[k]["demo"], strike_policies.launch_seed(seed, "participant", index, k),
+            lambda j: strike_policies.launch_seed(seed, "scratch", index, j), cfg, seed + index, progress=False)
+        return {"policy": policy.state_dict()}, {"history": hist}
+
+    tensors, meta, _ = cache.load_or_build(cache.Entry("scratch", key), build)
+    policy = strike_policies.StrikePolicy(cfg.hidden, torch_generator(seed, "scratch-policy", index))
+    policy.load_state_dict(tensors["policy"])
+    return policy, meta["history"]

@@ -134,9 +134,10 @@ def test_best_of_five_noisy_demonstrations_is_the_best_replay():
     from flair_lib import strikes
 
     env = TableTennisEnv()
-    demo, outcomes = strikes.best_of_noisy(env, strikes.STRIKES["push"], seed=1, n=3)
+    demo, launch, outcomes = strikes.best_of_noisy(env, strikes.STRIKES["push"], [1, 2, 3])
     assert len(outcomes) == 3 and demo.strike == "push"
-    out, _ = strikes.replay(env, demo, seed=1)
+    assert [o["launch"] for o in outcomes] == [1, 2, 3]  # each demonstration meets its own ball
+    out, _ = strikes.replay(env, demo, launch)
     assert strikes.score(out) == max(strikes.score(o) for o in outcomes)
 
 

@@ -43,28 +43,52 @@ def test_observed_style_is_one_for_ones_own_path_and_falls_with_distance():
     assert far["u_style"] == pytest.approx(np.exp(-np.sqrt(3)), rel=1e-6)
 
 
-def test_airl_from_scratch_on_the_robot_spends_its_budget_and_is_deterministic():
+def _participant_demos(n: int = 2) -> list[dict]:
     from flair_lib import strikes
     from flair_lib.envs.table_tennis import TableTennisEnv
-    from flair_lib.strike_policies import play
-    from flair_lib.table_tennis_airl import ScratchAIRL, TableTennisAIRL, demo_arrays
 
     env, ik = TableTennisEnv(), strikes.IK()
-    demos = []
-    for launch in (0, 1):
-        env.reset(seed=launch)
-        demos.append(play(env, None, launch, strikes.plan(env, strikes.STRIKES["push"], ik=ik), beta=1.0))
-    states, actions = demo_arrays(demos)
+    person = us.participants(1, rng(0, "test-person"))[0]
+    return env, us.demonstrate(env, person, list(range(n)), ik, rng(0, "test-demos"))
+
+
+def test_participant_policies_are_cached_by_their_demonstrations(tmp_path, monkeypatch):
+    from flair_lib.strike_policies import WarmStart
+    from flair_lib.table_tennis_airl import ScratchAIRL, airl_from_scratch, demo_arrays
+
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
+    env, eps = _participant_demos()
+    states, actions = demo_arrays(eps)
     assert states.shape == (2, 101, 17) and actions.shape == (2, 100, 7)
     assert np.array_equal(states[:, -1], states[:, -2])  # the last next-state is the last state repeated
+    cfg = WarmStart(epochs=20, augment_episodes=1, dagger_iterations=1, dagger_episodes=1, eval_episodes=1)
+    p1, h1 = us.learn_from_scratch(env, eps, 0, cfg, seed=5)
+    p2, h2 = us.learn_from_scratch(env, eps, 0, cfg, seed=5)  # from the cache
+    assert h1 == h2 and h1[-1]["episodes"] == 5  # 1 + 1 + 1 + 1 + 1: evaluations, replay, DAgger
+    np.testing.assert_array_equal(p1.act(states[0, :5]), p2.act(states[0, :5]))
+    assert len(list((tmp_path / "cache" / "scratch").iterdir())) >= 1
+    budget = ScratchAIRL(episodes=2, episodes_per_iteration=1)
+    a1, g1 = airl_from_scratch(env, eps, 0, budget, seed=5)
+    a2, g2 = airl_from_scratch(env, eps, 0, budget, seed=5)
+    assert len(g1) == 2 and g1[-1]["episodes"] == 2 and g1 == g2
+    assert a1(states[0, 0]).shape == (7,)
+    np.testing.assert_array_equal(a1(states[0, :5]), a2(states[0, :5]))
+    eps[0]["demo"].q[50, 0] += 0.01  # other demonstrations: another entry, trained anew
+    us.learn_from_scratch(env, eps, 0, cfg, seed=5)
+    assert len(list((tmp_path / "cache" / "scratch").glob("*.lock"))) == 2
+
+
+def test_airl_from_scratch_on_the_robot_is_deterministic():
+    from flair_lib.table_tennis_airl import ScratchAIRL, TableTennisAIRL
+
+    env, eps = _participant_demos()
     cfg = ScratchAIRL(episodes=2, episodes_per_iteration=1).config()
     runs = []
     for _ in range(2):
-        model = TableTennisAIRL(env, demos, lambda k: 100 + k, cfg, seed=3)
+        model = TableTennisAIRL(env, eps, lambda k: 100 + k, cfg, seed=3)
         hist = model.fit()
-        runs.append(model.reward(states[0]))
-    assert len(hist) == 2 and model.k == 2 and hist[-1]["episodes"] == 2
-    assert model.act(states[0, 0]).shape == (7,)
+        runs.append(model.reward(np.concatenate([eps[0]["obs"]])))
+    assert len(hist) == 2 and model.k == 2
     np.testing.assert_array_equal(runs[0], runs[1])
     with pytest.raises(ValueError, match="episodes"):
         ScratchAIRL(episodes=1, episodes_per_iteration=5)
