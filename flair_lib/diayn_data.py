@@ -63,6 +63,12 @@ def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills
     return sk
 
 
+# candidate policies per rollout call in ``select_successful``: each policy's tensors reach the worker
+# processes as shared-memory file descriptors, and the 1,010 candidates of 1000 skill iterations
+# (the paper profile) ran out of this machine's 20,000 open files; the quick profile's 110 fit in one
+SELECTION_CHUNK = 256
+
+
 def select_successful(sk: demos_mod.Skills, random: float, expert: float, threshold: float, episodes: int,
                       seed: int) -> list[int]:
     """Per skill, the index into ``sk.snapshots`` of its last snapshot whose normalised return (random
@@ -71,9 +77,14 @@ def select_successful(sk: demos_mod.Skills, random: float, expert: float, thresh
     when no snapshot does)."""
     k = len(sk.policies)
     cands = sk.snapshots + sk.policies  # the final policies last
-    traj = rollout(sk.domain, MixturePolicy.for_candidates(cands, np.eye(len(cands)), repeats=episodes),
-                   len(cands) * episodes, seed_sequence(seed, "skill-selection"))
-    ok = (normalised(traj.returns.reshape(len(cands), episodes), random, expert) >= threshold).all(axis=1)
+    returns = []
+    for c in range(0, len(cands), SELECTION_CHUNK):
+        part = cands[c : c + SELECTION_CHUNK]
+        stream = seed_sequence(seed, "skill-selection") if c == 0 else seed_sequence(seed, "skill-selection", c)
+        traj = rollout(sk.domain, MixturePolicy.for_candidates(part, np.eye(len(part)), repeats=episodes),
+                       len(part) * episodes, stream)
+        returns.append(traj.returns.reshape(len(part), episodes))
+    ok = (normalised(np.concatenate(returns), random, expert) >= threshold).all(axis=1)
     chosen = []
     for z in range(k):
         mine = [j for j in range(z, len(sk.snapshots), k)]
