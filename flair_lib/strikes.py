@@ -7,12 +7,12 @@ with a null-space pull towards the ready pose) turns the path into joint positio
 what a person guiding the arm by hand would have recorded. Five noisy demonstrations of each strike,
 each on its own ball, are replayed on the simulated robot and the best is kept, as the paper did.
 
-Measured (the quick profile's kept demonstrations, each replayed open-loop on 20 new launches),
-landed on the far side: push 15, slice 9, topspin 15, lob 17. One demonstration meets new balls with
-a fixed swing, so it lands less often than on its own ball. With the earlier re-plan schedule (steps
-15 and 30, inside the tracker's bounce transient), a push demonstration replayed on 20 new launches
-landed 8 times; with ``REPLAN_STEPS``, 18. Before the swing was planned as key poses joined in joint
-space, and before the position loop interpolated its targets, the paddle lagged its plan by 4-8 cm.
+One demonstration meets new balls with a fixed swing, so it lands less often on them than on its
+own ball; the ``table_tennis_strikes`` notebook measures both (its "demo replay" rows). Measured
+while building this: with the earlier re-plan schedule (steps 15 and 30, inside the tracker's
+bounce transient) a push demonstration replayed on 20 new launches landed 8 times, with
+``REPLAN_STEPS`` 18. Before the swing was planned as key poses joined in joint space, and before
+the position loop interpolated its targets, the paddle lagged its plan by 4-8 cm.
 """
 
 from __future__ import annotations
