@@ -65,7 +65,8 @@ def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills
 
 # candidate policies per rollout call in ``select_successful``: each policy's tensors reach the worker
 # processes as shared-memory file descriptors, and the 1,010 candidates of 1000 skill iterations
-# (the paper profile) ran out of this machine's 20,000 open files; the quick profile's 110 fit in one
+# (the paper profile) ran out of this machine's 20,000 open files; the quick profile's 110 fit in one.
+# The first chunk keeps the stream's original name, so sets made before chunking are made again alike.
 SELECTION_CHUNK = 256
 
 

@@ -7,7 +7,7 @@ discriminator logit f - log pi of the current policy, the fusion buffer, TRPO on
 r(s_t)); only the rollouts differ, since the robot is one MuJoCo scene and not a batched engine.
 
 Explicit, as for every AIRL here: gamma_D = ``cfg.gamma_d``; a demonstration's last next-state is
-its last observed state repeated (``strike_policies.play`` records the 100 observations that precede
+its last observed state repeated (``strikes.play`` records the 100 observations that precede
 the 100 actions; the episode has a fixed horizon, so no terminal state is implied); the policy sees
 only the learned reward (the robot gives none).
 """
@@ -20,7 +20,6 @@ from dataclasses import asdict, dataclass, field, replace
 from types import SimpleNamespace
 
 import numpy as np
-import torch
 
 from .envs.table_tennis import TableTennisEnv
 from .irl.airl import AIRL, AIRLConfig
@@ -62,6 +61,8 @@ class TableTennisAIRL(AIRL):
 
     def __init__(self, env: TableTennisEnv, demos: list[dict], launches: Callable[[int], int], cfg: AIRLConfig,
                  seed: int):
+        if cfg.policy_reward != "r":
+            raise ValueError(f"policy_reward: only 'r' is implemented on the robot, got {cfg.policy_reward!r}")
         states, actions = demo_arrays(demos)
         super().__init__("table_tennis", states, actions, cfg, seed)
         self.env, self.launches, self.k = env, launches, 0
@@ -80,16 +81,18 @@ class TableTennisAIRL(AIRL):
                 s.append(obs)
             states.append(s), actions.append(a), outcomes.append(self.env.outcome())
         st = np.array(states, dtype=np.float32)
-        return SimpleNamespace(states=st, actions=np.array(actions, dtype=np.float32), n=n, outcomes=outcomes,
-                               observations=st[:, :-1], next_observations=st[:, 1:])
+        return SimpleNamespace(states=st, actions=np.array(actions, dtype=np.float32), n=n, outcomes=outcomes)
 
     def iteration(self, i: int) -> dict[str, float]:
+        """``AIRL.iteration`` with the robot's rollouts in place of the batched engine's. It is
+        restated here rather than split in ``irl.airl``: that module's source is part of the cache
+        key of every trained expert and AIRL model, so touching it retrains all of them."""
         cfg = self.cfg
         traj = self.rollouts(cfg.episodes_per_iteration, i)
         r = rng(self.seed, "tt-airl-disc", i)
         losses, accs = zip(*(self._disc_step(traj, r) for _ in range(cfg.disc_updates)), strict=True)
         self.fusion.add(traj.states, traj.actions, r)
-        learned = self.reward(traj.observations)
+        learned = self.reward(traj.states[:, :-1])
         self.trpo.update(traj.states, traj.actions, learned, generator=torch_generator(self.seed, "tt-airl-v", i))
         return {"iteration": i, "episodes": self.k, "disc_acc": float(np.mean(accs)),
                 "disc_loss": float(np.mean(losses)), "learned_return": float(learned.sum(1).mean()),
@@ -99,11 +102,6 @@ class TableTennisAIRL(AIRL):
     def fit(self) -> list[dict]:
         """All iterations of the budget; one history row each."""
         return [self.iteration(i) for i in range(self.cfg.iterations)]
-
-    @torch.no_grad()
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """The learned policy's mean action (``(17,) -> (7,)``), as the strike policies act."""
-        return self.policy.act(obs, deterministic=True)
 
 
 def airl_from_scratch(env: TableTennisEnv, episodes: list[dict], index: int, budget: ScratchAIRL, seed: int):
@@ -127,6 +125,7 @@ def airl_from_scratch(env: TableTennisEnv, episodes: list[dict], index: int, bud
         return {"policy": model.policy.state_dict()}, {"history": hist}
 
     tensors, meta, _ = cache.load_or_build(cache.Entry("tt_airl", key), build)
-    policy = policies.GaussianMLPPolicy(17, 7, cfg.policy_hidden, init_log_std=cfg.init_log_std)
+    policy = policies.GaussianMLPPolicy(env.observation_space.shape[0], env.action_space.shape[0], cfg.policy_hidden,
+                                        init_log_std=cfg.init_log_std)
     policy.load_state_dict(tensors["policy"])
     return (lambda obs: policy.act(obs, deterministic=True)), meta["history"]

@@ -92,9 +92,8 @@ def participants(n: int, r: np.random.Generator, respondent: Respondent = Respon
 
 def demonstrate(env, person: Participant, launches: list[int], ik, r: np.random.Generator) -> list[dict]:
     """The participant's kinesthetic demonstrations, one per launch, each replayed on the robot:
-    episodes as ``strike_policies.play`` returns them, plus the demonstration (``demo``)."""
-    from .strike_policies import play
-    from .strikes import plan
+    episodes as ``strikes.play`` returns them, plus the demonstration (``demo``)."""
+    from .strikes import plan, play
 
     eps = []
     for launch in launches:

@@ -43,7 +43,8 @@ def test_observed_style_is_one_for_ones_own_path_and_falls_with_distance():
     assert far["u_style"] == pytest.approx(np.exp(-np.sqrt(3)), rel=1e-6)
 
 
-def _participant_demos(n: int = 2) -> list[dict]:
+def _participant_demos(n: int = 2) -> tuple:
+    """The robot and one simulated participant's ``n`` replayed demonstrations."""
     from flair_lib import strikes
     from flair_lib.envs.table_tennis import TableTennisEnv
 
@@ -63,16 +64,25 @@ def test_participant_policies_are_cached_by_their_demonstrations(tmp_path, monke
     assert np.array_equal(states[:, -1], states[:, -2])  # the last next-state is the last state repeated
     cfg = WarmStart(epochs=20, augment_episodes=1, dagger_iterations=1, dagger_episodes=1, eval_episodes=1)
     p1, h1 = us.learn_from_scratch(env, eps, 0, cfg, seed=5)
+    from flair_lib import strike_policies, table_tennis_airl
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("trained again: the cache entry was not used")
+
+    monkeypatch.setattr(strike_policies, "warm_start", no_training)
     p2, h2 = us.learn_from_scratch(env, eps, 0, cfg, seed=5)  # from the cache
     assert h1 == h2 and h1[-1]["episodes"] == 5  # 1 + 1 + 1 + 1 + 1: evaluations, replay, DAgger
     np.testing.assert_array_equal(p1.act(states[0, :5]), p2.act(states[0, :5]))
     assert len(list((tmp_path / "cache" / "scratch").iterdir())) >= 1
     budget = ScratchAIRL(episodes=2, episodes_per_iteration=1)
     a1, g1 = airl_from_scratch(env, eps, 0, budget, seed=5)
-    a2, g2 = airl_from_scratch(env, eps, 0, budget, seed=5)
+    monkeypatch.setattr(table_tennis_airl.TableTennisAIRL, "fit", no_training)
+    a2, g2 = airl_from_scratch(env, eps, 0, budget, seed=5)  # from the cache
     assert len(g1) == 2 and g1[-1]["episodes"] == 2 and g1 == g2
     assert a1(states[0, 0]).shape == (7,)
     np.testing.assert_array_equal(a1(states[0, :5]), a2(states[0, :5]))
+    monkeypatch.undo()
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
     eps[0]["demo"].q[50, 0] += 0.01  # other demonstrations: another entry, trained anew
     us.learn_from_scratch(env, eps, 0, cfg, seed=5)
     assert len(list((tmp_path / "cache" / "scratch").glob("*.lock"))) == 2
@@ -87,7 +97,7 @@ def test_airl_from_scratch_on_the_robot_is_deterministic():
     for _ in range(2):
         model = TableTennisAIRL(env, eps, lambda k: 100 + k, cfg, seed=3)
         hist = model.fit()
-        runs.append(model.reward(np.concatenate([eps[0]["obs"]])))
+        runs.append(model.reward(eps[0]["obs"]))
     assert len(hist) == 2 and model.k == 2
     np.testing.assert_array_equal(runs[0], runs[1])
     with pytest.raises(ValueError, match="episodes"):
