@@ -233,8 +233,7 @@ def config_from_profile(domain: str, profile: str, bcd: bool = True) -> FlairCon
 
     p = get_profile(profile)
     lf, lr = p.lifelong, p.learning
-    airl = AIRLConfig(iterations=lf.airl_iterations[domain], episodes_per_iteration=lr.episodes,
-                      fusion_size=lr.fusion_size)
+    airl = lr.airl_config(domain, lf.airl_iterations[domain])
     msrd = replace(MSRDConfig(iterations=lf.msrd_iterations[domain], episodes_per_iteration=lr.episodes), bcd=bcd)
     return FlairConfig(airl=airl, msrd=msrd, search=SearchConfig(batch=lf.batch[domain], cap=lf.cap[domain],
                                                                  epsilon=lf.epsilon[domain]),

@@ -59,6 +59,26 @@ class Learning:
     trajectories_per_demo: int = 3
     eval_episodes: int = 10
     fusion_size: int = 10000  # trajectories (the paper's fusion size)
+    # The discriminator's Adam step per domain; None: IP and LL 1e-4, BW 1e-3 (the original code's
+    # 1e-3). IP at 1e-3 saturates (99-100% accuracy within ~20 iterations) and its policy never
+    # balances (see AIRLConfig.disc_lr). BW at 1e-4 is too slow: accuracy stays at 0.5 for ~35
+    # iterations while the policy climbs the *random* initial r(s) (correlation -0.55 with the true
+    # reward here), learns to fall within 8 iterations and never gets up again (return -96,000 at
+    # 200 iterations, below random). At 1e-3, same seed, AIRL Single stays up (return -4.3, reward
+    # correlation 0.67) but AIRL Batch still falls (-91,800); at 3e-4 Single wavers between -80 and
+    # -90,000 (all measured at quick). At this budget BW AIRL still depends on its seed.
+    disc_lr: dict | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "disc_lr", self.disc_lr or _per_domain(1e-4, 1e-4, 1e-3))
+
+    def airl_config(self, domain: str, iterations: int | None = None):
+        """AIRL's settings for ``domain`` (``iterations``: default ``airl_iterations[domain]``)."""
+        from .irl.airl import AIRLConfig  # torch; kept out of the profiles' import
+
+        its = self.airl_iterations[domain] if iterations is None else iterations
+        return AIRLConfig(iterations=its, episodes_per_iteration=self.episodes, fusion_size=self.fusion_size,
+                          disc_lr=self.disc_lr[domain])
 
 
 @dataclass(frozen=True)
@@ -193,8 +213,11 @@ def _per_domain(ip: int, ll: int, bw: int) -> dict:
 # a step once fallen) so that skills differ while solving the task. IP 0.02: warm-started skills
 # stayed balanced for ~40 iterations (0.2 from scratch made them fall). LL 0.2: its shaping rewards
 # are ~10x larger a step; at 0.2 pairwise KL was 10-25 after 100 iterations and at 1.0 10-24, every
-# pair below FLAIR's epsilon of 40 either way (the original authors' demonstrations: 23-95). Quick's
-# 100 iterations are too few for LL skills to separate further; the data is made with 1.0.
+# pair below FLAIR's epsilon of 40 either way (the original authors' demonstrations: 23-95). 100
+# iterations are too few for LL skills to separate: 4 of 90 ordered pairs of different skills lay above
+# the largest KL between two recordings of one skill (22.7). After 1000 iterations (quick's LL budget,
+# the paper's; 33 min of training here) 38 of 90 do (pairwise 13.9-32.7, still all below 40, against
+# 23-95 for the authors' set); the data uses 1.0.
 # BW 0.5 (with trust region 0.01): at 0.05 / 0.003 nine of ten walkers were near-duplicates (pairwise
 # KL 0.7-4, below FLAIR's epsilon 8); at 0.5 / 0.01 pairwise KL 2.3-27 (both measured, quick).
 _DIVERSITY = _per_domain(0.02, 1.0, 0.5)
@@ -239,7 +262,7 @@ PROFILES: dict[str, Profile] = {
         reference_demos=ReferenceDemos(trajectories_plotted=3),
         throughput=Throughput(ip_episodes=500, box2d_episodes=16, baseline_episodes=4, horizon_fraction=0.5),
         learning=Learning(expert_iterations=_per_domain(250, 300, 300), airl_iterations=_per_domain(400, 200, 200)),
-        demos=Demos(skill_iterations=_per_domain(100, 100, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
+        demos=Demos(skill_iterations=_per_domain(100, 1000, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
                     test_trajectories=2),
         mixture_optimisers=MixtureOptimisers(cap=300, seeds=3),
         lifelong=Lifelong(airl_iterations=_per_domain(400, 200, 200), msrd_iterations=_per_domain(20, 10, 10),
