@@ -96,6 +96,24 @@ def select_successful(sk: demos_mod.Skills, random: float, expert: float, thresh
     return chosen
 
 
+def failed_trajectories(ds: DemoSet, random: float, expert: float, threshold: float) -> list[dict]:
+    """One row per demonstration with a trajectory whose normalised return (random 0, expert 1) is
+    below ``threshold``, the rule ``select_successful`` applies to a snapshot's rollouts: the
+    demonstration, how many of its trajectories fail, and its worst trajectory's return. The
+    recorded trajectories are fresh episodes, so a snapshot that passed selection can still fail."""
+    if ds.returns is None:
+        raise DataFormatError(f"{ds.name}: field 'returns' is missing; expected one return per trajectory")
+    norm = normalised(np.asarray(ds.returns, float), random, expert)
+    rows = []
+    for i in range(ds.n_demonstrations):
+        mine = ds.demo_index == i
+        below = int((norm[mine] < threshold).sum())
+        if below:
+            rows.append({"demonstration": i, "trajectories below threshold": below, "of": int(mine.sum()),
+                         "worst return": float(ds.returns[mine].min()), "worst normalised": float(norm[mine].min())})
+    return rows
+
+
 def _record(sk: demos_mod.Skills, which: str, domain: str, profile: str) -> DemoSet:
     p, d = get_profile(profile), get_profile(profile).demos
     name = f"{domain}_{which}"

@@ -69,3 +69,20 @@ def test_data_list_names_every_kind_for_every_domain():
         assert {"demonstrations", "test set", "scalability set"} <= kinds
     fields = {"name", "domain", "kind", "n_demonstrations", "n_trajectories", "path", "present"}
     assert all(set(r) >= fields for r in rows)
+
+
+def test_failed_trajectories_lists_only_demonstrations_with_a_trajectory_below_threshold():
+    from flair_lib.data import DataFormatError, DemoSet
+    from flair_lib.diayn_data import failed_trajectories
+
+    obs = np.zeros((5, 3, 4), np.float32)
+    returns = np.array([-1.0, -2.0, -1.0, -500.0, -900.0])  # random -1000, expert -1: normalised ~1, 0.5, 0.1
+    ds = DemoSet(name="t", domain="inverted_pendulum", observations=obs, actions=np.zeros((5, 3, 1), np.float32),
+                 demo_index=np.array([0, 0, 1, 1, 1]), provenance={}, returns=returns)
+    rows = failed_trajectories(ds, random=-1000.0, expert=-1.0, threshold=0.99)
+    assert [(r["demonstration"], r["trajectories below threshold"], r["of"]) for r in rows] == [(1, 2, 3)]
+    assert rows[0]["worst return"] == -900.0
+    assert failed_trajectories(ds, random=-1000.0, expert=-1.0, threshold=0.05) == []
+    ds.returns = None
+    with pytest.raises(DataFormatError, match="returns"):
+        failed_trajectories(ds, random=-1000.0, expert=-1.0, threshold=0.99)

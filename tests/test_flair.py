@@ -143,3 +143,14 @@ def test_reference_demonstrations_without_last_state_drop_the_last_step():
     with pytest.raises(ValueError, match="lunar_lander only"):
         flair.load_demos("bipedal_walker", "reference", "smoke")
     assert flair.run_tag("lunar_lander", bcd=False, demos="reference") == "lunar_lander_reference_no_bcd"
+
+
+def test_the_profiles_discriminator_step_reaches_airl_in_both_uses():
+    from flair_lib.profiles import get_profile
+
+    for profile in ("smoke", "quick", "paper"):
+        lr = get_profile(profile).learning.disc_lr
+        assert lr["bipedal_walker"] != lr["inverted_pendulum"]  # the per-domain setting is not a no-op
+        for domain, value in lr.items():
+            assert get_profile(profile).learning.airl_config(domain).disc_lr == value
+            assert flair.config_from_profile(domain, profile).airl.disc_lr == value
