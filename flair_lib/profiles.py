@@ -11,6 +11,10 @@ Each experiment has a frozen dataclass; a profile is one instance of each.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .irl.airl import AIRLConfig
 
 PROFILE_NAMES = ("smoke", "quick", "paper")
 
@@ -65,14 +69,15 @@ class Learning:
     # iterations while the policy climbs the *random* initial r(s) (correlation -0.55 with the true
     # reward here), learns to fall within 8 iterations and never gets up again (return -96,000 at
     # 200 iterations, below random). At 1e-3, same seed, AIRL Single stays up (return -4.3, reward
-    # correlation 0.67) but AIRL Batch still falls (-91,800); at 3e-4 Single wavers between -80 and
-    # -90,000 (all measured at quick). At this budget BW AIRL still depends on its seed.
+    # correlation 0.65 at the last iteration) but AIRL Batch still falls (-91,800); at 3e-4 Single
+    # wavers between -80 and -90,000 (all measured at quick). At this budget BW AIRL still depends
+    # on its seed.
     disc_lr: dict | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "disc_lr", self.disc_lr or _per_domain(1e-4, 1e-4, 1e-3))
 
-    def airl_config(self, domain: str, iterations: int | None = None):
+    def airl_config(self, domain: str, iterations: int | None = None) -> AIRLConfig:
         """AIRL's settings for ``domain`` (``iterations``: default ``airl_iterations[domain]``)."""
         from .irl.airl import AIRLConfig  # torch; kept out of the profiles' import
 
