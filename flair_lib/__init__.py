@@ -5,3 +5,8 @@ Modules: ``data`` (demonstration format), ``profiles`` (run budgets), ``results`
 """
 
 __version__ = "0.1.0"
+
+from .seeding import pin_torch_threads
+
+# Before any torch work: the thread count is part of what a seed means (see seeding.torch_threads).
+pin_torch_threads()

@@ -40,8 +40,10 @@ def code_hash(*modules: ModuleType) -> str:
 
 
 def cache_key(kind: str, config: Any, inputs: list[str], code: str) -> str:
-    blob = json.dumps({"kind": kind, "config": to_jsonable(config), "inputs": inputs, "code": code},
-                      sort_keys=True, default=str)
+    """The entry's name: a hash of ``kind``, ``config``, the input checksums, the code hash and the
+    thread count torch computes with (the same seed trains other weights at another count)."""
+    blob = json.dumps({"kind": kind, "config": to_jsonable(config), "inputs": inputs, "code": code,
+                       "torch_threads": torch.get_num_threads()}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 

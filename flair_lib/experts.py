@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import cache, envs, policies, training, trpo
+from . import cache, envs, policies, seeding, training, trpo
 from . import rollout as rollout_mod
 from .data import DemoSet
 from .domains import get_domain
@@ -27,9 +27,11 @@ from .rollout import rollout
 from .seeding import seed_sequence, torch_generator
 from .trpo import TRPO, TRPOConfig
 
-# the code whose source is part of every cache key: training, and the simulation it trains on
-_CODE = (cache, policies, rollout_mod, training, trpo, airl_mod, envs, box2d_batch, mujoco_batch,
+# the code whose source is part of every cache key: training, and the simulation it trains on.
+# Experts and skills do not hash the AIRL module, so that changing AIRL retrains only AIRL.
+_CODE = (cache, seeding, policies, rollout_mod, training, trpo, envs, box2d_batch, mujoco_batch,
          sys.modules[__name__])
+_AIRL_CODE = (*_CODE, airl_mod)
 CHECKPOINT_EVERY = 10  # iterations between training checkpoints
 
 
@@ -133,7 +135,7 @@ def train_airl(domain: str, states: np.ndarray, actions: np.ndarray, cfg: AIRLCo
     """``(model, history, built)``: AIRL on the given demonstration trajectories; cached."""
     data_hash = hashlib.sha256(np.ascontiguousarray(states).tobytes() + np.ascontiguousarray(actions).tobytes())
     entry = cache.Entry("airl", cache.cache_key("airl", {"domain": domain, **asdict(cfg), "seed": seed},
-                                                [data_hash.hexdigest()], cache.code_hash(*_CODE)))
+                                                [data_hash.hexdigest()], cache.code_hash(*_AIRL_CODE)))
     model = AIRL(domain, states, actions, cfg, seed)
 
     def build(work):

@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from . import experts
 from .cache import load_checkpoint, save_checkpoint
@@ -208,10 +209,11 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
 
     learner = Flair(domain, cfg, seed)
     checkpoint = None if checkpoint is None else Path(checkpoint)
-    meta = {"order": [int(i) for i in order], "config": repr(asdict(cfg)), "seed": seed}
+    meta = {"order": [int(i) for i in order], "config": repr(asdict(cfg)), "seed": seed,
+            "torch_threads": torch.get_num_threads()}
     if checkpoint is not None and (ck := load_checkpoint(checkpoint)) is not None:
         if ck["meta"] != meta:
-            raise ValueError(f"{checkpoint}: a checkpoint of another run (order, configuration or seed differ); "
+            raise ValueError(f"{checkpoint}: a checkpoint of another run (order, configuration, seed or thread count differ); "
                              "delete it or pass another path")
         learner.load_state(ck["learner"], [demo_arrays(ds, i) for i in ck["learner"]["demo_ids"]])
     bar = tqdm(order, desc=f"FLAIR {domain}", disable=not progress, initial=len(learner.records), total=len(order))

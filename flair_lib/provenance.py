@@ -48,4 +48,11 @@ def environment() -> dict:
         "machine": platform.machine(),
         "packages": package_versions(),
         "git": git_commit(),
+        "torch_threads": _torch_threads(),
     }
+
+
+def _torch_threads() -> int:
+    import torch  # flair_lib pinned it on import (seeding.torch_threads)
+
+    return torch.get_num_threads()

@@ -7,8 +7,11 @@ different keys are independent, so adding an experiment never shifts the numbers
 from __future__ import annotations
 
 import hashlib
+import os
 
 import numpy as np
+
+THREADS_VARIABLE = "FLAIR_TORCH_THREADS"
 
 
 def _key_to_int(key: object) -> int:
@@ -35,6 +38,34 @@ def torch_generator(seed: int, *keys: object):
     g = torch.Generator()
     g.manual_seed(int(seed_sequence(seed, *keys).generate_state(1, dtype=np.uint64)[0] >> 1))
     return g
+
+
+def torch_threads() -> int:
+    """How many threads torch computes with: ``FLAIR_TORCH_THREADS``, default 1.
+
+    Fixed rather than torch's default (one per core) because the same seed trains other networks at
+    another thread count (its sums run in another order, and training amplifies the difference), so
+    a machine's core count would otherwise change the numbers. One, because the networks are small
+    (2 x 32 and 2 x 64) and a second thread barely speeds them up, while it halves how many jobs fit
+    side by side on two cores."""
+    raw = os.environ.get(THREADS_VARIABLE, "1")
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"environment variable {THREADS_VARIABLE}: expected a positive integer, got {raw!r}")
+    return n
+
+
+def pin_torch_threads() -> int:
+    """Set torch's intra-op thread count to ``torch_threads()`` and return it (``import flair_lib`` does)."""
+    import torch
+
+    n = torch_threads()
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+    return n
 
 
 def int_seed(seed: int, *keys: object) -> int:

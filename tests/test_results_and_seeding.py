@@ -47,3 +47,32 @@ def test_streams_are_reproducible_and_independent():
 
     x = torch.randn(3, generator=torch_generator(1, "policy"))
     assert torch.equal(x, torch.randn(3, generator=torch_generator(1, "policy")))
+
+
+def test_torch_runs_at_the_pinned_thread_count_and_the_cache_key_records_it(monkeypatch):
+    import torch
+
+    from flair_lib import cache
+    from flair_lib.seeding import THREADS_VARIABLE, pin_torch_threads, torch_threads
+
+    assert torch.get_num_threads() == torch_threads()  # import flair_lib pinned it
+    key = cache.cache_key("k", {"a": 1}, [], "code")
+    before = torch.get_num_threads()
+    try:
+        monkeypatch.setenv(THREADS_VARIABLE, str(before + 1))
+        assert pin_torch_threads() == before + 1 == torch.get_num_threads()
+        assert cache.cache_key("k", {"a": 1}, [], "code") != key  # other threads, other weights: other entry
+    finally:
+        torch.set_num_threads(before)
+    assert cache.cache_key("k", {"a": 1}, [], "code") == key
+    for bad in ("0", "two", ""):
+        monkeypatch.setenv(THREADS_VARIABLE, bad)
+        with pytest.raises(ValueError, match=f"{THREADS_VARIABLE}: expected a positive integer"):
+            torch_threads()
+
+
+def test_results_record_the_thread_count(tmp_path):
+    import torch
+
+    path = Run("nb", get_profile("smoke"), root=tmp_path).save()
+    assert json.loads(path.read_text())["environment"]["torch_threads"] == torch.get_num_threads()
