@@ -63,6 +63,9 @@ class Learning:
     trajectories_per_demo: int = 3
     eval_episodes: int = 10
     fusion_size: int = 10000  # trajectories (the paper's fusion size)
+    # Inverted Pendulum AIRL Single is also trained from the profile's seed + 0 .. seeds - 1 (the
+    # notebook's seed-robustness table): one seed meeting the 0.9 bar says little on its own
+    seeds: int = 4
     # The discriminator's Adam step per domain; None: IP and LL 1e-4, BW 1e-3 (the original code's
     # 1e-3). IP at 1e-3 saturates (99-100% accuracy within ~20 iterations) and its policy never
     # balances (see AIRLConfig.disc_lr). BW at 1e-4 is too slow: accuracy stays at 0.5 for ~35
@@ -244,7 +247,7 @@ PROFILES: dict[str, Profile] = {
         reference_demos=ReferenceDemos(trajectories_plotted=1),
         throughput=Throughput(ip_episodes=8, box2d_episodes=4, baseline_episodes=2, horizon_fraction=0.05),
         learning=Learning(expert_iterations=_per_domain(2, 2, 2), airl_iterations=_per_domain(2, 2, 2), episodes=2,
-                          demos=2, trajectories_per_demo=1, eval_episodes=2, fusion_size=100),
+                          demos=2, trajectories_per_demo=1, eval_episodes=2, fusion_size=100, seeds=2),
         demos=Demos(skill_iterations=_per_domain(2, 2, 2), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
                     skills=3, episodes_per_skill=1, trajectories=1, snapshot_every=1, test_trajectories=1,
                     scalability_base=2, scalability_mixtures=3, scalability_trajectories=1),
@@ -280,7 +283,8 @@ PROFILES: dict[str, Profile] = {
         reference_demos=ReferenceDemos(trajectories_plotted=3),
         # the paper's batches: 2000 IP candidates (the random-search cap), 9 x 3 rollouts for LL/BW
         throughput=Throughput(ip_episodes=2000, box2d_episodes=27, baseline_episodes=4, horizon_fraction=1.0),
-        learning=Learning(expert_iterations=_per_domain(600, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800)),
+        learning=Learning(expert_iterations=_per_domain(600, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800),
+                          seeds=5),
         # 10 skills x 100 snapshots x 10 trajectories: the paper's 10,000 test trajectories
         demos=Demos(skill_iterations=_per_domain(1000, 1000, 1000), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL),
         mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
