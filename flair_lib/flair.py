@@ -213,8 +213,8 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
             "torch_threads": torch.get_num_threads()}
     if checkpoint is not None and (ck := load_checkpoint(checkpoint)) is not None:
         if ck["meta"] != meta:
-            raise ValueError(f"{checkpoint}: a checkpoint of another run (order, configuration, seed or thread count differ); "
-                             "delete it or pass another path")
+            raise ValueError(f"{checkpoint}: a checkpoint of another run (order, configuration, seed or thread "
+                             "count differ); delete it or pass another path")
         learner.load_state(ck["learner"], [demo_arrays(ds, i) for i in ck["learner"]["demo_ids"]])
     bar = tqdm(order, desc=f"FLAIR {domain}", disable=not progress, initial=len(learner.records), total=len(order))
     for i in order[len(learner.records):]:
