@@ -284,8 +284,9 @@ PROFILES: dict[str, Profile] = {
         # the paper's batches: 2000 IP candidates (the random-search cap), 9 x 3 rollouts for LL/BW
         throughput=Throughput(ip_episodes=2000, box2d_episodes=27, baseline_episodes=4, horizon_fraction=1.0),
         # Known problem: Inverted Pendulum's TRPO expert is unstable (its training return keeps dropping
-        # from ~-2 to ~-1,000 and back); at 600 iterations its last iterate was in such a dip (eval
-        # return -694, measured here), so paper-profile IP demonstrations come from a poor expert.
+        # from ~-2 to ~-1,000 and back); at 600 iterations its last iterate was in such a dip (evaluation
+        # return ~-695, training return -694 at the last iteration, measured here), so paper-profile IP
+        # demonstrations come from a poor expert.
         learning=Learning(expert_iterations=_per_domain(600, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800),
                           seeds=5),
         # 10 skills x 100 snapshots x 10 trajectories: the paper's 10,000 test trajectories
