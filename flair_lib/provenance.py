@@ -7,6 +7,8 @@ import subprocess
 import sys
 from importlib import metadata
 
+import torch
+
 from .paths import repo_root
 
 _PACKAGES = (
@@ -48,11 +50,5 @@ def environment() -> dict:
         "machine": platform.machine(),
         "packages": package_versions(),
         "git": git_commit(),
-        "torch_threads": _torch_threads(),
+        "torch_threads": torch.get_num_threads(),  # pinned by ``import flair_lib`` (seeding.torch_threads)
     }
-
-
-def _torch_threads() -> int:
-    import torch  # flair_lib pinned it on import (seeding.torch_threads)
-
-    return torch.get_num_threads()
