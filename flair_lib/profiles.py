@@ -283,11 +283,14 @@ PROFILES: dict[str, Profile] = {
         reference_demos=ReferenceDemos(trajectories_plotted=3),
         # the paper's batches: 2000 IP candidates (the random-search cap), 9 x 3 rollouts for LL/BW
         throughput=Throughput(ip_episodes=2000, box2d_episodes=27, baseline_episodes=4, horizon_fraction=1.0),
-        # Known problem: Inverted Pendulum's TRPO expert is unstable (its training return keeps dropping
-        # from ~-2 to ~-1,000 and back); at 600 iterations its last iterate was in such a dip (evaluation
-        # return ~-695, training return -694 at the last iteration, measured here), so paper-profile IP
-        # demonstrations come from a poor expert.
-        learning=Learning(expert_iterations=_per_domain(600, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800),
+        # The paper gives AIRL budgets (600 / 1000 / 1800), not expert ones; the expert budgets are ours.
+        # Inverted Pendulum's TRPO expert converges by ~110-150 iterations and then keeps dipping from ~-2
+        # to as low as -1,238 and back (measured here: seed 20221214 below -100 at iterations 159-161,
+        # 289-294, 452-455, 558-561 and 597-599, its 600th iterate evaluating at ~-695; seed + 1 at
+        # 161-180 and ending at -301 after 600). So paper uses quick's 250 IP iterations, the same expert
+        # (its last iterate: training return -1.67). Keeping the best iterate would be the durable fix;
+        # it edits experts.py and so retrains every expert and skill and remakes every dataset.
+        learning=Learning(expert_iterations=_per_domain(250, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800),
                           seeds=5),
         # 10 skills x 100 snapshots x 10 trajectories: the paper's 10,000 test trajectories
         demos=Demos(skill_iterations=_per_domain(1000, 1000, 1000), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL),
