@@ -6,7 +6,8 @@
     flair lifelong --domain D [--profile P] [--no-bcd] [--demos diayn|reference]
                                                   FLAIR's lifelong loop on D's demonstrations
     flair data manifest [--check]                 sha256 sums of the committed files under data/
-    flair notebooks run --profile P [--only N]    execute the book's notebooks with papermill
+    flair notebooks run --profile P [--only N] [--set NAME=JSON]
+                                                  execute the book's notebooks with papermill
     flair notebooks check                         committed notebooks are clean and listed
     flair book build --profile P --mathjax DIR    build the HTML book from the executed notebooks
     flair claims [--json]                         the claims ledger in the terminal
@@ -83,7 +84,16 @@ def _cmd_data_make(args) -> int:
 def _cmd_notebooks_run(args) -> int:
     from .notebooks import run_notebooks
 
-    run_notebooks(args.profile, only=args.only)
+    params = {}
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep or not name.isidentifier():
+            raise SystemExit(f"error: --set {item!r}: expected NAME=JSON, e.g. domains='[\"inverted_pendulum\"]'")
+        try:
+            params[name] = json.loads(value)
+        except json.JSONDecodeError as e:
+            raise SystemExit(f"error: --set {name}: the value is not JSON ({e.msg}): {value!r}") from None
+    run_notebooks(args.profile, only=args.only, parameters=params)
     return 0
 
 
@@ -175,6 +185,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = nbs.add_parser("run", help="execute the notebooks with papermill")
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
     p.add_argument("--only", nargs="*", default=None)
+    p.add_argument("--set", action="append", default=[], metavar="NAME=JSON",
+                   help="another papermill parameter, e.g. domains='[\"inverted_pendulum\"]' (repeatable)")
     p.set_defaults(fn=_cmd_notebooks_run)
     p = nbs.add_parser("check", help="committed notebooks have no outputs and a parameters cell")
     p.set_defaults(fn=_cmd_notebooks_check)

@@ -77,9 +77,11 @@ def _source_cell_index(executed: Path, index: int) -> int:
     return index - injected
 
 
-def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None = None) -> list[dict]:
-    """Execute every book notebook at ``profile``. On a failure, print the notebook and the cell
-    and exit non-zero; the partly executed copy is kept for inspection."""
+def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None = None,
+                  parameters: dict | None = None) -> list[dict]:
+    """Execute every book notebook at ``profile`` (``parameters``: more papermill parameters, e.g. a
+    subset of domains). On a failure, print the notebook and the cell and exit non-zero; the partly
+    executed copy is kept for inspection."""
     import papermill as pm
     from tqdm.auto import tqdm
 
@@ -97,7 +99,7 @@ def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None
         t0 = time.perf_counter()
         try:
             pm.execute_notebook(
-                str(src), str(dst), parameters={"profile": profile}, cwd=str(root / "notebooks"),
+                str(src), str(dst), parameters={**(parameters or {}), "profile": profile}, cwd=str(root / "notebooks"),
                 kernel_name="python3", progress_bar=False, report_mode=False,
             )
         except pm.PapermillExecutionError as e:

@@ -40,3 +40,19 @@ def test_source_checks_catch_outputs_and_missing_parameters(tmp_path):
     problems = check_sources(root)
     assert any("no cell tagged 'parameters'" in p for p in problems)
     assert any("has outputs" in p for p in problems)
+
+
+def test_extra_parameters_reach_the_notebook(tmp_path):
+    params = nbformat.v4.new_code_cell('profile = "quick"\ndomains = ["a", "b"]')
+    params.metadata["tags"] = ["parameters"]
+    check = nbformat.v4.new_code_cell('assert profile == "smoke" and domains == ["a"], (profile, domains)')
+    root = _project(tmp_path, [params, check])
+    run_notebooks("smoke", root=root, parameters={"domains": ["a"]})  # raises SystemExit if the assert fails
+
+
+@pytest.mark.parametrize("item, message", [("domains", "expected NAME=JSON"), ("domains=[1", "is not JSON")])
+def test_bad_set_parameter_is_named(item, message):
+    from flair_lib.cli import main
+
+    with pytest.raises(SystemExit, match=message):
+        main(["notebooks", "run", "--profile", "smoke", "--set", item])
