@@ -63,7 +63,7 @@ class Learning:
     trajectories_per_demo: int = 3
     eval_episodes: int = 10
     fusion_size: int = 10000  # trajectories (the paper's fusion size)
-    # Inverted Pendulum AIRL Single is also trained from the profile's seed + 0 .. seeds - 1 (the
+    # Inverted Pendulum AIRL Single and Batch are also trained from the profile's seed + 0 .. seeds - 1 (the
     # notebook's seed-robustness table): one seed meeting the 0.9 bar says little on its own
     seeds: int = 4
     # The discriminator's Adam step per domain; None: IP and LL 1e-4, BW 1e-3 (the original code's
