@@ -66,6 +66,14 @@ class Learning:
     # Inverted Pendulum AIRL Single and Batch are also trained from the profile's seed + 0 .. seeds - 1 (the
     # notebook's seed-robustness table): one seed meeting the 0.9 bar says little on its own
     seeds: int = 4
+    # The demonstrator (TRPO on -|theta|) chatters: its actions change sign on ~100% of steps. AIRL
+    # matches its return but mostly balances smoothly, so its KL to the demonstration stays above the
+    # second expert's (the notebook explains why). Tried on IP AIRL Single at quick, seeds + 0 (+ 1),
+    # to make it chatter, none robustly (KL against the second expert's 14.35): policy reward r(s_t+1)
+    # 14.30, 16.34; disc_lr 3e-4 15.94; 3e-4 and 800 iterations 16.27 (return -1.68, the expert's);
+    # r(s_t+1), 3e-4 and 800 iterations 11.75 (one seed); entropy weight 0.01 15.68, 14.98; entropy
+    # 0.05 and the logit reward f - log pi both blow the action std up (to ~200 and ~2e12; the
+    # environment clips actions, so a wider Gaussian costs nothing) and never balance.
     # The discriminator's Adam step per domain; None: IP and LL 1e-4, BW 1e-3 (the original code's
     # 1e-3). IP at 1e-3 saturates (99-100% accuracy within ~20 iterations) and its policy never
     # balances (see AIRLConfig.disc_lr). BW at 1e-4 is too slow: accuracy stays at 0.5 for ~35
