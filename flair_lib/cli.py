@@ -89,6 +89,8 @@ def _cmd_notebooks_run(args) -> int:
         name, sep, value = item.partition("=")
         if not sep or not name.isidentifier():
             raise SystemExit(f"error: --set {item!r}: expected NAME=JSON, e.g. domains='[\"inverted_pendulum\"]'")
+        if name == "profile":
+            raise SystemExit("error: --set profile: the profile is set by --profile")
         try:
             params[name] = json.loads(value)
         except json.JSONDecodeError as e:

@@ -50,7 +50,8 @@ def test_extra_parameters_reach_the_notebook(tmp_path):
     run_notebooks("smoke", root=root, parameters={"domains": ["a"]})  # raises SystemExit if the assert fails
 
 
-@pytest.mark.parametrize("item, message", [("domains", "expected NAME=JSON"), ("domains=[1", "is not JSON")])
+@pytest.mark.parametrize("item, message", [("domains", "expected NAME=JSON"), ("domains=[1", "is not JSON"),
+                                           ("profile=\"paper\"", "set by --profile")])
 def test_bad_set_parameter_is_named(item, message):
     from flair_lib.cli import main
 
