@@ -80,6 +80,7 @@ book: $(STAMP) $(MATHJAX_DIR)/es5/tex-mml-chtml.js
 
 test: lint pytest
 	$(MAKE) book PROFILE=smoke
+	$(PY) -m flair_lib results check
 
 bench: $(STAMP)
 	$(PY) -m flair_lib bench --out results/bench.json

@@ -1,7 +1,10 @@
 """Content-addressed cache of expensive results, and training checkpoints, in safe formats only.
 
-An entry's key hashes its kind, its configuration, the checksums of its input data and the source of
-the code that makes it, so any change to any of them retrains. Entries hold safetensors files plus a
+An artefact's key hashes its kind, the version its producing module declares, its typed
+configuration, the sha256 of its inputs (data by content, assets by file, upstream artefacts by
+their keys) and torch's thread count. The source text is not part of it: a comment or docstring
+never retrains anything, and a change of behaviour is declared by bumping the version (the
+fingerprint tests in ``tests/test_fingerprints.py`` fail until it is). Entries hold safetensors files plus a
 ``meta.json`` with each file's sha256; an entry whose files are missing or do not match is reported
 as corrupt and rebuilt, never silently loaded. Checkpoints are ``torch.save`` files read back with
 ``weights_only=True`` (tensors and plain containers only), with a sha256 sidecar.
@@ -9,17 +12,16 @@ as corrupt and rebuilt, never silently loaded. Checkpoints are ``torch.save`` fi
 
 from __future__ import annotations
 
+import dataclasses
 import fcntl
 import hashlib
-import inspect
 import json
 import os
 import shutil
 import tempfile
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import torch
@@ -27,24 +29,63 @@ from safetensors.torch import load_file, save_file
 
 from .data.format import sha256_file
 from .paths import cache_dir
+from .provenance import note_use
 from .results import to_jsonable
 
 
-def code_hash(*modules: ModuleType) -> str:
-    """sha256 over the source of the given modules (the code that produces an entry)."""
+def artefact_key(kind: str, version: int, config: Any, inputs: Iterable[str] = ()) -> str:
+    """The name of an artefact: a hash of ``kind``, its producer's declared ``version``, its
+    ``config`` (dataclasses and plain values), the sha256 or keys of its ``inputs`` and the thread
+    count torch computes with (the same seed trains other weights at another count)."""
+    if not isinstance(version, int) or version < 1:
+        raise ValueError(f"{kind}: version: expected a positive int, got {version!r}")
+    blob = json.dumps({"kind": kind, "version": version, "config": _plain(config), "inputs": list(inputs),
+                       "torch_threads": torch.get_num_threads()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+
+
+def _plain(x: Any) -> Any:
+    """``x`` as JSON values; a value with no faithful JSON form is an error, not its repr."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, Mapping):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    x = to_jsonable(x)
+    if x is None or isinstance(x, (bool, int, float, str)):
+        return x
+    raise TypeError(f"artefact config: {type(x).__name__} has no JSON form for a key")
+
+
+def tensors_sha256(tensors: Mapping[str, Any]) -> str:
+    """sha256 of named tensors (a state dict, or a dict of them), in name order: the identity of
+    weights, for fingerprints and for artefacts made from a policy that has no key."""
     h = hashlib.sha256()
-    for m in sorted(modules, key=lambda m: m.__name__):
-        h.update(m.__name__.encode())
-        h.update(inspect.getsource(m).encode())
+
+    def add(prefix: str, node: Any) -> None:
+        if isinstance(node, Mapping):
+            for k in sorted(node):
+                add(f"{prefix}/{k}", node[k])
+        else:
+            t = torch.as_tensor(node).detach().contiguous()
+            h.update(f"{prefix}:{t.dtype}:{tuple(t.shape)}".encode())
+            h.update(t.numpy().tobytes())
+
+    add("", tensors)
     return h.hexdigest()
 
 
-def cache_key(kind: str, config: Any, inputs: list[str], code: str) -> str:
-    """The entry's name: a hash of ``kind``, ``config``, the input checksums, the code hash and the
-    thread count torch computes with (the same seed trains other weights at another count)."""
-    blob = json.dumps({"kind": kind, "config": to_jsonable(config), "inputs": inputs, "code": code,
-                       "torch_threads": torch.get_num_threads()}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+def arrays_sha256(*arrays: Any) -> str:
+    """sha256 of numpy arrays' dtypes, shapes and bytes: the identity of in-memory data."""
+    import numpy as np
+
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype}:{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 class CorruptEntry(RuntimeError):
@@ -106,6 +147,7 @@ def load_or_build(entry: Entry, build: Callable[[Path], tuple[dict, dict]]):
     interrupted build resumes. Two processes asking for the same entry do not both build it: the
     second waits on a lock file and then loads what the first saved. Returns ``(tensors, meta, built)``."""
     entry.path.parent.mkdir(parents=True, exist_ok=True)
+    note_use(entry.kind, entry.key)
     with open(entry.path.with_name(entry.key + ".lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         return _load_or_build_locked(entry, build)

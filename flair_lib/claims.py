@@ -14,6 +14,7 @@ Smoke numbers only show that the wiring works, and the ledger says so.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import operator
 import tomllib
@@ -50,6 +51,7 @@ class Assessment:
     profile: str | None
     verdict: str
     direction_holds: bool | None
+    stale: tuple[str, ...] = ()  # why the results file no longer matches what the code makes
 
 
 def load_claims(path: Path = CLAIMS_FILE) -> list[Claim]:
@@ -114,6 +116,7 @@ def ledger(claims: list[Claim] | None = None, results_root: Path | None = None) 
     """Assess every claim against the most faithful profile whose results file holds its value."""
     claims = claims if claims is not None else load_claims()
     cache: dict[tuple[str, str], dict | None] = {}
+    stale: dict[tuple[str, str], tuple[str, ...]] = {}
     out = []
     for claim in claims:
         best = Assessment(claim, None, None, "not yet run", None)
@@ -122,12 +125,16 @@ def ledger(claims: list[Claim] | None = None, results_root: Path | None = None) 
             if ck not in cache:
                 root = results_root / prof if results_root else None
                 cache[ck] = load_results(claim.notebook, prof, root=root)
+                if cache[ck] is not None:
+                    from .inventory import stale_reasons
+
+                    stale[ck] = tuple(stale_reasons(cache[ck]))
             doc = cache[ck]
             if doc is None:
                 continue
             a = assess(claim, doc.get("values", {}), prof)
             if a.verdict != "not yet run":
-                best = a
+                best = dataclasses.replace(a, stale=stale[ck])
                 break
         out.append(best)
     return out
@@ -159,6 +166,13 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True) ->
         f"**{len(assessments)} claims**: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS) + ".",
         "",
     ]
+    stale = sorted({(a.claim.notebook, a.profile, a.stale) for a in assessments if a.stale})
+    if stale:
+        lines += ["```{warning}",
+                  f"{sum(bool(a.stale) for a in assessments)} values come from results files that no longer match "
+                  "what the code makes (marked **stale** below); run their notebooks again:", ""]
+        lines += [f"- `results/{p}/{nb}.json`: {'; '.join(why)}" for nb, p, why in stale]
+        lines += ["```", ""]
     if smoke:
         lines += [
             "```{warning}",
@@ -189,7 +203,7 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True) ->
             if a.profile and link_results:
                 # raw HTML: a Markdown link to a file outside the book's sources is a broken MyST xref
                 prof = f'<a href="results/{a.profile}/{c.notebook}.json">{a.profile}</a>'
-            verdict = a.verdict
+            verdict = a.verdict + (" **(stale)**" if a.stale else "")
             if c.direction and a.direction_holds is not None:
                 verdict += " (direction holds)" if a.direction_holds else " (direction fails)"
             lines.append(f"| `{c.id}` | {text} | {_fmt(c.paper)} | {_fmt(a.ours)} | {prof} | {tol} | {verdict} |")

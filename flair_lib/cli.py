@@ -11,6 +11,9 @@
     flair notebooks check                         committed notebooks are clean and listed
     flair book build --profile P --mathjax DIR    build the HTML book from the executed notebooks
     flair claims [--json]                         the claims ledger in the terminal
+    flair results check                           every results file parses; list the stale ones
+    flair results verify NOTEBOOK [--profile P]   re-run a notebook, compare value by value with results/
+    flair cache keys [--profile P] [--json]       every artefact of a profile, its key and whether it is made
 """
 
 from __future__ import annotations
@@ -122,11 +125,12 @@ def _cmd_claims(args) -> int:
     rows = ledger()
     if args.json:
         print(json.dumps([{"id": a.claim.id, "paper": a.claim.paper, "ours": a.ours, "profile": a.profile,
-                           "verdict": a.verdict} for a in rows], indent=1))
+                           "verdict": a.verdict, "stale": bool(a.stale), "stale_because": list(a.stale)}
+                          for a in rows], indent=1))
     else:
         for a in rows:
             print(f"{a.claim.id:40s} paper {a.claim.paper:>10.4g}  ours {a.ours if a.ours is not None else '—'!s:>10}"
-                  f"  {a.profile or '':6s} {a.verdict}")
+                  f"  {a.profile or '':6s} {a.verdict}{' (stale)' if a.stale else ''}")
     return 0
 
 
@@ -145,6 +149,40 @@ def _cmd_lifelong(args) -> int:
     decisions = [r["decision"] for r in learner.records]
     print(f"{tag}: {len(learner.strategies)} strategies; {decisions.count('mixture')} mixtures; wrote {out}")
     return 0
+
+
+def _cmd_cache_keys(args) -> int:
+    from .inventory import artefacts
+
+    rows = artefacts(args.profile)
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    else:
+        for r in rows:
+            print(f"{r['kind']:16s} {r['name']:34s} {r['key'] or '—':24s}  {r['state']}")
+    return 0
+
+
+def _cmd_results_check(args) -> int:
+    from .results import check_all
+
+    errors, stale = check_all()
+    for s in stale:
+        print(s)
+    for e in errors:
+        print(f"error: {e}", file=sys.stderr)
+    print(f"results: {len(errors)} unreadable, {len(stale)} stale")
+    return 1 if errors else 0
+
+
+def _cmd_results_verify(args) -> int:
+    from .notebooks import verify
+
+    diffs = verify(args.notebook, args.profile)
+    for d in diffs:
+        print(f"differs: {d['key']}: committed {d['old']!r}, now {d['new']!r}")
+    print(f"{args.notebook} at {args.profile}: {len(diffs)} values differ from the committed results")
+    return 1 if diffs else 0
 
 
 def _cmd_bench(args) -> int:
@@ -210,6 +248,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demos", default="diayn", choices=["diayn", "reference"],
                    help="ours (DIAYN) or, on lunar_lander, the original authors' demonstrations")
     p.set_defaults(fn=_cmd_lifelong)
+    res = sub.add_parser("results", help="the results files").add_subparsers(dest="action", required=True)
+    p = res.add_parser("check", help="every results file parses (exit 1 if not); list the stale ones")
+    p.set_defaults(fn=_cmd_results_check)
+    p = res.add_parser("verify", help="re-run one notebook and compare its values with the committed ones")
+    p.add_argument("notebook")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.set_defaults(fn=_cmd_results_verify)
+    cache = sub.add_parser("cache", help="the artefact cache").add_subparsers(dest="action", required=True)
+    p = cache.add_parser("keys", help="every artefact of a profile: its key and whether it is made")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=_cmd_cache_keys)
     p = sub.add_parser("bench", help="speed benchmarks (ratios measured in one process)")
     p.add_argument("--out", default="results/bench.json")
     p.set_defaults(fn=_cmd_bench)

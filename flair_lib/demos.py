@@ -22,8 +22,6 @@ Policies of varying success for the task-reward test set are snapshots of every 
 
 from __future__ import annotations
 
-import hashlib
-import sys
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -37,6 +35,11 @@ from .policies import GaussianMLPPolicy, MixturePolicy, mlp
 from .rollout import rollout
 from .seeding import rng, seed_sequence, torch_generator
 from .trpo import TRPO, TRPOConfig, gae
+
+# Bump when the same config, seed and inputs would make other skills or other recorded arrays;
+# tests/test_fingerprints.py fails until the right one is bumped.
+SKILLS_VERSION = 1
+SET_VERSIONS = {"diayn": 1, "test_set": 1, "scalability": 1}
 
 
 @dataclass(frozen=True)
@@ -172,14 +175,6 @@ class Skills:
     selected: list[int] | None = None
 
 
-def _params_hash(p: GaussianMLPPolicy) -> str:
-    h = hashlib.sha256()
-    for k, v in sorted(p.state_dict().items()):
-        h.update(k.encode())
-        h.update(v.detach().numpy().tobytes())
-    return h.hexdigest()
-
-
 def _policy(domain: str, hidden, tensors: dict) -> GaussianMLPPolicy:
     s = get_domain(domain)
     p = GaussianMLPPolicy(s.obs_dim, s.act_dim, hidden)
@@ -187,15 +182,22 @@ def _policy(domain: str, hidden, tensors: dict) -> GaussianMLPPolicy:
     return p
 
 
-def train_skills(domain: str, cfg: SkillConfig, seed: int, init: GaussianMLPPolicy | None = None,
-                 progress: bool = True) -> Skills:
-    """The domain's skills, trained (resumably) or loaded from the cache; ``init`` is the policy
-    they start from when ``cfg.warm_start``."""
-    from .experts import _CODE  # the training and simulation code, hashed into every key
+def skills_key(domain: str, cfg: SkillConfig, seed: int, init_key: str | None) -> str:
+    """The cache key of ``train_skills``' skills; ``init_key`` names the policy they start from
+    (the expert's key, or the sha256 of its weights)."""
+    inputs = [init_key] if cfg.warm_start and init_key else []
+    return cache.artefact_key("skills", SKILLS_VERSION, {"domain": get_domain(domain), "config": cfg, "seed": seed},
+                              inputs)
 
-    inputs = [_params_hash(init)] if cfg.warm_start and init is not None else []
-    key = cache.cache_key("skills", {"domain": domain, **asdict(cfg), "seed": seed}, inputs,
-                          cache.code_hash(*_CODE, sys.modules[__name__]))
+
+def train_skills(domain: str, cfg: SkillConfig, seed: int, init: GaussianMLPPolicy | None = None,
+                 progress: bool = True, init_key: str | None = None) -> Skills:
+    """The domain's skills, trained (resumably) or loaded from the cache; ``init`` is the policy
+    they start from when ``cfg.warm_start``, ``init_key`` its artefact key (default: the sha256 of
+    its weights)."""
+    if init_key is None and init is not None:
+        init_key = cache.tensors_sha256(init.state_dict())
+    key = skills_key(domain, cfg, seed, init_key)
     entry = cache.Entry("skills", key)
 
     def build(work):

@@ -2,36 +2,31 @@
 
 ``train_expert``: TRPO on the domain's true (modified) reward. ``expert_demonstrations``: its
 trajectories as a ``DemoSet`` (stochastic and deterministic). ``train_airl``: AIRL from a set of
-demonstrations (Single: one demonstration; Batch: all of them pooled). All three are cached under a
-key that hashes their configuration, their input data and the code that makes them; training
+demonstrations (Single: one demonstration; Batch: all of them pooled). Experts and AIRL models
+are cached under a key of their declared version, configuration and input data; training
 checkpoints and resumes.
 """
 
 from __future__ import annotations
 
-import hashlib
-import sys
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import cache, envs, policies, seeding, training, trpo
-from . import rollout as rollout_mod
+from . import cache, training
 from .data import DemoSet
 from .domains import get_domain
-from .envs import box2d_batch, make_base, mujoco_batch
-from .irl import airl as airl_mod
+from .envs import make_base
 from .irl.airl import AIRL, AIRLConfig
 from .policies import GaussianMLPPolicy, UniformRandomPolicy
 from .rollout import rollout
 from .seeding import seed_sequence, torch_generator
 from .trpo import TRPO, TRPOConfig
 
-# the code whose source is part of every cache key: training, and the simulation it trains on.
-# Experts and skills do not hash the AIRL module, so that changing AIRL retrains only AIRL.
-_CODE = (cache, seeding, policies, rollout_mod, training, trpo, envs, box2d_batch, mujoco_batch,
-         sys.modules[__name__])
-_AIRL_CODE = (*_CODE, airl_mod)
+# Bump when the same config and seed would train other weights (TRPO, rollouts, policies, the
+# domains' environments included); tests/test_fingerprints.py fails until one of these is bumped.
+EXPERT_VERSION = 1
+AIRL_VERSION = 1
 CHECKPOINT_EVERY = 10  # iterations between training checkpoints
 
 
@@ -74,10 +69,14 @@ def _policy_from(tensors: dict, domain: str, hidden) -> GaussianMLPPolicy:
     return p
 
 
+def expert_key(domain: str, cfg: ExpertConfig, seed: int) -> str:
+    """The cache key of the expert ``train_expert`` returns (computed without training)."""
+    return cache.artefact_key("expert", EXPERT_VERSION, {"domain": get_domain(domain), "config": cfg, "seed": seed})
+
+
 def train_expert(domain: str, cfg: ExpertConfig, seed: int, progress: bool = True):
     """``(policy, history, built)`` of the domain's expert; cached."""
-    entry = cache.Entry("expert", cache.cache_key("expert", {"domain": domain, **asdict(cfg), "seed": seed}, [],
-                                                  cache.code_hash(*_CODE)))
+    entry = cache.Entry("expert", expert_key(domain, cfg, seed))
 
     def build(work):
         t = ExpertTrainer(domain, cfg, seed)
@@ -130,12 +129,16 @@ def demo_arrays(ds: DemoSet, demos: list[int]) -> tuple[np.ndarray, np.ndarray]:
     return states, ds.actions[sel]
 
 
+def airl_key(domain: str, states: np.ndarray, actions: np.ndarray, cfg: AIRLConfig, seed: int) -> str:
+    """The cache key of an AIRL model: its version, configuration, seed and demonstrations' content."""
+    return cache.artefact_key("airl", AIRL_VERSION, {"domain": get_domain(domain), "config": cfg, "seed": seed},
+                              [cache.arrays_sha256(states, actions)])
+
+
 def train_airl(domain: str, states: np.ndarray, actions: np.ndarray, cfg: AIRLConfig, seed: int,
                progress: bool = True, label: str = "airl"):
     """``(model, history, built)``: AIRL on the given demonstration trajectories; cached."""
-    data_hash = hashlib.sha256(np.ascontiguousarray(states).tobytes() + np.ascontiguousarray(actions).tobytes())
-    entry = cache.Entry("airl", cache.cache_key("airl", {"domain": domain, **asdict(cfg), "seed": seed},
-                                                [data_hash.hexdigest()], cache.code_hash(*_AIRL_CODE)))
+    entry = cache.Entry("airl", airl_key(domain, states, actions, cfg, seed))
     model = AIRL(domain, states, actions, cfg, seed)
 
     def build(work):

@@ -25,13 +25,17 @@ import numpy as np
 import torch
 
 from . import experts
-from .cache import load_checkpoint, save_checkpoint
+from .cache import arrays_sha256, artefact_key, load_checkpoint, save_checkpoint
 from .domains import get_domain
 from .irl.airl import AIRLConfig
-from .irl.msrd import MSRD, MSRDConfig
+from .irl.msrd import MSRD, MSRD_VERSION, MSRDConfig
 from .mixture import MixtureObjective, SearchConfig, make_optimiser, search
 from .policies import GaussianMLPPolicy
 from .seeding import int_seed
+
+# Bump when the same config, seed, order and demonstrations would make another lifelong record;
+# tests/test_fingerprints.py fails until it is bumped.
+LIFELONG_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -168,15 +172,16 @@ def demo_arrays(ds, i: int) -> tuple[np.ndarray, np.ndarray]:
     return experts.demo_arrays(ds, [i])
 
 
-def load_demos(domain: str, demos: str, profile: str):
-    """The ten demonstrations FLAIR learns from: ``diayn`` (ours, at ``profile``) or ``reference``
-    (the original authors' Lunar Lander strategies, ``data/reference``)."""
+def load_demos(domain: str, demos: str, profile: str, make: bool = True):
+    """The ten demonstrations FLAIR learns from: ``diayn`` (ours, at ``profile``; recorded first if
+    missing and ``make``) or ``reference`` (the original authors' Lunar Lander strategies,
+    ``data/reference``)."""
     from . import diayn_data
     from .data import load_demoset
     from .paths import repo_root
 
     if demos == "diayn":
-        return diayn_data.load(domain, "diayn", profile)
+        return diayn_data.load(domain, "diayn", profile, make=make)
     if demos == "reference" and domain == "lunar_lander":
         return load_demoset(repo_root() / "data" / "reference" / "lunar_lander_flair_original")
     raise ValueError(f"demos: expected 'diayn' or, for lunar_lander only, 'reference'; got {demos!r} for {domain}")
@@ -189,16 +194,29 @@ def run_tag(domain: str, bcd: bool = True, demos: str = "diayn") -> str:
 
 def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", progress: bool = True) -> Flair:
     """FLAIR at ``profile`` on a domain's ten demonstrations in the profile's seeded order,
-    checkpointed under ``FLAIR_CACHE/lifelong/<profile>/<tag>.pt`` (a finished run loads at once)."""
+    checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt`` (``lifelong_key``; a finished run loads at once)."""
     from .paths import cache_dir
     from .profiles import get_profile
+    from .provenance import note_use
 
     p = get_profile(profile)
     ds = load_demos(domain, demos, profile)
-    ck = cache_dir() / "lifelong" / profile / f"{run_tag(domain, bcd, demos)}.pt"
-    ck.parent.mkdir(parents=True, exist_ok=True)
     order = arrival_order(ds.n_demonstrations, p.seed)[:p.lifelong.max_demos]
-    return run(domain, ds, order, config_from_profile(domain, profile, bcd), p.seed, checkpoint=ck, progress=progress)
+    cfg = config_from_profile(domain, profile, bcd)
+    key = lifelong_key(domain, ds, order, cfg, p.seed)
+    note_use("lifelong", key)
+    ck = cache_dir() / "lifelong" / f"{key}.pt"
+    return run(domain, ds, order, cfg, p.seed, checkpoint=ck, progress=progress)
+
+
+def lifelong_key(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int) -> str:
+    """The key of a lifelong run: its version (and MSRD's and AIRL's), configuration, order, seed
+    and the content of the demonstrations it sees."""
+    arrays = [demo_arrays(ds, i) for i in order]
+    return artefact_key("lifelong", LIFELONG_VERSION,
+                        {"domain": get_domain(domain), "config": cfg, "order": [int(i) for i in order], "seed": seed,
+                         "msrd_version": MSRD_VERSION, "airl_version": experts.AIRL_VERSION},
+                        [arrays_sha256(*[a for pair in arrays for a in pair])])
 
 
 def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoint: Path | str | None = None,
@@ -210,7 +228,7 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
     learner = Flair(domain, cfg, seed)
     checkpoint = None if checkpoint is None else Path(checkpoint)
     meta = {"order": [int(i) for i in order], "config": repr(asdict(cfg)), "seed": seed,
-            "torch_threads": torch.get_num_threads()}
+            "torch_threads": torch.get_num_threads(), "version": LIFELONG_VERSION, "msrd_version": MSRD_VERSION}
     if checkpoint is not None and (ck := load_checkpoint(checkpoint)) is not None:
         if ck["meta"] != meta:
             raise ValueError(f"{checkpoint}: a checkpoint of another run (order, configuration, seed or thread "

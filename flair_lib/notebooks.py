@@ -116,3 +116,29 @@ def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None
         report.append({"notebook": name, "seconds": round(time.perf_counter() - t0, 1)})
         tqdm.write(f"  {name}: {report[-1]['seconds']} s", file=sys.stdout)
     return report
+
+
+def verify(notebook: str, profile: str, root: Path | None = None) -> list[dict]:
+    """Run ``notebook`` at ``profile`` into a scratch results folder and compare its values, one by
+    one, with the committed ``results/<profile>/<notebook>.json``; returns the differences."""
+    import os
+    import tempfile
+
+    from .paths import results_dir
+    from .results import diff_values, load_results
+
+    committed = load_results(notebook, profile)
+    if committed is None:
+        raise SystemExit(f"error: {results_dir(profile) / (notebook + '.json')}: no committed results to verify")
+    with tempfile.TemporaryDirectory(prefix="flair-verify-") as tmp:
+        old = os.environ.get("FLAIR_RESULTS")
+        os.environ["FLAIR_RESULTS"] = tmp  # the notebook's kernel inherits it
+        try:
+            run_notebooks(profile, only=[notebook], root=root)
+        finally:
+            if old is None:
+                os.environ.pop("FLAIR_RESULTS")
+            else:
+                os.environ["FLAIR_RESULTS"] = old
+        fresh = load_results(notebook, profile, root=Path(tmp) / profile)
+    return diff_values(committed["values"], fresh["values"])

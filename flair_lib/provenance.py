@@ -43,6 +43,20 @@ def package_versions() -> dict[str, str | None]:
     return out
 
 
+_USED: list[tuple[str, str]] = []  # (kind, key) of every artefact this process loaded or made
+
+
+def note_use(kind: str, key: str) -> None:
+    """Record that this process used the artefact ``kind``/``key`` (results files list them)."""
+    if (kind, key) not in _USED:
+        _USED.append((kind, key))
+
+
+def used_since(mark: int = 0) -> list[tuple[str, str]]:
+    """The artefacts used after the first ``mark`` (``len`` of this list at an earlier time)."""
+    return list(_USED[mark:])
+
+
 def environment() -> dict:
     return {
         "python": sys.version.split()[0],

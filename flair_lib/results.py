@@ -24,7 +24,7 @@ import numpy as np
 
 from .paths import results_dir
 from .profiles import Profile
-from .provenance import environment
+from .provenance import environment, used_since
 
 FORMAT = "flair-results"
 FORMAT_VERSION = 1
@@ -81,6 +81,7 @@ class Run:
         self.values: dict[str, Any] = {}
         self.figures: list[dict] = []
         self._t0 = time.perf_counter()
+        self._uses = 0  # a notebook is one kernel: every artefact the process used counts
         self.started = datetime.now(UTC).isoformat(timespec="seconds")
 
     @property
@@ -131,6 +132,15 @@ class Run:
             f"</em></p>"
         )
 
+    def artefacts(self) -> list[dict]:
+        """Every trained or recorded artefact this run used: kind, key and its producer's version."""
+        used = used_since(self._uses)
+        if not used:
+            return []
+        from .inventory import current_version  # the producers: imported only when some were used
+
+        return [{"kind": k, "key": key, "version": current_version(k)} for k, key in used]
+
     def save(self) -> Path:
         doc = {
             "format": FORMAT,
@@ -142,6 +152,7 @@ class Run:
             "started": self.started,
             "wall_time_s": round(time.perf_counter() - self._t0, 3),
             "environment": environment(),
+            "artefacts": self.artefacts(),
             "figures": self.figures,
             "values": self.values,
         }
@@ -166,3 +177,43 @@ def load_results(notebook: str, profile: str, root: Path | None = None) -> dict 
         got = doc.get("format_version")
         raise ValueError(f"{path}: field 'format_version': expected {FORMAT_VERSION}, got {got!r}")
     return doc
+
+
+def flatten(values: dict, prefix: str = "") -> dict[str, Any]:
+    """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``: one entry per leaf value."""
+    out: dict[str, Any] = {}
+    for k, v in values.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and v:
+            out |= flatten(v, key + ".")
+        else:
+            out[key] = v
+    return out
+
+
+def diff_values(old: dict, new: dict) -> list[dict]:
+    """Value by value, every dotted key of either document whose value differs (``old``/``new``
+    None where the key is missing on that side)."""
+    a, b = flatten(old), flatten(new)
+    return [{"key": k, "old": a.get(k), "new": b.get(k)} for k in sorted(a.keys() | b.keys())
+            if a.get(k) != b.get(k) or (k in a) != (k in b)]
+
+
+def check_all(root: Path | None = None) -> tuple[list[str], list[str]]:
+    """``(errors, stale)`` over every ``<profile>/<notebook>.json`` under the results folder: files
+    that do not parse as results documents, and files whose artefacts the code no longer makes."""
+    from .inventory import stale_reasons
+
+    base = Path(root) if root else results_dir()
+    errors, stale = [], []
+    for path in sorted(base.glob("*/*.json")):
+        if path.parent.name not in ("smoke", "quick", "paper"):
+            continue
+        try:
+            doc = load_results(path.stem, path.parent.name, root=path.parent)
+        except ValueError as e:
+            errors.append(str(e))
+            continue
+        if why := stale_reasons(doc):
+            stale.append(f"{path}: stale: {'; '.join(why)}")
+    return errors, stale

@@ -21,9 +21,8 @@ the feedback that holds the arm on it; it does not learn to move its contact poi
 from __future__ import annotations
 
 import copy
-import sys
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -34,6 +33,10 @@ from .envs.table_tennis import TableTennisEnv
 from .policies import mlp
 from .seeding import int_seed, rng, torch_generator
 from .strikes import Demonstration, play
+
+# Bump when the same config and seed would train other strike policies (strikes, vision, IK,
+# Equation 1, the warm-start phases); tests/test_fingerprints.py fails until it is bumped.
+STRIKE_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -164,6 +167,17 @@ def launch_seed(seed: int, *keys: object) -> int:
     return int_seed(seed, "tt-launch", *keys)
 
 
+def strike_key(strike, cfg: WarmStart, seed: int, demos_per_strike: int = 5, max_launches: int = 5,
+               replays: int = 1) -> str:
+    """The cache key of one strike's policy (``train_strikes``), computed without training it."""
+    from . import cache
+    from .envs import table_tennis
+
+    return cache.artefact_key("strike", STRIKE_VERSION,
+                              {"strike": strike, "warm_start": cfg, "seed": seed, "demos": demos_per_strike,
+                               "launches": max_launches, "replays": replays}, [table_tennis.scene_sha256()])
+
+
 def train_strikes(cfg: WarmStart, seed: int, demos_per_strike: int = 5, max_launches: int = 5,
                   progress: bool = True, replays: int = 1) -> dict:
     """Every prototypical strike: the best of ``demos_per_strike`` noisy kinesthetic demonstrations,
@@ -172,16 +186,12 @@ def train_strikes(cfg: WarmStart, seed: int, demos_per_strike: int = 5, max_laun
     warm-start phases; cached by configuration, seed and code (each finished strike is kept, so an
     interrupted run keeps those and restarts the strike it was on).
     Returns ``{strike: {"policy", "demo", "history", "demo_outcomes", "demo_launch"}}``."""
-    from . import cache, strikes, vision
-    from .envs import table_tennis
+    from . import cache, strikes
 
     env, ik = TableTennisEnv(), strikes.IK()
-    code = cache.code_hash(strikes, vision, table_tennis, sys.modules[__name__], cache)
     out = {}
     for name, strike in strikes.STRIKES.items():
-        key = cache.cache_key("strike", {"strike": asdict(strike), "warm_start": asdict(cfg), "seed": seed,
-                                         "demos": demos_per_strike, "launches": max_launches, "replays": replays},
-                              [], code)
+        key = strike_key(strike, cfg, seed, demos_per_strike, max_launches, replays)
 
         def build(work, name=name, strike=strike):
             tries = []  # if none of a round's demonstrations lands, the demonstrator tries more balls

@@ -14,9 +14,8 @@ only the learned reward (the robot gives none).
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -24,6 +23,10 @@ import numpy as np
 from .envs.table_tennis import TableTennisEnv
 from .irl.airl import AIRL, AIRLConfig
 from .seeding import rng, torch_generator
+
+# Bump when the same budget, seed and demonstrations would train another robot AIRL policy (AIRL,
+# TRPO or the strike environment included); tests/test_fingerprints.py fails until it is bumped.
+TT_AIRL_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -84,9 +87,7 @@ class TableTennisAIRL(AIRL):
         return SimpleNamespace(states=st, actions=np.array(actions, dtype=np.float32), n=n, outcomes=outcomes)
 
     def iteration(self, i: int) -> dict[str, float]:
-        """``AIRL.iteration`` with the robot's rollouts in place of the batched engine's. It is
-        restated here rather than split in ``irl.airl``: that module's source is part of the cache
-        key of every trained expert and AIRL model, so touching it retrains all of them."""
+        """``AIRL.iteration`` with the robot's rollouts in place of the batched engine's."""
         cfg = self.cfg
         traj = self.rollouts(cfg.episodes_per_iteration, i)
         r = rng(self.seed, "tt-airl-disc", i)
@@ -108,14 +109,11 @@ def airl_from_scratch(env: TableTennisEnv, episodes: list[dict], index: int, bud
     """Participant ``index``'s AIRL policy trained on all of their replayed demonstrations within
     ``budget``, on the launches of the stream ``("airl", index)``; cached by configuration, seed, the
     demonstrations and the code. Returns ``(act, history)``: ``act`` is the policy's mean action."""
-    from . import cache, policies, strike_policies, strikes, trpo, user_study, vision
+    from . import cache, policies, strike_policies, user_study
     from .envs import table_tennis
-    from .irl import airl
 
-    code = cache.code_hash(strikes, vision, table_tennis, strike_policies, user_study, airl, trpo, policies, cache,
-                           sys.modules[__name__])
-    key = cache.cache_key("tt_airl", {"participant": index, "budget": asdict(budget), "seed": seed},
-                          [user_study.demos_digest(episodes)], code)
+    key = cache.artefact_key("tt_airl", TT_AIRL_VERSION, {"participant": index, "budget": budget, "seed": seed},
+                             [user_study.demos_digest(episodes), table_tennis.scene_sha256()])
     cfg = budget.config()
 
     def build(work):

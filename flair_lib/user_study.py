@@ -29,12 +29,15 @@ from the target spot it landed; and how the paddle moved compared with their own
 from __future__ import annotations
 
 import hashlib
-import sys
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
 from .strikes import DEMO_NOISE, STRIKES, Strike
+
+# Bump when the same config, seed and demonstrations would train another learn-from-scratch policy;
+# tests/test_fingerprints.py fails until it is bumped.
+SCRATCH_VERSION = 1
 
 # (text, component, negatively worded), as in the supplementary
 ITEMS = [
@@ -155,14 +158,14 @@ def learn_from_scratch(env, episodes: list[dict], index: int, cfg, seed: int):
     (``strike_policies.warm_start`` with ``cfg``) on the demonstration whose own replay did best,
     on the launches of the stream ``("scratch", index)``; cached by configuration, seed, the
     demonstrations and the code. Returns ``(StrikePolicy, history)``."""
-    from . import cache, strike_policies, strikes, vision
+    from . import cache, strike_policies, strikes
     from .envs import table_tennis
     from .seeding import torch_generator
 
     k = max(range(len(episodes)), key=lambda i: strikes.score(episodes[i]["outcome"]))
-    code = cache.code_hash(strikes, vision, table_tennis, strike_policies, cache, sys.modules[__name__])
-    key = cache.cache_key("scratch", {"participant": index, "warm_start": asdict(cfg), "seed": seed, "demo": k},
-                          [demos_digest(episodes)], code)
+    key = cache.artefact_key("scratch", SCRATCH_VERSION, {"participant": index, "warm_start": cfg, "seed": seed,
+                                                          "demo": k},
+                             [demos_digest(episodes), table_tennis.scene_sha256()])
 
     def build(work):
         policy, hist = strike_policies.warm_start(

@@ -78,3 +78,45 @@ def test_bad_claims_file(tmp_path):
     p.write_text('[[claim]]\nid = "a"\nsource = "s"\ntext = "t"\npaper = "big"\nnotebook = "n"\nkey = "k"\ntol = 0.1\n')
     with pytest.raises(ValueError, match="field 'paper': expected a number"):
         load_claims(p)
+
+
+def test_results_record_their_artefacts_and_go_stale_when_a_version_is_bumped(tmp_path, monkeypatch):
+    import json
+
+    from flair_lib import experts, provenance
+    from flair_lib.inventory import stale_reasons
+    from flair_lib.results import check_all
+
+    monkeypatch.setattr(provenance, "_USED", [])
+    provenance.note_use("expert", "abc")
+    run = Run("demo_nb", get_profile("quick"), root=tmp_path / "quick")
+    run.log("v", 10.2)
+    doc = json.loads(run.save().read_text())
+    assert doc["artefacts"] == [{"kind": "expert", "key": "abc", "version": experts.EXPERT_VERSION}]
+    assert stale_reasons(doc) == []
+    c = _claim(notebook="demo_nb", key="v")
+    assert ledger([c], results_root=tmp_path)[0].stale == ()
+    monkeypatch.setattr(experts, "EXPERT_VERSION", experts.EXPERT_VERSION + 1)
+    (a,) = ledger([c], results_root=tmp_path)
+    assert a.verdict == "reproduced" and a.stale and "made at version" in a.stale[0]
+    md = render_markdown([a])
+    assert "(stale)" in md and "results/quick/demo_nb.json" in md
+    errors, stale = check_all(tmp_path)
+    assert errors == [] and len(stale) == 1
+    monkeypatch.undo()
+    assert stale_reasons({**doc, "settings": {**doc["settings"], "seed": 1}})  # another profile setting
+    assert stale_reasons({k: v for k, v in doc.items() if k != "artefacts"})  # made before keys were recorded
+    (tmp_path / "quick" / "broken.json").write_text("{not json")
+    errors, _ = check_all(tmp_path)
+    assert len(errors) == 1 and "broken.json" in errors[0]
+
+
+def test_claims_json_has_a_stale_field(tmp_path, monkeypatch, capsys):
+    import json
+
+    from flair_lib.cli import main
+
+    monkeypatch.setenv("FLAIR_RESULTS", str(tmp_path))
+    assert main(["claims", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert rows and all(r["stale"] is False for r in rows)

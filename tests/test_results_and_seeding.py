@@ -56,15 +56,15 @@ def test_torch_runs_at_the_pinned_thread_count_and_the_cache_key_records_it(monk
     from flair_lib.seeding import THREADS_VARIABLE, pin_torch_threads, torch_threads
 
     assert torch.get_num_threads() == torch_threads()  # import flair_lib pinned it
-    key = cache.cache_key("k", {"a": 1}, [], "code")
+    key = cache.artefact_key("k", 1, {"a": 1})
     before = torch.get_num_threads()
     try:
         monkeypatch.setenv(THREADS_VARIABLE, str(before + 1))
         assert pin_torch_threads() == before + 1 == torch.get_num_threads()
-        assert cache.cache_key("k", {"a": 1}, [], "code") != key  # other threads, other weights: other entry
+        assert cache.artefact_key("k", 1, {"a": 1}) != key  # other threads, other weights: other entry
     finally:
         torch.set_num_threads(before)
-    assert cache.cache_key("k", {"a": 1}, [], "code") == key
+    assert cache.artefact_key("k", 1, {"a": 1}) == key
     for bad in ("0", "two", ""):
         monkeypatch.setenv(THREADS_VARIABLE, bad)
         with pytest.raises(ValueError, match=f"{THREADS_VARIABLE}: expected a positive integer"):

@@ -24,6 +24,14 @@ import numpy as np
 from ..vision import BALL_RADIUS, TABLE_HALF, TABLE_Z, BallEKF, StereoCamera
 
 SCENE = files("flair_lib") / "assets" / "table_tennis.xml"
+
+
+def scene_sha256() -> str:
+    """sha256 of the MJCF scene: an input of every artefact trained in it."""
+    import hashlib
+
+    return hashlib.sha256(SCENE.read_bytes()).hexdigest()
+
 JOINTS = [f"j{i}" for i in range(1, 8)]
 # the ready pose: blade facing the far side, tilted up 0.3 rad, handle down, at (-1.45, 0, 1.0) where the
 # ball arrives; the IK solution farthest from every joint limit over 30 random restarts (0.85 rad)

@@ -30,6 +30,10 @@ from ..seeding import rng, seed_sequence, torch_generator
 from ..trpo import TRPO, TRPOConfig
 from .airl import StateReward
 
+# Bump when the same config, seed and inputs would distil other rewards; part of every lifelong
+# run's key (tests/test_fingerprints.py fails until it is bumped).
+MSRD_VERSION = 1
+
 
 @dataclass(frozen=True)
 class MSRDConfig:
