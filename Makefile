@@ -61,6 +61,7 @@ lock:
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check flair_lib tests scripts
+	$(VENV)/bin/lint-imports --no-cache
 	$(PY) -m flair_lib notebooks check
 
 pytest: $(STAMP)

@@ -1,12 +1,15 @@
 """FLAIR, reproduced: Fast Lifelong Adaptive Inverse Reinforcement Learning from Demonstrations.
 
-Modules: ``data`` (demonstration format), ``profiles`` (run budgets), ``results`` (results files),
-``claims`` (the claims ledger), ``seeding`` (one seed for everything).
+Packages, lowest first: ``base`` (paths, seeding, cache), ``data`` (demonstration format), ``sim``
+(environments and batched rollouts), ``rl`` (policies, TRPO, experts), ``irl`` (AIRL, MSRD + BCD),
+``flair`` (k-NN KL, mixture search, lifelong loop), ``demos`` (DIAYN skills and recorded sets),
+``tabletennis`` (the simulated robot and user study) and ``artifact`` (profiles, experiments,
+results, claims ledger, notebooks, book, CLI). Each imports only from those below it.
 """
 
 __version__ = "0.1.0"
 
-from .seeding import pin_torch_threads
+from flair_lib.base.seeding import pin_torch_threads
 
-# Before any torch work: the thread count is part of what a seed means (see seeding.torch_threads).
+# Before any torch work: the thread count is part of what a seed means (see base.seeding.torch_threads).
 pin_torch_threads()

@@ -1,5 +1,5 @@
 import sys
 
-from .cli import main
+from flair_lib.artifact.cli import main
 
 sys.exit(main())

@@ -3,8 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from flair_lib.base.paths import repo_root, shared_dir
 from flair_lib.data import DemoSet
-from flair_lib.paths import repo_root, shared_dir
 
 REFERENCE_PKL = shared_dir() / "reference" / "LunarLander10skills500.pkl"
 REFERENCE_DATASET = repo_root() / "data" / "reference" / "lunar_lander_flair_original"
@@ -12,7 +12,7 @@ REFERENCE_DATASET = repo_root() / "data" / "reference" / "lunar_lander_flair_ori
 
 def make_demoset(n_demos: int = 2, per_demo: int = 2, domain: str = "lunar_lander", seed: int = 0) -> DemoSet:
     """A small valid dataset of ``domain`` with random numbers."""
-    from flair_lib.domains import get_domain
+    from flair_lib.data.domains import get_domain
 
     spec = get_domain(domain)
     r = np.random.default_rng(seed)

@@ -12,11 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flair_lib import cache, diayn_data
+from flair_lib.artifact import demo_sets
+from flair_lib.base import cache
+from flair_lib.base.paths import repo_root
 from flair_lib.data import DemoSet, save_demoset
-from flair_lib.paths import repo_root
 
-_KEYS = "import json, sys; from flair_lib.inventory import artefacts; print(json.dumps(artefacts(sys.argv[1])))"
+_KEYS = ("import json, sys; from flair_lib.artifact.inventory import artefacts; "
+         "print(json.dumps(artefacts(sys.argv[1])))")
 
 
 def _keys(package_parent: Path, profile: str, cache_dir: Path) -> dict:
@@ -29,8 +31,9 @@ def _keys(package_parent: Path, profile: str, cache_dir: Path) -> dict:
 
 def _edit_docstrings(pkg: Path) -> None:
     """Reword a docstring and a comment in every module that trains or records an artefact."""
-    for name in ("experts.py", "trpo.py", "demos.py", "policies.py", "irl/airl.py", "irl/msrd.py", "flair.py",
-                 "strike_policies.py", "user_study.py", "table_tennis_airl.py", "cache.py", "envs/table_tennis.py"):
+    for name in ("rl/experts.py", "rl/trpo.py", "rl/policies.py", "demos/diayn.py", "irl/airl.py", "irl/train.py",
+                 "irl/msrd.py", "flair/lifelong.py", "tabletennis/strike_policies.py", "tabletennis/user_study.py",
+                 "tabletennis/robot_airl.py", "tabletennis/environment.py", "base/cache.py", "sim/rollout.py"):
         f = pkg / name
         src = f.read_text()
         i = src.index('"""') + 3
@@ -43,15 +46,15 @@ def test_a_docstring_or_comment_edit_changes_no_key(tmp_path):
     before = _keys(copy, "smoke", tmp_path / "cache")
     _edit_docstrings(copy / "flair_lib")
     after = _keys(copy, "smoke", tmp_path / "cache")
-    assert (copy / "flair_lib" / "experts.py").read_text().count("Reworded by a test") == 1
+    assert (copy / "flair_lib" / "rl" / "experts.py").read_text().count("Reworded by a test") == 1
     assert len([k for k in before.values() if k]) >= 20
     assert after == before
 
 
 def test_a_version_bump_config_or_asset_change_does_change_the_key(monkeypatch):
-    from flair_lib import experts
-    from flair_lib.envs import table_tennis
-    from flair_lib.experts import ExpertConfig
+    from flair_lib.rl import experts
+    from flair_lib.rl.experts import ExpertConfig
+    from flair_lib.tabletennis import environment
 
     cfg = ExpertConfig(iterations=3)
     key = experts.expert_key("inverted_pendulum", cfg, 0)
@@ -61,11 +64,11 @@ def test_a_version_bump_config_or_asset_change_does_change_the_key(monkeypatch):
     assert experts.expert_key("inverted_pendulum", cfg, 0) != key
     monkeypatch.undo()
     assert experts.expert_key("inverted_pendulum", cfg, 0) == key
-    from flair_lib.strike_policies import WarmStart, strike_key
-    from flair_lib.strikes import STRIKES
+    from flair_lib.tabletennis.strike_policies import WarmStart, strike_key
+    from flair_lib.tabletennis.strikes import STRIKES
 
     strike = strike_key(STRIKES["push"], WarmStart(), 0)
-    monkeypatch.setattr(table_tennis, "scene_sha256", lambda: "0" * 64)  # another MJCF scene
+    monkeypatch.setattr(environment, "scene_sha256", lambda: "0" * 64)  # another MJCF scene
     assert strike_key(STRIKES["push"], WarmStart(), 0) != strike
 
 
@@ -86,29 +89,29 @@ def _tiny_set(key: str | None) -> DemoSet:
 
 def test_a_set_from_another_producer_is_refused_and_make_data_names_the_fix(tmp_path, monkeypatch):
     monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
-    path = diayn_data.set_path("inverted_pendulum", "test_set", "smoke")
+    path = demo_sets.set_path("inverted_pendulum", "test_set", "smoke")
     assert path.is_relative_to(tmp_path)
     save_demoset(_tiny_set("an-old-producer"), path)
     before = sorted((f.name, f.read_bytes()) for f in path.iterdir())
-    with pytest.raises(diayn_data.StaleDataset, match=r"provenance\.key.*make data PROFILE=smoke"):
-        diayn_data.load("inverted_pendulum", "test_set", "smoke", make=False)
-    assert diayn_data.is_stale("inverted_pendulum", "test_set", "smoke")
+    with pytest.raises(demo_sets.StaleDataset, match=r"provenance\.key.*make data PROFILE=smoke"):
+        demo_sets.load("inverted_pendulum", "test_set", "smoke", make=False)
+    assert demo_sets.is_stale("inverted_pendulum", "test_set", "smoke")
     assert sorted((f.name, f.read_bytes()) for f in path.iterdir()) == before  # refused, not replaced
-    save_demoset(_tiny_set(diayn_data.set_key("inverted_pendulum", "test_set", "smoke")), path, overwrite=True)
-    assert diayn_data.load("inverted_pendulum", "test_set", "smoke", make=False).n_demonstrations == 2
-    assert not diayn_data.is_stale("inverted_pendulum", "test_set", "smoke")
+    save_demoset(_tiny_set(demo_sets.set_key("inverted_pendulum", "test_set", "smoke")), path, overwrite=True)
+    assert demo_sets.load("inverted_pendulum", "test_set", "smoke", make=False).n_demonstrations == 2
+    assert not demo_sets.is_stale("inverted_pendulum", "test_set", "smoke")
 
 
 def test_committed_sets_are_current():
-    for domain in diayn_data.CONTROL_DOMAINS:
-        path = diayn_data.set_path(domain, "diayn", diayn_data.COMMITTED_PROFILE)
-        assert not diayn_data.is_stale(domain, "diayn", diayn_data.COMMITTED_PROFILE), (
+    for domain in demo_sets.CONTROL_DOMAINS:
+        path = demo_sets.set_path(domain, "diayn", demo_sets.COMMITTED_PROFILE)
+        assert not demo_sets.is_stale(domain, "diayn", demo_sets.COMMITTED_PROFILE), (
             f"{path}: made by another producer than the code's; `make data PROFILE=quick` and commit it")
 
 
 def test_cache_keys_lists_every_kind():
-    from flair_lib.cli import main
-    from flair_lib.inventory import artefacts
+    from flair_lib.artifact.cli import main
+    from flair_lib.artifact.inventory import artefacts
 
     kinds = {r["kind"] for r in artefacts("smoke")}
     assert {"expert", "skills", "set-diayn", "set-test_set", "set-scalability", "lifelong", "strike", "scratch",

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from flair_lib.claims import Claim, assess, ledger, load_claims, render_markdown
-from flair_lib.profiles import get_profile
-from flair_lib.results import Run
+from flair_lib.artifact.claims import Claim, assess, ledger, load_claims, render_markdown
+from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.results import Run
 
 
 def test_every_claim_is_well_formed_and_there_are_enough():
@@ -83,9 +83,10 @@ def test_bad_claims_file(tmp_path):
 def test_results_record_their_artefacts_and_go_stale_when_a_version_is_bumped(tmp_path, monkeypatch):
     import json
 
-    from flair_lib import experts, provenance
-    from flair_lib.inventory import stale_reasons
-    from flair_lib.results import check_all
+    from flair_lib.artifact.inventory import stale_reasons
+    from flair_lib.artifact.results import check_all
+    from flair_lib.base import provenance
+    from flair_lib.rl import experts
 
     monkeypatch.setattr(provenance, "_USED", [])
     provenance.note_use("expert", "abc")
@@ -114,7 +115,7 @@ def test_results_record_their_artefacts_and_go_stale_when_a_version_is_bumped(tm
 def test_claims_json_has_a_stale_field(tmp_path, monkeypatch, capsys):
     import json
 
-    from flair_lib.cli import main
+    from flair_lib.artifact.cli import main
 
     monkeypatch.setenv("FLAIR_RESULTS", str(tmp_path))
     assert main(["claims", "--json"]) == 0

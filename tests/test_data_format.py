@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import REFERENCE_DATASET, make_demoset
 
-from flair_lib.cli import main as cli
+from flair_lib.artifact.cli import main as cli
 from flair_lib.data import DataFormatError, load_demoset, save_demoset
 
 
@@ -19,7 +19,7 @@ def test_round_trip(tmp_path, tiny):
     np.testing.assert_array_equal(back.observations, tiny.observations)
     np.testing.assert_array_equal(back.actions, tiny.actions)
     assert back.trajectories_per_demonstration() == [2, 2]
-    assert back.states(1).shape == (2 * 500, 8)
+    assert back.pooled_states(1).shape == (2 * 500, 8)
 
 
 def test_save_is_deterministic(tmp_path, tiny):
@@ -61,7 +61,8 @@ def _edit_manifest(path, **changes):
 
 def _rewrite_arrays(path, **arrays):
     """Replace arrays and fix the checksum, so that only the content is wrong."""
-    from flair_lib.data.format import sha256_file, write_npz_deterministic
+    from flair_lib.base.files import sha256_file
+    from flair_lib.data.format import write_npz_deterministic
 
     with np.load(path / "arrays.npz") as z:
         current = {k: z[k] for k in z.files}
@@ -100,7 +101,7 @@ def test_nan_or_inf(saved, tiny, bad):
 
 
 def test_truncated_npz(saved):
-    from flair_lib.data.format import sha256_file
+    from flair_lib.base.files import sha256_file
 
     data = (saved / "arrays.npz").read_bytes()
     (saved / "arrays.npz").write_bytes(data[: len(data) // 2])
@@ -110,7 +111,7 @@ def test_truncated_npz(saved):
 
 
 def test_not_an_npz_at_all(saved):
-    from flair_lib.data.format import sha256_file
+    from flair_lib.base.files import sha256_file
 
     (saved / "arrays.npz").write_text("observations,actions\n1,2\n")
     _edit_manifest(saved, arrays={"file": "arrays.npz", "sha256": sha256_file(saved / "arrays.npz")})

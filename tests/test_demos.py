@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from flair_lib import datasets, demos
-from flair_lib.demos import SkillConfig, SkillTrainer
+from flair_lib.artifact import registry
+from flair_lib.demos import diayn
+from flair_lib.demos.diayn import SkillConfig, SkillTrainer
 
 
 def _trainer(skills=2, seed=0):
@@ -41,29 +42,29 @@ def test_warm_start_needs_the_expert():
 
 
 def test_scalability_weights_one_hot_then_simplex():
-    w = demos.scalability_weights(5, 95, seed=3)
+    w = diayn.scalability_weights(5, 95, seed=3)
     assert w.shape == (100, 5)
     np.testing.assert_array_equal(w[:5], np.eye(5))
     assert (w >= 0).all() and np.allclose(w.sum(1), 1)
-    np.testing.assert_array_equal(w, demos.scalability_weights(5, 95, seed=3))
+    np.testing.assert_array_equal(w, diayn.scalability_weights(5, 95, seed=3))
 
 
 def test_recorded_sets_have_the_contracted_shapes():
     t = _trainer()
     t.iteration(0)
-    sk = demos.Skills("inverted_pendulum", t.policies, t.policies, [], "test")
-    ds = demos.record_demonstrations(sk, trajectories=2, seed=0, name="d", horizon=50)
+    sk = diayn.Skills("inverted_pendulum", t.policies, t.policies, [], "test")
+    ds = diayn.record_demonstrations(sk, trajectories=2, seed=0, name="d", horizon=50)
     assert ds.n_demonstrations == 2 and ds.observations.shape == (4, 50, 4)
     assert np.allclose(ds.returns, ds.rewards.sum(1))
-    sc = demos.record_scalability_set(sk, base=2, mixtures=3, trajectories=1, seed=0, name="s", horizon=50)
+    sc = diayn.record_scalability_set(sk, base=2, mixtures=3, trajectories=1, seed=0, name="s", horizon=50)
     assert sc.n_demonstrations == 5 and np.asarray(sc.mixture_weights).shape == (5, 2)
-    te = demos.record_test_set(sk, trajectories_per_policy=1, seed=0, name="t", horizon=50)
+    te = diayn.record_test_set(sk, trajectories_per_policy=1, seed=0, name="t", horizon=50)
     assert te.n_demonstrations == 2 and te.returns.shape == (2,)
     assert te.strategy_labels == ["skill 0, iteration 1", "skill 1, iteration 1"]
 
 
 def test_data_list_names_every_kind_for_every_domain():
-    rows = datasets.list_datasets("smoke")
+    rows = registry.list_datasets("smoke")
     for domain in ("inverted_pendulum", "lunar_lander", "bipedal_walker"):
         kinds = {r["kind"] for r in rows if r["domain"] == domain}
         assert {"demonstrations", "test set", "scalability set"} <= kinds
@@ -73,7 +74,7 @@ def test_data_list_names_every_kind_for_every_domain():
 
 def test_failed_trajectories_lists_only_demonstrations_with_a_trajectory_below_threshold():
     from flair_lib.data import DataFormatError, DemoSet
-    from flair_lib.diayn_data import failed_trajectories
+    from flair_lib.demos.selection import failed_trajectories
 
     obs = np.zeros((5, 3, 4), np.float32)
     returns = np.array([-1.0, -2.0, -1.0, -500.0, -900.0])  # random -1000, expert -1: normalised ~1, 0.5, 0.1

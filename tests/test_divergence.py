@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flair_lib.divergence import KnnKL, gaussian_kl, kl_knn
+from flair_lib.flair.divergence import KnnKL, gaussian_kl, kl_knn
 
 
 def _gauss(r, n, d, shift=0.0, scale=1.0):

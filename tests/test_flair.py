@@ -5,13 +5,14 @@ import pytest
 import torch
 
 from flair_lib import flair
+from flair_lib.artifact import experiments
 from flair_lib.data import DemoSet
+from flair_lib.flair.metrics import cosine_distance, predicted_weights
+from flair_lib.flair.mixture import SearchConfig
 from flair_lib.irl.airl import AIRLConfig
 from flair_lib.irl.msrd import MSRD, MSRDConfig
-from flair_lib.metrics import cosine_distance, predicted_weights
-from flair_lib.mixture import SearchConfig
-from flair_lib.policies import GaussianMLPPolicy, MixturePolicy
-from flair_lib.rollout import rollout
+from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy
+from flair_lib.sim.rollout import rollout
 
 
 @pytest.fixture(autouse=True)
@@ -82,7 +83,7 @@ def test_resume_after_interruption_gives_the_same_record(tmp_path, monkeypatch):
 def test_msrd_bcd_step_and_weights_shape_are_checked():
     ds = _demos(2)
     pols = [GaussianMLPPolicy(4, 1, init_log_std=-2, generator=torch.Generator().manual_seed(k)) for k in range(2)]
-    demos = [flair.demo_arrays(ds, i) for i in range(2)]
+    demos = [ds.transitions(i) for i in range(2)]
     with pytest.raises(ValueError, match="weights"):
         MSRD("inverted_pendulum", pols, demos, np.eye(3), [0, 1], MSRDConfig(), 0)
     m = MSRD("inverted_pendulum", pols, demos, np.eye(2), [0, 1], MSRDConfig(iterations=1, episodes_per_iteration=1), 0)
@@ -117,7 +118,7 @@ def test_sigkilled_lifelong_run_resumes_and_matches(tmp_path, monkeypatch):
     import time
     from pathlib import Path
 
-    from flair_lib.cache import load_checkpoint
+    from flair_lib.base.cache import load_checkpoint
 
     ck = tmp_path / "flair.pt"
     root = Path(__file__).resolve().parents[1]
@@ -137,20 +138,20 @@ def test_sigkilled_lifelong_run_resumes_and_matches(tmp_path, monkeypatch):
 
 
 def test_reference_demonstrations_without_last_state_drop_the_last_step():
-    ds = flair.load_demos("lunar_lander", "reference", "smoke")
-    states, actions = flair.demo_arrays(ds, 0)
+    ds = experiments.load_demos("lunar_lander", "reference", "smoke")
+    states, actions = ds.transitions(0)
     assert states.shape[1] == actions.shape[1] + 1 == ds.horizon
     with pytest.raises(ValueError, match="lunar_lander only"):
-        flair.load_demos("bipedal_walker", "reference", "smoke")
-    assert flair.run_tag("lunar_lander", bcd=False, demos="reference") == "lunar_lander_reference_no_bcd"
+        experiments.load_demos("bipedal_walker", "reference", "smoke")
+    assert experiments.run_tag("lunar_lander", bcd=False, demos="reference") == "lunar_lander_reference_no_bcd"
 
 
 def test_the_profiles_discriminator_step_reaches_airl_in_both_uses():
-    from flair_lib.profiles import get_profile
+    from flair_lib.artifact.profiles import get_profile
 
     for profile in ("smoke", "quick", "paper"):
         lr = get_profile(profile).learning.disc_lr
         assert lr["bipedal_walker"] != lr["inverted_pendulum"]  # the per-domain setting is not a no-op
         for domain, value in lr.items():
             assert get_profile(profile).learning.airl_config(domain).disc_lr == value
-            assert flair.config_from_profile(domain, profile).airl.disc_lr == value
+            assert experiments.config_from_profile(domain, profile).airl.disc_lr == value

@@ -8,9 +8,9 @@ import pickle
 import numpy as np
 import pytest
 
-from flair_lib.cli import main as cli
+from flair_lib.artifact.cli import main as cli
+from flair_lib.base.paths import shared_dir
 from flair_lib.data import DataFormatError, import_flair_pickle, load_demoset, safe_load_pickle
-from flair_lib.paths import shared_dir
 
 
 def test_real_reference_file(reference_pkl):

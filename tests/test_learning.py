@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 import torch
 
-from flair_lib import experts
-from flair_lib.cache import Entry
-from flair_lib.experts import ExpertConfig, demo_arrays, expert_demonstrations, train_airl, train_expert
+from flair_lib.base.cache import Entry
 from flair_lib.irl.airl import AIRL, AIRLConfig, FusionBuffer
-from flair_lib.policies import GaussianMLPPolicy
-from flair_lib.trpo import TRPO, gae
+from flair_lib.irl.train import train_airl
+from flair_lib.rl import experts
+from flair_lib.rl.experts import ExpertConfig, expert_demonstrations, train_expert
+from flair_lib.rl.policies import GaussianMLPPolicy
+from flair_lib.rl.trpo import TRPO, gae
 
 TINY = ExpertConfig(iterations=3, episodes_per_iteration=2)
 TINY_AIRL = AIRLConfig(iterations=2, episodes_per_iteration=2, fusion_size=20, fusion_steps=10)
@@ -78,8 +79,8 @@ def test_cache_is_reused_and_a_corrupt_entry_is_rebuilt():
 
 _CHILD = """
 import sys
-from flair_lib.experts import ExpertConfig, train_expert
-import flair_lib.experts as e
+from flair_lib.rl.experts import ExpertConfig, train_expert
+import flair_lib.rl.experts as e
 e.CHECKPOINT_EVERY = 2
 train_expert("inverted_pendulum", ExpertConfig(iterations=40, episodes_per_iteration=2), seed=7, progress=False)
 """
@@ -118,7 +119,7 @@ def _tiny_demos():
 def test_airl_single_and_batch_train_and_are_cached():
     ds = _tiny_demos()
     for demos in ([0], [0, 1]):  # Single, Batch
-        states, actions = demo_arrays(ds, demos)
+        states, actions = ds.transitions(demos)
         model, hist, built = train_airl("inverted_pendulum", states, actions, TINY_AIRL, seed=1, progress=False)
         assert built and len(hist) == 2
         assert {"return", "disc_acc", "disc_loss", "reward_corr"} <= set(hist[0])
@@ -139,7 +140,7 @@ def test_the_environment_reward_never_reaches_the_policy(monkeypatch):
         return tr
 
     monkeypatch.setattr(airl_mod, "rollout", poisoned)
-    states, actions = demo_arrays(_tiny_demos(), [0])
+    states, actions = _tiny_demos().transitions([0])
     model = AIRL("inverted_pendulum", states, actions, TINY_AIRL, seed=2)
     before = _weights(model.policy).clone()
     model.iteration(0)

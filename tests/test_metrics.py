@@ -1,12 +1,13 @@
-"""flair_lib.metrics against independent computations."""
+"""flair_lib.flair.metrics against independent computations."""
 
 import numpy as np
 import pytest
 import torch
 from scipy import stats
 
-from flair_lib import flair, metrics
-from flair_lib.policies import LIKELIHOOD_LOG_STD, GaussianMLPPolicy
+from flair_lib import flair
+from flair_lib.flair import metrics
+from flair_lib.rl.policies import LIKELIHOOD_LOG_STD, GaussianMLPPolicy
 from tests.test_flair import _cfg, _demos
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import nbformat
 import pytest
 
-from flair_lib.notebooks import check_sources, run_notebooks
+from flair_lib.artifact.notebooks import check_sources, run_notebooks
 
 
 def _project(tmp_path, cells):
@@ -53,7 +53,7 @@ def test_extra_parameters_reach_the_notebook(tmp_path):
 @pytest.mark.parametrize("item, message", [("domains", "expected NAME=JSON"), ("domains=[1", "is not JSON"),
                                            ("profile=\"paper\"", "set by --profile")])
 def test_bad_set_parameter_is_named(item, message):
-    from flair_lib.cli import main
+    from flair_lib.artifact.cli import main
 
     with pytest.raises(SystemExit, match=message):
         main(["notebooks", "run", "--profile", "smoke", "--set", item])

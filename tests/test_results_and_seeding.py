@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from flair_lib.profiles import PROFILE_NAMES, get_profile
-from flair_lib.results import Run, load_results
-from flair_lib.seeding import rng, torch_generator
+from flair_lib.artifact.profiles import PROFILE_NAMES, get_profile
+from flair_lib.artifact.results import Run, load_results
+from flair_lib.base.seeding import rng, torch_generator
 
 
 def test_results_file_records_provenance(tmp_path):
@@ -52,8 +52,8 @@ def test_streams_are_reproducible_and_independent():
 def test_torch_runs_at_the_pinned_thread_count_and_the_cache_key_records_it(monkeypatch):
     import torch
 
-    from flair_lib import cache
-    from flair_lib.seeding import THREADS_VARIABLE, pin_torch_threads, torch_threads
+    from flair_lib.base import cache
+    from flair_lib.base.seeding import THREADS_VARIABLE, pin_torch_threads, torch_threads
 
     assert torch.get_num_threads() == torch_threads()  # import flair_lib pinned it
     key = cache.artefact_key("k", 1, {"a": 1})

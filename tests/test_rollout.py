@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from flair_lib.domains import get_domain
-from flair_lib.envs import make
-from flair_lib.policies import GaussianMLPPolicy, MixturePolicy, mixture_log_likelihood
-from flair_lib.rollout import episode_seeds, rollout
-from flair_lib.seeding import torch_generator
+from flair_lib.base.seeding import torch_generator
+from flair_lib.data.domains import get_domain
+from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy, mixture_log_likelihood
+from flair_lib.sim.envs import make
+from flair_lib.sim.rollout import episode_seeds, rollout
 
 
 def _policy(domain, key=0, hidden=(32, 32)):

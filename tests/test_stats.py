@@ -4,8 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flair_lib import stats
-from flair_lib.seeding import rng
+from flair_lib.base.seeding import rng
+from flair_lib.tabletennis import stats
 
 NULL = {"best": 0.0, "worst": 0.0, "scratch": 0.0}
 

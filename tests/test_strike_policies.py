@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from flair_lib import strikes
-from flair_lib.envs.table_tennis import TableTennisEnv
-from flair_lib.seeding import torch_generator
-from flair_lib.strike_policies import StrikePolicy, WarmStart, mixture, play, warm_start
+from flair_lib.base.seeding import torch_generator
+from flair_lib.tabletennis import strikes
+from flair_lib.tabletennis.environment import TableTennisEnv
+from flair_lib.tabletennis.strike_policies import StrikePolicy, WarmStart, mixture, play, warm_start
 
 TINY = WarmStart(epochs=20, augment_episodes=1, dagger_iterations=1, dagger_episodes=1, eval_episodes=1,
                  tolerance=0.0)

@@ -4,8 +4,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from flair_lib.envs.table_tennis import HOME, SCENE, TableTennisEnv
-from flair_lib.vision import DRAG_K, TABLE_Z, BallEKF, naive_estimates
+from flair_lib.tabletennis.environment import HOME, SCENE, TableTennisEnv
+from flair_lib.tabletennis.vision import DRAG_K, TABLE_Z, BallEKF, naive_estimates
 
 
 def _ball_only(z0: float, v0=(0.0, 0.0, 0.0), seconds: float = 1.0) -> np.ndarray:
@@ -103,7 +103,7 @@ def test_ekf_bounce_model_and_gate():
 
 
 def test_ik_reaches_a_pose_and_the_interception_is_predicted():
-    from flair_lib import strikes
+    from flair_lib.tabletennis import strikes
 
     ik = strikes.IK()
     p, r = ik.frame(HOME)
@@ -120,7 +120,7 @@ def test_ik_reaches_a_pose_and_the_interception_is_predicted():
 
 
 def test_a_push_demonstration_returns_the_ball():
-    from flair_lib import strikes
+    from flair_lib.tabletennis import strikes
 
     env = TableTennisEnv()
     env.reset(seed=0)
@@ -131,7 +131,7 @@ def test_a_push_demonstration_returns_the_ball():
 
 
 def test_best_of_five_noisy_demonstrations_is_the_best_replay():
-    from flair_lib import strikes
+    from flair_lib.tabletennis import strikes
 
     env = TableTennisEnv()
     demo, launch, outcomes = strikes.best_of_noisy(env, strikes.STRIKES["push"], [1, 2, 3])
@@ -158,7 +158,7 @@ def test_position_loop_tracks_a_ramp_within_a_step():
 
 @pytest.mark.parametrize("name", ["slice", "topspin", "lob"])
 def test_every_strike_demonstration_lands_on_a_known_launch(name):
-    from flair_lib import strikes
+    from flair_lib.tabletennis import strikes
 
     env = TableTennisEnv()
     env.reset(seed=0)
@@ -169,7 +169,7 @@ def test_every_strike_demonstration_lands_on_a_known_launch(name):
 
 
 def test_strike_styles_differ_in_the_ball_they_send():
-    from flair_lib import strikes
+    from flair_lib.tabletennis import strikes
 
     env = TableTennisEnv()
     apex, speed = {}, {}
@@ -183,7 +183,7 @@ def test_strike_styles_differ_in_the_ball_they_send():
 def test_prediction_error_is_measured_against_truth_and_leaves_the_paddle_solid():
     # the demonstrator's re-plan schedule rests on this measurement: late predictions (the ball
     # near the paddle) must be better than early ones, and the paddle must collide again afterwards
-    from flair_lib import strikes
+    from flair_lib.tabletennis import strikes
 
     env = TableTennisEnv()
     g = env.model.geom("paddle").id

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from flair_lib import user_study as us
-from flair_lib.seeding import rng
+from flair_lib.base.seeding import rng
+from flair_lib.tabletennis import user_study as us
 
 
 def test_items_are_the_papers_ten_with_the_negative_ones_reverse_coded():
@@ -45,8 +45,8 @@ def test_observed_style_is_one_for_ones_own_path_and_falls_with_distance():
 
 def _participant_demos(n: int = 2) -> tuple:
     """The robot and one simulated participant's ``n`` replayed demonstrations."""
-    from flair_lib import strikes
-    from flair_lib.envs.table_tennis import TableTennisEnv
+    from flair_lib.tabletennis import strikes
+    from flair_lib.tabletennis.environment import TableTennisEnv
 
     env, ik = TableTennisEnv(), strikes.IK()
     person = us.participants(1, rng(0, "test-person"))[0]
@@ -54,17 +54,17 @@ def _participant_demos(n: int = 2) -> tuple:
 
 
 def test_participant_policies_are_cached_by_their_demonstrations(tmp_path, monkeypatch):
-    from flair_lib.strike_policies import WarmStart
-    from flair_lib.table_tennis_airl import ScratchAIRL, airl_from_scratch, demo_arrays
+    from flair_lib.tabletennis.robot_airl import ScratchAIRL, airl_from_scratch, episode_arrays
+    from flair_lib.tabletennis.strike_policies import WarmStart
 
     monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
     env, eps = _participant_demos()
-    states, actions = demo_arrays(eps)
+    states, actions = episode_arrays(eps)
     assert states.shape == (2, 101, 17) and actions.shape == (2, 100, 7)
     assert np.array_equal(states[:, -1], states[:, -2])  # the last next-state is the last state repeated
     cfg = WarmStart(epochs=20, augment_episodes=1, dagger_iterations=1, dagger_episodes=1, eval_episodes=1)
     p1, h1 = us.learn_from_scratch(env, eps, 0, cfg, seed=5)
-    from flair_lib import strike_policies, table_tennis_airl
+    from flair_lib.tabletennis import robot_airl, strike_policies
 
     def no_training(*args, **kwargs):
         raise AssertionError("trained again: the cache entry was not used")
@@ -76,7 +76,7 @@ def test_participant_policies_are_cached_by_their_demonstrations(tmp_path, monke
     assert len(list((tmp_path / "cache" / "scratch").iterdir())) >= 1
     budget = ScratchAIRL(episodes=2, episodes_per_iteration=1)
     a1, g1 = airl_from_scratch(env, eps, 0, budget, seed=5)
-    monkeypatch.setattr(table_tennis_airl.TableTennisAIRL, "fit", no_training)
+    monkeypatch.setattr(robot_airl.TableTennisAIRL, "fit", no_training)
     a2, g2 = airl_from_scratch(env, eps, 0, budget, seed=5)  # from the cache
     assert len(g1) == 2 and g1[-1]["episodes"] == 2 and g1 == g2
     assert a1(states[0, 0]).shape == (7,)
@@ -89,7 +89,7 @@ def test_participant_policies_are_cached_by_their_demonstrations(tmp_path, monke
 
 
 def test_airl_from_scratch_on_the_robot_is_deterministic():
-    from flair_lib.table_tennis_airl import ScratchAIRL, TableTennisAIRL
+    from flair_lib.tabletennis.robot_airl import ScratchAIRL, TableTennisAIRL
 
     env, eps = _participant_demos()
     cfg = ScratchAIRL(episodes=2, episodes_per_iteration=1).config()

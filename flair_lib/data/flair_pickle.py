@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..domains import get_domain
-from .format import DataFormatError, DemoSet, sha256_file
+from flair_lib.base.files import sha256_file
+from flair_lib.data.domains import get_domain
+from flair_lib.data.format import DataFormatError, DemoSet
 
 try:  # numpy >= 2
     from numpy._core.multiarray import _reconstruct as _np_reconstruct

@@ -26,7 +26,6 @@ and then only once the new one is completely written.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -38,7 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from ..domains import DOMAINS, get_domain
+from flair_lib.base.files import sha256_file
+from flair_lib.data.domains import DOMAINS, get_domain
 
 FORMAT = "flair-demos"
 FORMAT_VERSION = 1
@@ -50,14 +50,6 @@ _OPTIONAL_ARRAYS = ("next_observations", "rewards", "returns")
 
 class DataFormatError(ValueError):
     """A dataset that does not follow the format. The message names file, field and expectation."""
-
-
-def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(chunk):
-            h.update(block)
-    return h.hexdigest()
 
 
 def write_npz_deterministic(path: Path, arrays: dict[str, np.ndarray]) -> None:
@@ -109,10 +101,19 @@ class DemoSet:
                 out[name] = arr[sel]
         return out
 
-    def states(self, i: int) -> np.ndarray:
+    def pooled_states(self, i: int) -> np.ndarray:
         """All states of demonstration ``i`` pooled, shape (n_i * H, obs_dim): the state marginal."""
         obs = self.observations[self.demo_index == i]
         return obs.reshape(-1, obs.shape[-1])
+
+    def transitions(self, demos: int | list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """The chosen demonstrations' trajectories as ``(states (n, T + 1, d), actions (n, T, a))``,
+        every state followed by the next. T is H, or H - 1 for a set without ``next_observations``
+        (the authors' Lunar Lander file has no final state, so its last step is dropped)."""
+        sel = np.isin(self.demo_index, np.atleast_1d(demos))
+        if self.next_observations is None:
+            return self.observations[sel], self.actions[sel][:, :-1]
+        return np.concatenate([self.observations[sel], self.next_observations[sel][:, -1:]], axis=1), self.actions[sel]
 
     def validate(self, where: str = "<in memory>") -> None:
         """Raise ``DataFormatError`` if the arrays break the shape contract of the domain."""

@@ -1,5 +1,5 @@
 """Inverse reinforcement learning: AIRL (``airl``) and MSRD with BCD (``msrd``)."""
 
-from .airl import AIRL, AIRLConfig, AIRLDiscriminator, FusionBuffer, StateReward
+from flair_lib.irl.airl import AIRL, AIRLConfig, AIRLDiscriminator, FusionBuffer, StateReward
 
 __all__ = ["AIRL", "AIRLConfig", "AIRLDiscriminator", "FusionBuffer", "StateReward"]

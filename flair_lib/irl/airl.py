@@ -23,10 +23,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..policies import GaussianMLPPolicy, mlp
-from ..rollout import rollout
-from ..seeding import rng, seed_sequence, torch_generator
-from ..trpo import TRPO, TRPOConfig
+from flair_lib.base.seeding import rng, seed_sequence, torch_generator
+from flair_lib.rl.policies import GaussianMLPPolicy, mlp
+from flair_lib.rl.trpo import TRPO, TRPOConfig
+from flair_lib.sim.rollout import rollout
 
 
 @dataclass(frozen=True)

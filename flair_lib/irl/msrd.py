@@ -24,11 +24,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..policies import GaussianMLPPolicy
-from ..rollout import rollout
-from ..seeding import rng, seed_sequence, torch_generator
-from ..trpo import TRPO, TRPOConfig
-from .airl import StateReward
+from flair_lib.base.seeding import rng, seed_sequence, torch_generator
+from flair_lib.irl.airl import StateReward
+from flair_lib.rl.policies import GaussianMLPPolicy
+from flair_lib.rl.trpo import TRPO, TRPOConfig
+from flair_lib.sim.rollout import rollout
 
 # Bump when the same config, seed and inputs would distil other rewards; part of every lifelong
 # run's key (tests/test_fingerprints.py fails until it is bumped).

@@ -1,0 +1,104 @@
+"""``make bench``: speed benchmarks, each reported as a ratio to a baseline measured in the same run.
+
+Writes ``results/bench.json`` (values, ratios, targets, provenance) and prints a table. Not a test:
+timings depend on the machine and its load; the ratios are what we compare against the targets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from flair_lib.artifact import throughput as tp
+from flair_lib.base.files import write_json_atomic
+from flair_lib.base.provenance import environment
+
+IMITATION_AIRL_STEPS_PER_S = 1700.0  # reference figure quoted by issue 4, measured outside this project
+
+
+@dataclass(frozen=True)
+class BenchSettings:
+    ip_candidates: int = 2000  # mixture candidates rolled out together (one episode each)
+    ip_horizon: int = 1000
+    strategies: int = 5  # K, 64 x 64 MLPs
+    naive_episodes: int = 5
+    box2d_episodes: int = 32
+    airl_iterations: int = 20  # timed AIRL iterations on IP (10 episodes x 1000 steps each)
+    flair_candidates: int = 2000  # one mixture-optimisation step at the paper's IP cap ...
+    flair_airl_iterations: int = 600  # ... against one new AIRL strategy at the paper's IP budget
+    seed: int = 0
+
+
+def run(s: BenchSettings = BenchSettings()) -> dict:
+    v: dict[str, float] = {}
+    mix = tp.random_mixture("inverted_pendulum", s.ip_candidates, s.strategies, s.seed)
+    print(f"IP engine: {s.ip_candidates} mixture candidates x {s.ip_horizon} steps, K = {s.strategies} ...")
+    v["ip_engine_mixture_steps_per_s"], traj = tp.engine("inverted_pendulum", mix, s.ip_candidates, s.seed,
+                                                         s.ip_horizon)
+    print("IP physics limit: mujoco.rollout open loop, same states and controls ...")
+    v["ip_physics_limit_steps_per_s"] = tp.ip_physics_limit(traj, s.seed)
+    del traj
+    print("IP naive loop: one gymnasium env, one torch call per strategy per step ...")
+    v["ip_naive_steps_per_s"] = tp.naive_loop("inverted_pendulum", mix.policies, mix.weights[0],
+                                              s.naive_episodes, s.seed, s.ip_horizon)
+    for domain, key in (("bipedal_walker", "box2d"), ("lunar_lander", "lunar_lander")):
+        tp.warm_box2d_pool(domain, 2)
+        print(f"{domain}: {s.box2d_episodes} mixture episodes on one core, then two ...")
+        m = tp.random_mixture(domain, s.box2d_episodes, s.strategies, s.seed)
+        v[f"{key}_one_core_steps_per_s"], _ = tp.engine(domain, m, s.box2d_episodes, s.seed, workers=1)
+        v[f"{key}_two_core_steps_per_s"], _ = tp.engine(domain, m, s.box2d_episodes, s.seed, workers=2)
+    print(f"IP AIRL: {s.airl_iterations} training iterations against the bare rollout of the same batches ...")
+    v["ip_airl_steps_per_s"], v["ip_engine_rollout_steps_per_s"] = tp.airl_training(s.airl_iterations, s.seed)
+    print(f"IP FLAIR: one mixture step ({s.flair_candidates} candidates) against one new AIRL strategy "
+          f"({s.flair_airl_iterations} iterations), both in full ...")
+    fast = tp.mixture_step_vs_new_strategy(s.seed, s.flair_candidates, airl_iterations=s.flair_airl_iterations)
+    v.update({f"ip_flair_{k}": val for k, val in fast.items()})
+    ratios = {
+        "ip_physics_limit_over_engine": v["ip_physics_limit_steps_per_s"] / v["ip_engine_mixture_steps_per_s"],
+        "ip_engine_over_naive": v["ip_engine_mixture_steps_per_s"] / v["ip_naive_steps_per_s"],
+        "box2d_two_over_one_core": v["box2d_two_core_steps_per_s"] / v["box2d_one_core_steps_per_s"],
+        "lunar_lander_two_over_one_core": v["lunar_lander_two_core_steps_per_s"]
+        / v["lunar_lander_one_core_steps_per_s"],
+        "ip_rollout_over_airl_training": v["ip_engine_rollout_steps_per_s"] / v["ip_airl_steps_per_s"],
+        # `imitation`'s AIRL (SB3 PPO generator) trained at 1,250-1,700 steps/s on this machine, as the
+        # issue reports; it is not installed here, so the upper figure is the (generous) reference.
+        "ip_airl_over_imitation_reference": v["ip_airl_steps_per_s"] / IMITATION_AIRL_STEPS_PER_S,
+        # the "fast" in FLAIR: a new strategy's cost over a mixture step's (worst case: the cap)
+        "ip_new_strategy_over_mixture_step_wall": fast["new_strategy_s"] / fast["mixture_step_s"],
+        "ip_new_strategy_over_mixture_step_episodes": fast["new_strategy_episodes"] / fast["mixture_step_episodes"],
+    }
+    targets = {
+        "ip_physics_limit_over_engine": ("<=", 1.5),
+        "ip_engine_over_naive": (">=", 15.0),
+        "box2d_two_over_one_core": (">=", 1.7),
+        "ip_rollout_over_airl_training": ("<=", 2.0),
+        "ip_airl_over_imitation_reference": (">=", 5.0),
+    }
+    met = {k: (ratios[k] <= t if op == "<=" else ratios[k] >= t) for k, (op, t) in targets.items()}
+    return {"values": v, "ratios": ratios, "targets": {k: list(t) for k, t in targets.items()}, "met": met}
+
+
+def main(out: Path = Path("results/bench.json"), settings: BenchSettings = BenchSettings()) -> int:
+    res = run(settings)
+    doc = {"format": "flair-bench", "created": datetime.now(UTC).isoformat(timespec="seconds"),
+           "settings": settings.__dict__, "environment": environment(), **res}
+    write_json_atomic(out, doc)
+    print(f"\n{'measurement':40s} {'value':>12s}")
+    for k, val in res["values"].items():
+        unit = "steps/s" if k.endswith("steps_per_s") else ("s" if k.endswith("_s") else "episodes")
+        print(f"{k:40s} {val:12,.1f} {unit}")
+    print(f"\n{'ratio':40s} {'value':>8s}  target")
+    for k, val in res["ratios"].items():
+        t = res["targets"].get(k)
+        mark = "" if t is None else f"{t[0]} {t[1]}  {'met' if res['met'][k] else 'NOT met'}"
+        print(f"{k:40s} {val:8.2f}  {mark}")
+    print(f"\nwrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=3)
+    raise SystemExit(main())

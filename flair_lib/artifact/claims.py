@@ -1,0 +1,217 @@
+"""The claims ledger: every quantitative claim of the supplementary beside our number and a verdict.
+
+The claims live in ``claims.toml`` (this folder). Our values are read from the results files the
+notebooks write; nothing here computes or stores a result. A claim's verdict:
+
+- ``reproduced``: our value is within tolerance of the paper's (and its direction holds, if it has one);
+- ``same direction``: the value is off, but the qualitative claim (``direction``) holds;
+- ``not reproduced``: neither;
+- ``not yet run``: no results file (at any profile) holds the value.
+
+The value comes from the most faithful profile that has it: ``paper``, then ``quick``, then ``smoke``.
+Smoke numbers only show that the wiring works, and the ledger says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import operator
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flair_lib.artifact.results import get_path, load_results
+
+CLAIMS_FILE = Path(__file__).with_name("claims.toml")
+PROFILE_PREFERENCE = ("paper", "quick", "smoke")
+VERDICTS = ("reproduced", "same direction", "not reproduced", "not yet run")
+_OPS = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge}
+
+
+@dataclass(frozen=True)
+class Claim:
+    id: str
+    source: str
+    text: str
+    paper: float
+    notebook: str
+    key: str
+    tol: float | None = None
+    abs_tol: float | None = None
+    direction: tuple | None = None
+    origin: str = "supplementary"
+
+
+@dataclass(frozen=True)
+class Assessment:
+    claim: Claim
+    ours: float | None
+    profile: str | None
+    verdict: str
+    direction_holds: bool | None
+    stale: tuple[str, ...] = ()  # why the results file no longer matches what the code makes
+
+
+def load_claims(path: Path = CLAIMS_FILE) -> list[Claim]:
+    """Parse and check the claims file; errors name the claim and the field."""
+    with open(path, "rb") as f:
+        doc = tomllib.load(f)
+    claims, seen = [], set()
+    for i, raw in enumerate(doc.get("claim", [])):
+        where = f"{path}: claim #{i + 1} ({raw.get('id', '?')})"
+        for req in ("id", "source", "text", "paper", "notebook", "key"):
+            if req not in raw:
+                raise ValueError(f"{where}: field '{req}' is missing")
+        if raw["id"] in seen:
+            raise ValueError(f"{where}: field 'id' is a duplicate")
+        seen.add(raw["id"])
+        if not isinstance(raw["paper"], (int, float)):
+            raise ValueError(f"{where}: field 'paper': expected a number")
+        if "tol" not in raw and "abs_tol" not in raw:
+            raise ValueError(f"{where}: expected 'tol' or 'abs_tol'")
+        d = raw.get("direction")
+        if d is not None and (len(d) != 3 or d[1] not in _OPS):
+            raise ValueError(f"{where}: field 'direction': expected [a, op, b] with op in {sorted(_OPS)}")
+        unknown = set(raw) - set(Claim.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"{where}: unknown fields {sorted(unknown)}")
+        claims.append(Claim(**{**raw, "direction": tuple(d) if d else None}))
+    return claims
+
+
+def _value(values: dict, ref: Any) -> float | None:
+    if isinstance(ref, (int, float)):
+        return float(ref)
+    try:
+        v = get_path(values, ref)
+    except KeyError:
+        return None
+    return float(v) if isinstance(v, (int, float)) and v is not None and math.isfinite(v) else None
+
+
+def assess(claim: Claim, values: dict, profile: str) -> Assessment:
+    """The verdict on ``claim`` given one results file's ``values``."""
+    ours = _value(values, claim.key)
+    if ours is None:
+        return Assessment(claim, None, None, "not yet run", None)
+    holds = None
+    if claim.direction:
+        a, op, b = claim.direction
+        va, vb = _value(values, a), _value(values, b)
+        holds = None if va is None or vb is None else bool(_OPS[op](va, vb))
+    tol = claim.abs_tol if claim.abs_tol is not None else claim.tol * abs(claim.paper)
+    close = abs(ours - claim.paper) <= tol
+    if close and holds is not False:
+        verdict = "reproduced"
+    elif holds:
+        verdict = "same direction"
+    else:
+        verdict = "not reproduced"
+    return Assessment(claim, ours, profile, verdict, holds)
+
+
+def ledger(claims: list[Claim] | None = None, results_root: Path | None = None) -> list[Assessment]:
+    """Assess every claim against the most faithful profile whose results file holds its value."""
+    claims = claims if claims is not None else load_claims()
+    cache: dict[tuple[str, str], dict | None] = {}
+    stale: dict[tuple[str, str], tuple[str, ...]] = {}
+    out = []
+    for claim in claims:
+        best = Assessment(claim, None, None, "not yet run", None)
+        for prof in PROFILE_PREFERENCE:
+            ck = (claim.notebook, prof)
+            if ck not in cache:
+                root = results_root / prof if results_root else None
+                cache[ck] = load_results(claim.notebook, prof, root=root)
+                if cache[ck] is not None:
+                    from flair_lib.artifact.inventory import stale_reasons
+
+                    stale[ck] = tuple(stale_reasons(cache[ck]))
+            doc = cache[ck]
+            if doc is None:
+                continue
+            a = assess(claim, doc.get("values", {}), prof)
+            if a.verdict != "not yet run":
+                best = dataclasses.replace(a, stale=stale[ck])
+                break
+        out.append(best)
+    return out
+
+
+def _fmt(x: float | None) -> str:
+    if x is None:
+        return "—"
+    if x != 0 and (abs(x) >= 1e4 or abs(x) < 1e-3):
+        return f"{x:.3g}"
+    return f"{x:.4g}"
+
+
+def render_markdown(assessments: list[Assessment], link_results: bool = True) -> str:
+    """The ledger as a MyST page: a summary count, then one table row per claim."""
+    counts = {v: sum(a.verdict == v for a in assessments) for v in VERDICTS}
+    smoke = sum(a.profile == "smoke" for a in assessments)
+    lines = [
+        "# Reproduction status: the claims ledger",
+        "",
+        "Every quantitative claim of the supplementary (and the abstract's two headline numbers), the "
+        "paper's value beside ours, the profile our value came from and a verdict. This page is generated "
+        "by `flair_lib.artifact.claims` from `flair_lib/artifact/claims.toml` and the results files; nothing on it is typed in.",
+        "",
+        "Verdicts: **reproduced** (within the claim's tolerance, and its qualitative direction holds), "
+        "**same direction** (the number differs but the qualitative claim holds), **not reproduced**, "
+        "**not yet run** (no notebook has produced the value yet).",
+        "",
+        f"**{len(assessments)} claims**: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS) + ".",
+        "",
+    ]
+    stale = sorted({(a.claim.notebook, a.profile, a.stale) for a in assessments if a.stale})
+    if stale:
+        lines += ["```{warning}",
+                  f"{sum(bool(a.stale) for a in assessments)} values come from results files that no longer match "
+                  "what the code makes (marked **stale** below); run their notebooks again:", ""]
+        lines += [f"- `results/{p}/{nb}.json`: {'; '.join(why)}" for nb, p, why in stale]
+        lines += ["```", ""]
+    if smoke:
+        lines += [
+            "```{warning}",
+            f"{smoke} of the values come from the `smoke` profile, which only checks that the wiring works. "
+            "Their verdicts are not evidence for or against the paper; build the book at `quick` or `paper`.",
+            "```",
+            "",
+        ]
+    groups: dict[str, list[Assessment]] = {}
+    for a in assessments:
+        groups.setdefault(a.claim.notebook, []).append(a)
+    for notebook, rows in groups.items():
+        n_run = sum(a.verdict != "not yet run" for a in rows)
+        lines += [
+            f"## `{notebook}`",
+            "",
+            f"{len(rows)} claims ({', '.join(sorted({a.claim.source for a in rows}))}); "
+            f"{n_run} with a value of ours.",
+            "",
+            "| id | claim | paper | ours | profile | tolerance | verdict |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for a in rows:
+            c = a.claim
+            tol = f"±{_fmt(c.abs_tol)}" if c.abs_tol is not None else f"±{c.tol:.0%}"
+            text = c.text.replace("|", "\\|") + (" ¹" if c.origin != "supplementary" else "")
+            prof = a.profile or "—"
+            if a.profile and link_results:
+                # raw HTML: a Markdown link to a file outside the book's sources is a broken MyST xref
+                prof = f'<a href="results/{a.profile}/{c.notebook}.json">{a.profile}</a>'
+            verdict = a.verdict + (" **(stale)**" if a.stale else "")
+            if c.direction and a.direction_holds is not None:
+                verdict += " (direction holds)" if a.direction_holds else " (direction fails)"
+            lines.append(f"| `{c.id}` | {text} | {_fmt(c.paper)} | {_fmt(a.ours)} | {prof} | {tol} | {verdict} |")
+        lines.append("")
+    lines += [
+        "",
+        "¹ Not from the supplementary's text: the abstract, or values NOTES.md reads from the authors' scripts "
+        "(the claim's `origin` field in `claims.toml` says which).",
+        "",
+    ]
+    return "\n".join(lines)

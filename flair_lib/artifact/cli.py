@@ -1,0 +1,275 @@
+"""The researcher's command line: ``python -m flair_lib ...`` (also installed as ``flair``).
+
+    flair data check PATH                         validate a dataset folder
+    flair data import-flair-pickle PKL --domain lunar_lander --out DIR
+    flair data list [--json]                      every dataset the project has
+    flair lifelong --domain D [--profile P] [--no-bcd] [--demos diayn|reference]
+                                                  FLAIR's lifelong loop on D's demonstrations
+    flair data manifest [--check]                 sha256 sums of the committed files under data/
+    flair notebooks run --profile P [--only N] [--set NAME=JSON]
+                                                  execute the book's notebooks with papermill
+    flair notebooks check                         committed notebooks are clean and listed
+    flair book build --profile P --mathjax DIR    build the HTML book from the executed notebooks
+    flair claims [--json]                         the claims ledger in the terminal
+    flair results check                           every results file parses; list the stale ones
+    flair results verify NOTEBOOK [--profile P]   re-run a notebook, compare value by value with results/
+    flair cache keys [--profile P] [--json]       every artefact of a profile, its key and whether it is made
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _cmd_data_check(args) -> int:
+    from flair_lib.data import DataFormatError, load_demoset
+
+    try:
+        ds = load_demoset(args.path)
+    except DataFormatError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(f"ok: {args.path}: {ds.domain}, {ds.n_demonstrations} demonstrations, "
+          f"{len(ds.demo_index)} trajectories of {ds.horizon} steps")
+    return 0
+
+
+def _cmd_data_import(args) -> int:
+    from flair_lib.data import DataFormatError, import_flair_pickle, save_demoset
+
+    try:
+        ds = import_flair_pickle(args.pickle, args.domain, name=args.name or Path(args.out).name)
+        save_demoset(ds, args.out, overwrite=args.overwrite)
+    except (DataFormatError, FileExistsError, KeyError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(f"wrote {args.out}: {ds.n_demonstrations} demonstrations, {len(ds.demo_index)} trajectories")
+    return 0
+
+
+def _cmd_data_list(args) -> int:
+    from flair_lib.artifact.registry import list_datasets
+
+    rows = list_datasets(args.profile)
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    else:
+        for r in rows:
+            state = "present" if r["present"] else "must be generated (make data)"
+            print(f"{r['name']:40s} {r['domain']:18s} {r['kind']:15s} {r['n_demonstrations']!s:>4} demos "
+                  f"{r['n_trajectories']!s:>6} traj  {r['path']}  [{state}]")
+    return 0
+
+
+def _cmd_data_manifest(args) -> int:
+    from flair_lib.artifact.registry import check_data_manifest, write_data_manifest
+
+    if args.check:
+        problems = check_data_manifest()
+        for p in problems:
+            print(f"error: {p}", file=sys.stderr)
+        return 1 if problems else 0
+    path = write_data_manifest()
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_data_make(args) -> int:
+    from flair_lib.artifact.registry import make_data
+
+    make_data(args.profile, overwrite=args.overwrite)
+    return 0
+
+
+def _cmd_notebooks_run(args) -> int:
+    from flair_lib.artifact.notebooks import run_notebooks
+
+    params = {}
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep or not name.isidentifier():
+            raise SystemExit(f"error: --set {item!r}: expected NAME=JSON, e.g. domains='[\"inverted_pendulum\"]'")
+        if name == "profile":
+            raise SystemExit("error: --set profile: the profile is set by --profile")
+        try:
+            params[name] = json.loads(value)
+        except json.JSONDecodeError as e:
+            raise SystemExit(f"error: --set {name}: the value is not JSON ({e.msg}): {value!r}") from None
+    run_notebooks(args.profile, only=args.only, parameters=params)
+    return 0
+
+
+def _cmd_notebooks_check(args) -> int:
+    from flair_lib.artifact.notebooks import check_sources
+
+    problems = check_sources()
+    for p in problems:
+        print(f"error: {p}", file=sys.stderr)
+    return 1 if problems else 0
+
+
+def _cmd_book_build(args) -> int:
+    from flair_lib.artifact.book import build
+
+    html = build(args.profile, Path(args.mathjax))
+    print(f"book: {html / 'index.html'}")
+    return 0
+
+
+def _cmd_claims(args) -> int:
+    from flair_lib.artifact.claims import ledger
+
+    rows = ledger()
+    if args.json:
+        print(json.dumps([{"id": a.claim.id, "paper": a.claim.paper, "ours": a.ours, "profile": a.profile,
+                           "verdict": a.verdict, "stale": bool(a.stale), "stale_because": list(a.stale)}
+                          for a in rows], indent=1))
+    else:
+        for a in rows:
+            print(f"{a.claim.id:40s} paper {a.claim.paper:>10.4g}  ours {a.ours if a.ours is not None else '—'!s:>10}"
+                  f"  {a.profile or '':6s} {a.verdict}{' (stale)' if a.stale else ''}")
+    return 0
+
+
+def _cmd_lifelong(args) -> int:
+    from flair_lib.artifact import experiments
+    from flair_lib.artifact.profiles import get_profile
+    from flair_lib.artifact.results import Run
+
+    tag = experiments.run_tag(args.domain, not args.no_bcd, args.demos)
+    run = Run(f"lifelong_{tag}", get_profile(args.profile))  # provenance (profile, seed, commit, versions)
+    learner = experiments.lifelong(args.domain, args.profile, bcd=not args.no_bcd, demos=args.demos)
+    run.log("order", learner.demo_ids)
+    run.log("strategies", len(learner.strategies))
+    run.log("records", learner.records)
+    out = run.save()
+    decisions = [r["decision"] for r in learner.records]
+    print(f"{tag}: {len(learner.strategies)} strategies; {decisions.count('mixture')} mixtures; wrote {out}")
+    return 0
+
+
+def _cmd_cache_keys(args) -> int:
+    from flair_lib.artifact.inventory import artefacts
+
+    rows = artefacts(args.profile)
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    else:
+        for r in rows:
+            print(f"{r['kind']:16s} {r['name']:34s} {r['key'] or '—':24s}  {r['state']}")
+    return 0
+
+
+def _cmd_results_check(args) -> int:
+    from flair_lib.artifact.results import check_all
+
+    errors, stale = check_all()
+    for s in stale:
+        print(s)
+    for e in errors:
+        print(f"error: {e}", file=sys.stderr)
+    print(f"results: {len(errors)} unreadable, {len(stale)} stale")
+    return 1 if errors else 0
+
+
+def _cmd_results_verify(args) -> int:
+    from flair_lib.artifact.notebooks import verify
+
+    diffs = verify(args.notebook, args.profile)
+    for d in diffs:
+        print(f"differs: {d['key']}: committed {d['old']!r}, now {d['new']!r}")
+    print(f"{args.notebook} at {args.profile}: {len(diffs)} values differ from the committed results")
+    return 1 if diffs else 0
+
+
+def _cmd_bench(args) -> int:
+    from flair_lib.artifact.bench import main as bench_main
+
+    return bench_main(out=Path(args.out))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from flair_lib.artifact.profiles import PROFILE_NAMES
+
+    ap = argparse.ArgumentParser(prog="flair", description="FLAIR reproduction: data, notebooks, book, claims.")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    data = sub.add_parser("data", help="demonstration datasets").add_subparsers(dest="action", required=True)
+    p = data.add_parser("check", help="validate a dataset folder (exit 1 with the reason if it is bad)")
+    p.add_argument("path", type=Path)
+    p.set_defaults(fn=_cmd_data_check)
+    p = data.add_parser("import-flair-pickle", help="import an original FLAIR demonstration pickle, safely")
+    p.add_argument("pickle", type=Path)
+    p.add_argument("--domain", required=True)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--name", default=None)
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
+    p.set_defaults(fn=_cmd_data_import)
+    p = data.add_parser("list", help="every dataset the project has, present or to be generated")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--profile", choices=PROFILE_NAMES, default="quick",
+                   help="whose generated sets to list (the committed demonstrations are quick's)")
+    p.set_defaults(fn=_cmd_data_list)
+    p = data.add_parser("manifest", help="write (or --check) data/MANIFEST.json, the sha256 of every data file")
+    p.add_argument("--check", action="store_true")
+    p.set_defaults(fn=_cmd_data_manifest)
+    p = data.add_parser("make", help="(re)generate the datasets of a profile")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(fn=_cmd_data_make)
+
+    nbs = sub.add_parser("notebooks", help="the book's notebooks").add_subparsers(dest="action", required=True)
+    p = nbs.add_parser("run", help="execute the notebooks with papermill")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--only", nargs="*", default=None)
+    p.add_argument("--set", action="append", default=[], metavar="NAME=JSON",
+                   help="another papermill parameter, e.g. domains='[\"inverted_pendulum\"]' (repeatable)")
+    p.set_defaults(fn=_cmd_notebooks_run)
+    p = nbs.add_parser("check", help="committed notebooks have no outputs and a parameters cell")
+    p.set_defaults(fn=_cmd_notebooks_check)
+
+    book = sub.add_parser("book", help="the Jupyter Book").add_subparsers(dest="action", required=True)
+    p = book.add_parser("build", help="build book/_build/html from the executed notebooks")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--mathjax", required=True, help="folder holding MathJax 3 (es5/tex-mml-chtml.js)")
+    p.set_defaults(fn=_cmd_book_build)
+
+    p = sub.add_parser("claims", help="the claims ledger")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=_cmd_claims)
+
+    p = sub.add_parser("lifelong", help="run FLAIR's lifelong loop on a domain's DIAYN demonstrations (resumable)")
+    p.add_argument("--domain", required=True, choices=["inverted_pendulum", "lunar_lander", "bipedal_walker"])
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--no-bcd", action="store_true", help="the ablation: MSRD without Between-Class Discrimination")
+    p.add_argument("--demos", default="diayn", choices=["diayn", "reference"],
+                   help="ours (DIAYN) or, on lunar_lander, the original authors' demonstrations")
+    p.set_defaults(fn=_cmd_lifelong)
+    res = sub.add_parser("results", help="the results files").add_subparsers(dest="action", required=True)
+    p = res.add_parser("check", help="every results file parses (exit 1 if not); list the stale ones")
+    p.set_defaults(fn=_cmd_results_check)
+    p = res.add_parser("verify", help="re-run one notebook and compare its values with the committed ones")
+    p.add_argument("notebook")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.set_defaults(fn=_cmd_results_verify)
+    cache = sub.add_parser("cache", help="the artefact cache").add_subparsers(dest="action", required=True)
+    p = cache.add_parser("keys", help="every artefact of a profile: its key and whether it is made")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=_cmd_cache_keys)
+    p = sub.add_parser("bench", help="speed benchmarks (ratios measured in one process)")
+    p.add_argument("--out", default="results/bench.json")
+    p.set_defaults(fn=_cmd_bench)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.fn(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

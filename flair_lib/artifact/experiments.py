@@ -1,0 +1,59 @@
+"""A profile turned into the typed settings of each experiment, and the runs made from them.
+
+The layers below take configs, never profile names; this module (and the rest of
+``flair_lib.artifact``) is where a name like ``quick`` becomes numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from flair_lib.artifact.profiles import get_profile
+from flair_lib.base.paths import cache_dir, repo_root
+from flair_lib.base.provenance import note_use
+from flair_lib.data import load_demoset
+from flair_lib.flair.lifelong import Flair, FlairConfig, arrival_order, lifelong_key, run
+from flair_lib.flair.mixture import SearchConfig
+from flair_lib.irl.msrd import MSRDConfig
+
+
+def load_demos(domain: str, demos: str, profile: str, make: bool = True):
+    """The ten demonstrations FLAIR learns from: ``diayn`` (ours, at ``profile``; recorded first if
+    missing and ``make``) or ``reference`` (the original authors' Lunar Lander strategies,
+    ``data/reference``)."""
+    from flair_lib.artifact import demo_sets
+
+    if demos == "diayn":
+        return demo_sets.load(domain, "diayn", profile, make=make)
+    if demos == "reference" and domain == "lunar_lander":
+        return load_demoset(repo_root() / "data" / "reference" / "lunar_lander_flair_original")
+    raise ValueError(f"demos: expected 'diayn' or, for lunar_lander only, 'reference'; got {demos!r} for {domain}")
+
+
+def run_tag(domain: str, bcd: bool = True, demos: str = "diayn") -> str:
+    """The name of a lifelong run: its checkpoint and its results file ``lifelong_<tag>.json``."""
+    return f"{domain}{'_reference' if demos == 'reference' else ''}{'' if bcd else '_no_bcd'}"
+
+
+def config_from_profile(domain: str, profile: str, bcd: bool = True) -> FlairConfig:
+    """The loop's settings for ``domain`` at ``profile`` (``flair_lib.artifact.profiles.Lifelong``)."""
+    p = get_profile(profile)
+    lf, lr = p.lifelong, p.learning
+    airl = lr.airl_config(domain, lf.airl_iterations[domain])
+    msrd = replace(MSRDConfig(iterations=lf.msrd_iterations[domain], episodes_per_iteration=lr.episodes), bcd=bcd)
+    return FlairConfig(airl=airl, msrd=msrd, search=SearchConfig(batch=lf.batch[domain], cap=lf.cap[domain],
+                                                                 epsilon=lf.epsilon[domain]),
+                       rollouts=lf.rollouts[domain], start_msrd=lf.start_msrd)
+
+
+def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", progress: bool = True) -> Flair:
+    """FLAIR at ``profile`` on a domain's ten demonstrations in the profile's seeded order,
+    checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt`` (``lifelong_key``; a finished run loads at once)."""
+    p = get_profile(profile)
+    ds = load_demos(domain, demos, profile)
+    order = arrival_order(ds.n_demonstrations, p.seed)[:p.lifelong.max_demos]
+    cfg = config_from_profile(domain, profile, bcd)
+    key = lifelong_key(domain, ds, order, cfg, p.seed)
+    note_use("lifelong", key)
+    ck = cache_dir() / "lifelong" / f"{key}.pt"
+    return run(domain, ds, order, cfg, p.seed, checkpoint=ck, progress=progress)

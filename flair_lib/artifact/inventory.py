@@ -1,0 +1,134 @@
+"""Every artefact a profile makes, its key and whether it is there (``flair cache keys``).
+
+Keys are computed from declared versions, configurations and inputs, never by training: an
+artefact whose inputs are themselves still to be made (the participants' policies, made from their
+simulated demonstrations) is listed with the inputs it waits for instead of a key.
+"""
+
+from __future__ import annotations
+
+from flair_lib import flair
+from flair_lib.artifact import demo_sets, experiments
+from flair_lib.artifact.demo_sets import StaleDataset
+from flair_lib.artifact.profiles import get_profile
+from flair_lib.base.cache import Entry
+from flair_lib.base.paths import cache_dir, repo_root
+from flair_lib.data import DataFormatError
+from flair_lib.demos import diayn
+from flair_lib.irl import train as airl_train
+from flair_lib.rl import experts
+from flair_lib.rl.experts import expert_key
+from flair_lib.tabletennis import robot_airl, strike_policies, user_study
+from flair_lib.tabletennis.strike_policies import strike_key
+from flair_lib.tabletennis.strikes import STRIKES
+
+
+def current_version(kind: str) -> int:
+    """The version the code declares for artefacts of ``kind``."""
+    versions = {"expert": experts.EXPERT_VERSION, "airl": airl_train.AIRL_VERSION, "skills": diayn.SKILLS_VERSION,
+                "lifelong": flair.LIFELONG_VERSION, "strike": strike_policies.STRIKE_VERSION,
+                "scratch": user_study.SCRATCH_VERSION, "tt_airl": robot_airl.TT_AIRL_VERSION,
+                **{f"set-{w}": v for w, v in diayn.SET_VERSIONS.items()}}
+    if kind not in versions:
+        raise KeyError(f"unknown artefact kind {kind!r}; expected one of {sorted(versions)}")
+    return versions[kind]
+
+
+def stale_reasons(doc: dict) -> list[str]:
+    """Why a results document no longer matches what the code makes (empty: current). A document
+    is stale when an artefact it used was made at another version than the code declares, when a
+    dataset it used is not the one the code would make now, or when its profile's settings differ."""
+    from flair_lib.artifact.profiles import PROFILE_NAMES
+
+    if "artefacts" not in doc:
+        return ["it predates results that record their artefacts"]
+    reasons = []
+    profile = doc.get("profile")
+    if profile in PROFILE_NAMES and doc.get("settings") != _jsonable_settings(profile):
+        reasons.append(f"the {profile} profile's settings changed since")
+    sets = None
+    for a in doc["artefacts"]:
+        kind, key, version = a.get("kind"), a.get("key"), a.get("version")
+        try:
+            now = current_version(kind)
+        except KeyError:
+            reasons.append(f"{kind} {key}: a kind the code no longer makes")
+            continue
+        if version != now:
+            reasons.append(f"{kind} {key}: made at version {version}, the code declares {now}")
+        elif kind.startswith("set-") and profile in PROFILE_NAMES:
+            if sets is None:
+                sets = {r["key"] for r in artefacts_of_sets(profile)}
+            if key not in sets:
+                reasons.append(f"{kind} {key}: not a set the code makes at {profile} now")
+    return reasons
+
+
+def _jsonable_settings(profile: str) -> dict:
+    import json
+
+    from flair_lib.base.files import to_jsonable
+
+    return json.loads(json.dumps(to_jsonable(get_profile(profile).to_dict())))
+
+
+def artefacts_of_sets(profile: str) -> list[dict]:
+    return [{"name": f"{d}_{w}", "key": demo_sets.set_key(d, w, profile)} for d in demo_sets.CONTROL_DOMAINS
+            for w in demo_sets.SETS]
+
+
+def _row(kind: str, name: str, key: str | None, state: str, where: str = "") -> dict:
+    return {"kind": kind, "name": name, "key": key, "state": state, "where": where}
+
+
+def _entry(kind: str, name: str, key: str) -> dict:
+    e = Entry(kind, key)
+    return _row(kind, name, key, "cached" if e.exists() else "missing", str(e.path))
+
+
+def _where(path) -> str:
+    return str(path.relative_to(repo_root())) if path.is_relative_to(repo_root()) else str(path)
+
+
+def artefacts(profile: str) -> list[dict]:
+    """One row per artefact of ``profile``: kind, name, key (or None), state
+    (cached / missing / current / stale / waits for ...) and where it lives."""
+    p = get_profile(profile)
+    rows = []
+    for domain in demo_sets.CONTROL_DOMAINS:
+        rows.append(_entry("expert", domain, expert_key(domain, demo_sets.expert_config(domain, profile), p.seed)))
+        rows.append(_entry("skills", domain, demo_sets.skills_key(domain, profile)))
+        for which in demo_sets.SETS:
+            path = demo_sets.set_path(domain, which, profile)
+            state = "missing" if not path.exists() else "stale" if demo_sets.is_stale(domain, which, profile) \
+                else "current"
+            rows.append(_row(f"set-{which}", f"{domain}_{which}", demo_sets.set_key(domain, which, profile), state,
+                             _where(path)))
+        for bcd in (True, False):
+            rows.append(_lifelong(domain, profile, bcd, "diayn"))
+    rows.append(_lifelong("lunar_lander", profile, True, "reference"))
+    t = p.table_tennis
+    for name, strike in STRIKES.items():
+        rows.append(_entry("strike", name, strike_key(strike, t.warm_start(), p.seed, t.demos_per_strike,
+                                                      replays=t.demo_replays)))
+    for kind in ("scratch", "tt_airl"):
+        n = len([d for d in (cache_dir() / kind).glob("*") if (d / "meta.json").exists()])
+        rows.append(_row(kind, "per participant", None,
+                         f"waits for the participants' demonstrations ({n} entries of this kind cached)",
+                         _where(cache_dir() / kind)))
+    return rows
+
+
+def _lifelong(domain: str, profile: str, bcd: bool, demos: str) -> dict:
+    name = experiments.run_tag(domain, bcd, demos)
+    p = get_profile(profile)
+    try:
+        ds = experiments.load_demos(domain, demos, profile, make=False)
+    except StaleDataset:
+        return _row("lifelong", name, None, f"waits for current demonstrations (make data PROFILE={profile})")
+    except DataFormatError:
+        return _row("lifelong", name, None, f"waits for its demonstrations (make data PROFILE={profile})")
+    order = flair.arrival_order(ds.n_demonstrations, p.seed)[:p.lifelong.max_demos]
+    key = flair.lifelong_key(domain, ds, order, experiments.config_from_profile(domain, profile, bcd), p.seed)
+    path = cache_dir() / "lifelong" / f"{key}.pt"
+    return _row("lifelong", name, key, "checkpointed" if path.exists() else "missing", _where(path))

@@ -1,0 +1,144 @@
+"""Run the book's notebooks with papermill, and check that their committed sources are clean.
+
+The book's table of contents (``book/_toc.yml``) is the one list of notebooks: every
+``notebooks/<name>`` entry is run, in that order, with ``profile`` as its papermill parameter.
+Executed copies go to ``build/<profile>/notebooks/``; the sources stay untouched.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from flair_lib.artifact.profiles import get_profile
+from flair_lib.base.paths import repo_root
+
+
+def toc_notebooks(root: Path | None = None) -> list[str]:
+    """Names of the notebooks listed in ``book/_toc.yml``, in book order."""
+    root = root or repo_root()
+    toc = yaml.safe_load((root / "book" / "_toc.yml").read_text())
+    names: list[str] = []
+
+    def walk(node):
+        if isinstance(node, dict):
+            f = node.get("file")
+            if isinstance(f, str) and f.startswith("notebooks/"):
+                names.append(f.removeprefix("notebooks/").removesuffix(".ipynb"))
+            for v in node.values():
+                walk(v)
+        elif isinstance(node, list):
+            for v in node:
+                walk(v)
+
+    walk(toc)
+    return names
+
+
+def executed_dir(profile: str, root: Path | None = None) -> Path:
+    return (root or repo_root()) / "build" / profile / "notebooks"
+
+
+def check_sources(root: Path | None = None) -> list[str]:
+    """Problems with the committed notebooks: outputs left in, no ``parameters`` cell, no ``profile``
+    parameter, or a notebook missing from (or absent but listed in) the book's table of contents."""
+    root = root or repo_root()
+    problems = []
+    listed = set(toc_notebooks(root))
+    present = {p.stem for p in (root / "notebooks").glob("*.ipynb")}
+    for name in sorted(present - listed):
+        problems.append(f"notebooks/{name}.ipynb: not listed in book/_toc.yml")
+    for name in sorted(listed - present):
+        problems.append(f"book/_toc.yml: lists notebooks/{name} but the file does not exist")
+    for name in sorted(present):
+        path = root / "notebooks" / f"{name}.ipynb"
+        cells = json.loads(path.read_text())["cells"]
+        params = [c for c in cells if "parameters" in c.get("metadata", {}).get("tags", [])]
+        if not params:
+            problems.append(f"{path.relative_to(root)}: no cell tagged 'parameters'")
+        elif "profile" not in "".join(params[0]["source"]):
+            problems.append(f"{path.relative_to(root)}: the parameters cell does not set 'profile'")
+        for i, c in enumerate(cells):
+            if c.get("cell_type") == "code" and (c.get("outputs") or c.get("execution_count")):
+                problems.append(f"{path.relative_to(root)}: cell {i} has outputs (commit sources clean)")
+                break
+    return problems
+
+
+def _source_cell_index(executed: Path, index: int) -> int:
+    """Index of the executed copy's cell ``index`` in the source notebook (papermill inserts an
+    ``injected-parameters`` cell)."""
+    cells = json.loads(executed.read_text())["cells"]
+    injected = sum("injected-parameters" in c.get("metadata", {}).get("tags", []) for c in cells[:index])
+    return index - injected
+
+
+def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None = None,
+                  parameters: dict | None = None) -> list[dict]:
+    """Execute every book notebook at ``profile`` (``parameters``: more papermill parameters, e.g. a
+    subset of domains). On a failure, print the notebook and the cell and exit non-zero; the partly
+    executed copy is kept for inspection."""
+    import papermill as pm
+    from tqdm.auto import tqdm
+
+    get_profile(profile)  # fail early on a bad name
+    root = root or repo_root()
+    names = [n for n in toc_notebooks(root) if not only or n in only]
+    if only and set(only) - set(names):
+        raise SystemExit(f"error: not in book/_toc.yml: {sorted(set(only) - set(names))}")
+    out_dir = executed_dir(profile, root)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    report = []
+    for name in (bar := tqdm(names, desc=f"notebooks ({profile})", unit="nb", file=sys.stdout)):
+        bar.set_postfix_str(name)
+        src, dst = root / "notebooks" / f"{name}.ipynb", out_dir / f"{name}.ipynb"
+        t0 = time.perf_counter()
+        try:
+            pm.execute_notebook(
+                str(src), str(dst), parameters={**(parameters or {}), "profile": profile}, cwd=str(root / "notebooks"),
+                kernel_name="python3", progress_bar=False, report_mode=False,
+            )
+        except pm.PapermillExecutionError as e:
+            cell = _source_cell_index(dst, e.cell_index)
+            first_line = (e.source or "").strip().splitlines()[:1]
+            print(
+                f"\nerror: notebook notebooks/{name}.ipynb failed in cell {cell} (counting from 0; "
+                f"execution count {e.exec_count}): {e.ename}: {e.evalue}\n"
+                f"       the cell begins: {first_line[0] if first_line else ''}\n"
+                f"       the executed copy with the traceback is {dst.relative_to(root)}",
+                file=sys.stderr,
+            )
+            raise SystemExit(1) from None
+        report.append({"notebook": name, "seconds": round(time.perf_counter() - t0, 1)})
+        tqdm.write(f"  {name}: {report[-1]['seconds']} s", file=sys.stdout)
+    return report
+
+
+def verify(notebook: str, profile: str, root: Path | None = None) -> list[dict]:
+    """Run ``notebook`` at ``profile`` into a scratch results folder and compare its values, one by
+    one, with the committed ``results/<profile>/<notebook>.json``; returns the differences."""
+    import os
+    import tempfile
+
+    from flair_lib.artifact.results import diff_values, load_results
+    from flair_lib.base.paths import results_dir
+
+    committed = load_results(notebook, profile)
+    if committed is None:
+        raise SystemExit(f"error: {results_dir(profile) / (notebook + '.json')}: no committed results to verify")
+    with tempfile.TemporaryDirectory(prefix="flair-verify-") as tmp:
+        old = os.environ.get("FLAIR_RESULTS")
+        os.environ["FLAIR_RESULTS"] = tmp  # the notebook's kernel inherits it
+        try:
+            run_notebooks(profile, only=[notebook], root=root)
+        finally:
+            if old is None:
+                os.environ.pop("FLAIR_RESULTS")
+            else:
+                os.environ["FLAIR_RESULTS"] = old
+        fresh = load_results(notebook, profile, root=Path(tmp) / profile)
+    return diff_values(committed["values"], fresh["values"])

@@ -1,0 +1,320 @@
+"""The three run profiles, in one place. Notebooks read their budgets from here, never from literals.
+
+- ``smoke``: CI; checks the wiring in seconds to a couple of minutes per notebook. Its numbers
+  are not evidence of anything.
+- ``quick``: the default of ``make book``; meaningful results on a 2-core laptop.
+- ``paper``: the paper's own budgets (supplementary Table 3 and NOTES.md).
+
+Each experiment has a frozen dataclass; a profile is one instance of each.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from flair_lib.irl.airl import AIRLConfig
+
+PROFILE_NAMES = ("smoke", "quick", "paper")
+
+
+@dataclass(frozen=True)
+class KLValidation:
+    """``kl_estimator_validation``: the k-NN KL estimate against closed-form Gaussian KLs."""
+
+    sample_sizes: tuple[int, ...]
+    dims: tuple[int, ...]
+    seeds: int
+    k: int = 3
+    # Mean shift and scale of q relative to p = N(0, I); chosen so that the true KL is O(1) per dim.
+    shift: float = 0.5
+    scale: float = 1.3
+
+
+@dataclass(frozen=True)
+class ReferenceDemos:
+    """``reference_demonstrations``: summary of the original authors' Lunar Lander demonstrations."""
+
+    trajectories_plotted: int  # per strategy
+
+
+@dataclass(frozen=True)
+class Throughput:
+    """``rollout_throughput``: engine vs gymnasium, per domain (episodes rolled out together)."""
+
+    ip_episodes: int
+    box2d_episodes: int
+    baseline_episodes: int  # copies in gymnasium's SyncVectorEnv baseline
+    horizon_fraction: float  # share of each domain's fixed horizon that is timed
+    strategies: int = 5  # K of the mixture rollouts (64 x 64 MLPs)
+
+
+@dataclass(frozen=True)
+class Learning:
+    """``airl_learning_curves``: TRPO experts on the true reward, and AIRL from their demonstrations.
+
+    Per-domain budgets are in iterations of ``episodes`` fixed-horizon episodes each."""
+
+    expert_iterations: dict  # domain -> TRPO iterations on the true reward
+    airl_iterations: dict  # domain -> AIRL iterations (the paper: 600 / 1000 / 1800)
+    episodes: int = 10  # per iteration: the paper's 10 episodes (10,000 IP steps)
+    demos: int = 4  # expert demonstrations (half stochastic, half deterministic)
+    trajectories_per_demo: int = 3
+    eval_episodes: int = 10
+    fusion_size: int = 10000  # trajectories (the paper's fusion size)
+    # Inverted Pendulum AIRL Single and Batch are also trained from the profile's seed + 0 .. seeds - 1 (the
+    # notebook's seed-robustness table): one seed meeting the 0.9 bar says little on its own
+    seeds: int = 4
+    # The demonstrator (TRPO on -|theta|) chatters: its actions change sign on ~100% of steps. AIRL
+    # matches its return but mostly balances smoothly, so its KL to the demonstration stays above the
+    # second expert's (the notebook explains why). Tried on IP AIRL Single at quick, seeds + 0 (+ 1),
+    # to make it chatter, none robustly (KL against the second expert's 14.35): policy reward r(s_t+1)
+    # 14.30, 16.34; disc_lr 3e-4 15.94; 3e-4 and 800 iterations 16.27 (return -1.68, the expert's);
+    # r(s_t+1), 3e-4 and 800 iterations 11.75 (one seed); entropy weight 0.01 15.68, 14.98; entropy
+    # 0.05 and the logit reward f - log pi both blow the action std up (to ~200 and ~2e12; the
+    # environment clips actions, so a wider Gaussian costs nothing) and never balance.
+    # The discriminator's Adam step per domain; None: IP and LL 1e-4, BW 1e-3 (the original code's
+    # 1e-3). IP at 1e-3 saturates (99-100% accuracy within ~20 iterations) and its policy never
+    # balances (see AIRLConfig.disc_lr). BW at 1e-4 is too slow: accuracy stays at 0.5 for ~35
+    # iterations while the policy climbs the *random* initial r(s) (correlation -0.55 with the true
+    # reward here), learns to fall within 8 iterations and never gets up again (return -96,000 at
+    # 200 iterations, below random). At 1e-3, same seed, AIRL Single stays up (return -4.3, reward
+    # correlation 0.65 at the last iteration) but AIRL Batch still falls (-91,800); at 3e-4 Single
+    # wavers between -80 and -90,000 (all measured at quick). At this budget BW AIRL still depends
+    # on its seed.
+    disc_lr: dict | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "disc_lr", self.disc_lr or _per_domain(1e-4, 1e-4, 1e-3))
+
+    def airl_config(self, domain: str, iterations: int | None = None) -> AIRLConfig:
+        """AIRL's settings for ``domain`` (``iterations``: default ``airl_iterations[domain]``)."""
+        from flair_lib.irl.airl import AIRLConfig
+
+        its = self.airl_iterations[domain] if iterations is None else iterations
+        return AIRLConfig(iterations=its, episodes_per_iteration=self.episodes, fusion_size=self.fusion_size,
+                          disc_lr=self.disc_lr[domain])
+
+
+@dataclass(frozen=True)
+class Demos:
+    """``make data`` and ``demonstrations``: DIAYN + environment-reward skills (``flair_lib.demos.diayn``)
+    and the sets recorded from them. Per-domain values are dicts keyed by domain."""
+
+    skill_iterations: dict  # domain -> skill-training iterations (after the warm start)
+    diversity_weight: dict  # domain -> lambda on log q(z|s') - log p(z), per step
+    max_kl: dict  # domain -> the skills' TRPO trust region (see _SKILL_MAX_KL)
+    skills: int = 10  # the paper's ten demonstrations per domain
+    episodes_per_skill: int = 4  # per iteration
+    trajectories: int = 3  # per demonstration (the original Lunar Lander file: 3 x 500 steps)
+    snapshot_every: int = 10  # iterations between the test set's policy snapshots
+    test_trajectories: int = 10  # per snapshot policy (the paper: 10 every 100 iterations)
+    scalability_base: int = 5
+    scalability_mixtures: int = 95
+    scalability_trajectories: int = 3
+    # normalised return (random 0, expert 1) a skill snapshot needs in every one of
+    # ``selection_episodes`` rollouts to count as solving the task. 0.99, not 0.9: the random
+    # policy's returns are so low (IP -1559) that 0.9 still admitted pendulums that fell (-111)
+    success_threshold: float = 0.99
+    selection_episodes: int = 5
+
+
+@dataclass(frozen=True)
+class MixtureOptimisers:
+    """``table2_mixture_optimisers``: the four optimisers on Inverted Pendulum (supplementary Table 2)."""
+
+    cap: int  # candidates per search (the paper's random-search cap: 2000)
+    seeds: int  # independent searches per optimiser and demonstration (the paper: one trial)
+    batch: int = 30  # the paper's IP batch
+    rollouts: int = 1  # per candidate (IP: 1)
+    epsilon: float = 1.0  # IP's threshold: a search stops at the first batch with a candidate below it
+    mixtures: int = 4  # demonstrations that are mixtures of the pool (from the scalability set)
+    novel: int = 4  # demonstrations of skills outside the pool
+    bootstrap: int = 2000  # resamples for the confidence intervals
+
+
+@dataclass(frozen=True)
+class Lifelong:
+    """The lifelong loop (``flair_lib.flair``) per domain; the paper's values are NOTES.md's table."""
+
+    airl_iterations: dict  # a new strategy's AIRL
+    msrd_iterations: dict  # MSRD + BCD after each demonstration (from 3 strategies on)
+    cap: dict  # mixture candidates at most
+    epsilon: dict | None = None  # FLAIR's KL threshold; None: flair_lib.data.domains.EPSILON (the paper's)
+    rollouts: dict | None = None  # per candidate; None: the paper's (IP 1, LL/BW 3)
+    batch: dict | None = None  # candidates rolled out together; None: the paper's (IP 30, LL/BW 9)
+    start_msrd: int = 3  # MSRD + BCD from this many strategies on (the code's 3)
+    max_demos: int | None = None  # only the first arrivals (smoke: the reference set has ten)
+    eval_episodes: int = 10  # rollouts per demonstration when scoring a finished run (flair_lib.flair.metrics)
+    roc_pools: int = 4  # Figure 9: random pools of other demonstrations' strategies per demonstration
+    roc_max_pool: int = 4  # Figure 9: strategies in a pool at most
+
+    def __post_init__(self):
+        from flair_lib.data.domains import EPSILON
+
+        object.__setattr__(self, "epsilon", self.epsilon or dict(EPSILON))
+        object.__setattr__(self, "rollouts", self.rollouts or _per_domain(1, 3, 3))
+        object.__setattr__(self, "batch", self.batch or _per_domain(30, 9, 9))
+
+
+@dataclass(frozen=True)
+class TableTennis:
+    """The simulated table-tennis robot (``flair_lib.tabletennis.environment``)."""
+
+    vision_launches: int = 30  # feeder launches per condition in ``table_tennis_vision``
+    demos_per_strike: int = 5  # noisy kinesthetic demonstrations, the best kept (the paper's five)
+    demo_replays: int = 8  # balls each is replayed on to pick the best (its own and 7 new ones)
+    augment_episodes: int = 10  # warm-start phase 2 replays (the paper's 10)
+    dagger_iterations: int = 8  # warm-start phase 3, at most
+    dagger_episodes: int = 4  # rollouts per DAgger iteration
+    fit_epochs: int = 500  # full-batch Adam steps per fit
+    eval_episodes: int = 4  # policy rollouts after each fit (the warm-start learning curve)
+    strike_launches: int = 20  # fresh launches scoring each finished policy and the 90/10 mixture
+
+    def warm_start(self):
+        from flair_lib.tabletennis.strike_policies import WarmStart
+
+        return WarmStart(epochs=self.fit_epochs, augment_episodes=self.augment_episodes,
+                         dagger_iterations=self.dagger_iterations, dagger_episodes=self.dagger_episodes,
+                         eval_episodes=self.eval_episodes)
+
+
+@dataclass(frozen=True)
+class UserStudy:
+    """``table1_user_study``: simulated participants (``flair_lib.tabletennis.user_study``); the paper's design."""
+
+    participants: int = 28
+    mixtures: int = 20  # FLAIR's policy mixtures of the four strike policies, shared by all
+    demos_per_participant: int = 5
+    mixture_rollouts: int = 5  # per mixture, for its state distribution
+    repeats: int = 4  # strikes of each policy a participant rates (3 policies: 12 strikes)
+    scratch_episodes: int = 20  # the learning-from-scratch budget on the robot (the paper's 20)
+    # how the budget is spent: phase 2 replays, DAgger iterations x rollouts, one evaluation per fit
+    # (5 + 3 x 2 + 5 = 16 episodes; the notebook checks the count the training records)
+    scratch_augment: int = 5
+    scratch_dagger_iterations: int = 3
+    scratch_dagger_episodes: int = 2
+    validation_studies: int = 500  # simulated studies per validation condition
+    # AIRL from scratch within the same 20 episodes (the paper: no usable policy), for the first
+    # this many participants (about 40 s each here)
+    airl_participants: int = 6
+    airl_episodes: int = 20  # the same budget as learning from scratch
+    airl_episodes_per_iteration: int = 5
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    seed: int
+    kl_validation: KLValidation
+    reference_demos: ReferenceDemos
+    throughput: Throughput
+    learning: Learning
+    demos: Demos
+    mixture_optimisers: MixtureOptimisers
+    lifelong: Lifelong
+    table_tennis: TableTennis = TableTennis()
+    user_study: UserStudy = UserStudy()
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _per_domain(ip: int, ll: int, bw: int) -> dict:
+    return {"inverted_pendulum": ip, "lunar_lander": ll, "bipedal_walker": bw}
+
+
+# DIAYN's diversity weight lambda per domain: small beside each domain's penalty for failing (IP: ~1.5
+# a step once fallen) so that skills differ while solving the task. IP 0.02: warm-started skills
+# stayed balanced for ~40 iterations (0.2 from scratch made them fall). LL 0.2: its shaping rewards
+# are ~10x larger a step; at 0.2 pairwise KL was 10-25 after 100 iterations and at 1.0 10-24, every
+# pair below FLAIR's epsilon of 40 either way (the original authors' demonstrations: 23-95). 100
+# iterations are too few for LL skills to separate: 4 of 90 ordered pairs of different skills lay above
+# the largest KL between two recordings of one skill (22.7). After 1000 iterations (quick's LL budget,
+# the paper's; 33 min of training here) 38 of 90 do (pairwise 13.9-32.7, still all below 40, against
+# 23-95 for the authors' set); the data uses 1.0.
+# BW 0.5 (with trust region 0.01): at 0.05 / 0.003 nine of ten walkers were near-duplicates (pairwise
+# KL 0.7-4, below FLAIR's epsilon 8); at 0.5 / 0.01 pairwise KL 2.3-27 (both measured, quick).
+_DIVERSITY = _per_domain(0.02, 1.0, 0.5)
+
+# the skills' TRPO trust region per domain: fine-tuning a warm-started Inverted Pendulum expert with
+# the paper's 0.01 knocked balanced skills over within 10-20 iterations even at lambda 0.002; 0.001
+# kept them up (both measured). Lunar Lander tolerates 0.01 and needs it to diverge at all (at 0.001
+# and lambda 0.02 its discriminator stayed at chance, 0.09 for 10 skills, after 85 iterations); so
+# does Bipedal Walker (see _DIVERSITY).
+_SKILL_MAX_KL = _per_domain(0.001, 0.01, 0.01)
+
+_SEED = 20221214  # one seed for every profile: the CoRL 2022 presentation date
+
+PROFILES: dict[str, Profile] = {
+    "smoke": Profile(
+        name="smoke",
+        seed=_SEED,
+        kl_validation=KLValidation(sample_sizes=(100, 1000), dims=(2, 8), seeds=2),
+        reference_demos=ReferenceDemos(trajectories_plotted=1),
+        throughput=Throughput(ip_episodes=8, box2d_episodes=4, baseline_episodes=2, horizon_fraction=0.05),
+        learning=Learning(expert_iterations=_per_domain(2, 2, 2), airl_iterations=_per_domain(2, 2, 2), episodes=2,
+                          demos=2, trajectories_per_demo=1, eval_episodes=2, fusion_size=100, seeds=2),
+        demos=Demos(skill_iterations=_per_domain(2, 2, 2), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
+                    skills=3, episodes_per_skill=1, trajectories=1, snapshot_every=1, test_trajectories=1,
+                    scalability_base=2, scalability_mixtures=3, scalability_trajectories=1),
+        mixture_optimisers=MixtureOptimisers(cap=6, seeds=1, batch=3, mixtures=1, novel=1, bootstrap=100),
+        lifelong=Lifelong(airl_iterations=_per_domain(2, 2, 2), msrd_iterations=_per_domain(1, 1, 1),
+                          cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3),
+                          eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2, max_demos=3,
+                          epsilon=_per_domain(-1e9, -1e9, -1e9)),  # smoke: always try a new strategy
+        table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, demo_replays=2, augment_episodes=2,
+                                 dagger_iterations=1, dagger_episodes=1, fit_epochs=100, eval_episodes=1,
+                                 strike_launches=2),
+        user_study=UserStudy(participants=4, mixtures=3, demos_per_participant=2, mixture_rollouts=1, repeats=1,
+                             validation_studies=40, airl_participants=1, airl_episodes=2,
+                             airl_episodes_per_iteration=1),
+    ),
+    "quick": Profile(
+        name="quick",
+        seed=_SEED,
+        kl_validation=KLValidation(sample_sizes=(100, 300, 1000, 3000, 10000), dims=(2, 4, 8, 17, 24), seeds=10),
+        reference_demos=ReferenceDemos(trajectories_plotted=3),
+        throughput=Throughput(ip_episodes=500, box2d_episodes=16, baseline_episodes=4, horizon_fraction=0.5),
+        learning=Learning(expert_iterations=_per_domain(250, 300, 300), airl_iterations=_per_domain(400, 200, 200)),
+        demos=Demos(skill_iterations=_per_domain(100, 1000, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
+                    test_trajectories=2),
+        mixture_optimisers=MixtureOptimisers(cap=300, seeds=3),
+        lifelong=Lifelong(airl_iterations=_per_domain(400, 200, 200), msrd_iterations=_per_domain(20, 10, 10),
+                          cap=_per_domain(300, 90, 90)),
+    ),
+    "paper": Profile(
+        name="paper",
+        seed=_SEED,
+        kl_validation=KLValidation(sample_sizes=(100, 300, 1000, 3000, 10000), dims=(2, 4, 8, 17, 24), seeds=30),
+        reference_demos=ReferenceDemos(trajectories_plotted=3),
+        # the paper's batches: 2000 IP candidates (the random-search cap), 9 x 3 rollouts for LL/BW
+        throughput=Throughput(ip_episodes=2000, box2d_episodes=27, baseline_episodes=4, horizon_fraction=1.0),
+        # The paper gives AIRL budgets (600 / 1000 / 1800), not expert ones; the expert budgets are ours.
+        # Inverted Pendulum's TRPO expert converges by ~110-150 iterations and then keeps dipping from ~-2
+        # to as low as -1,238 and back (measured here: seed 20221214 below -100 at iterations 159-161,
+        # 289-294, 452-455, 558-561 and 597-599, its 600th iterate evaluating at ~-695; seed + 1 at
+        # 161-180 and ending at -301 after 600). So paper uses quick's 250 IP iterations, the same expert
+        # (its last iterate: training return -1.67). Keeping the best iterate would be the durable fix;
+        # it edits experts.py and so retrains every expert and skill and remakes every dataset.
+        learning=Learning(expert_iterations=_per_domain(250, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800),
+                          seeds=5),
+        # 10 skills x 100 snapshots x 10 trajectories: the paper's 10,000 test trajectories
+        demos=Demos(skill_iterations=_per_domain(1000, 1000, 1000), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL),
+        mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
+        lifelong=Lifelong(airl_iterations=_per_domain(600, 1000, 1800), msrd_iterations=_per_domain(400, 100, 100),
+                          cap=_per_domain(2000, 900, 900)),
+        table_tennis=TableTennis(vision_launches=100, dagger_iterations=20, dagger_episodes=10, eval_episodes=10,
+                                 strike_launches=100),
+        user_study=UserStudy(airl_participants=28),
+    ),
+}
+
+
+def get_profile(name: str) -> Profile:
+    """The profile called ``name``; a clear error lists the valid names."""
+    try:
+        return PROFILES[name]
+    except KeyError:
+        raise ValueError(f"unknown profile {name!r}; expected one of {list(PROFILE_NAMES)}") from None

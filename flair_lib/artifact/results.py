@@ -1,0 +1,184 @@
+"""Results files: every notebook writes ``results/<profile>/<notebook>.json`` and its figures beside it.
+
+    run = Run("kl_estimator_validation", profile)
+    run.log("bias.d8.n1000", 0.03)
+    run.figure(fig, "bias", "Bias of the estimator ...")
+    run.save()
+
+The file holds the values plus the provenance the standards ask for: profile (and its settings),
+seed, git commit, package versions and wall time. Writes are atomic (temporary file + rename).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from flair_lib.artifact.profiles import Profile
+from flair_lib.base.files import to_jsonable, write_json_atomic
+from flair_lib.base.paths import results_dir
+from flair_lib.base.provenance import environment, used_since
+
+FORMAT = "flair-results"
+FORMAT_VERSION = 1
+
+
+def get_path(values: dict, key: str) -> Any:
+    """``get_path(v, "a.b.c")`` is ``v["a"]["b"]["c"]``; ``KeyError`` if any part is missing."""
+    node: Any = values
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            raise KeyError(key)
+        node = node[part]
+    return node
+
+
+class Run:
+    """One execution of one notebook at one profile."""
+
+    def __init__(self, notebook: str, profile: Profile, root: Path | None = None):
+        self.notebook = notebook
+        self.profile = profile
+        self.dir = Path(root) if root is not None else results_dir(profile.name)
+        self.values: dict[str, Any] = {}
+        self.figures: list[dict] = []
+        self._t0 = time.perf_counter()
+        self._uses = 0  # a notebook is one kernel: every artefact the process used counts
+        self.started = datetime.now(UTC).isoformat(timespec="seconds")
+
+    @property
+    def seed(self) -> int:
+        return self.profile.seed
+
+    @property
+    def path(self) -> Path:
+        return self.dir / f"{self.notebook}.json"
+
+    @property
+    def figure_dir(self) -> Path:
+        return self.dir / self.notebook
+
+    def log(self, key: str, value: Any) -> Any:
+        """Store ``value`` under the dotted ``key`` (``"a.b"`` nests); returns the value."""
+        node = self.values
+        *parents, last = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[last] = to_jsonable(value)
+        return value
+
+    def figure(self, fig, name: str, caption: str, show: bool = True):
+        """Save ``fig`` as ``<results>/<notebook>/<name>.png`` and show it with a caption that links
+        the notebook and the results file that made it."""
+        self.figure_dir.mkdir(parents=True, exist_ok=True)
+        png = self.figure_dir / f"{name}.png"
+        fig.savefig(png, dpi=110, bbox_inches="tight")
+        self.figures.append({"name": name, "file": f"{self.notebook}/{name}.png", "caption": caption})
+        if show:
+            from IPython.display import HTML, display
+
+            display(fig)
+            display(HTML(self.caption_html(caption)))
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+
+    def caption_html(self, caption: str) -> str:
+        # Relative to the book page notebooks/<name>.html; book.build copies both targets there.
+        prof = self.profile.name
+        return (
+            f'<p class="flair-caption">{caption} <em>Made by '
+            f'<a href="../sources/{self.notebook}.ipynb">notebooks/{self.notebook}.ipynb</a> '
+            f'(profile <code>{prof}</code>, seed {self.seed}); numbers in '
+            f'<a href="../results/{prof}/{self.notebook}.json">results/{prof}/{self.notebook}.json</a>.'
+            f"</em></p>"
+        )
+
+    def artefacts(self) -> list[dict]:
+        """Every trained or recorded artefact this run used: kind, key and its producer's version."""
+        used = used_since(self._uses)
+        if not used:
+            return []
+        from flair_lib.artifact.inventory import current_version
+
+        return [{"kind": k, "key": key, "version": current_version(k)} for k, key in used]
+
+    def save(self) -> Path:
+        doc = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "notebook": self.notebook,
+            "profile": self.profile.name,
+            "seed": self.seed,
+            "settings": self.profile.to_dict(),
+            "started": self.started,
+            "wall_time_s": round(time.perf_counter() - self._t0, 3),
+            "environment": environment(),
+            "artefacts": self.artefacts(),
+            "figures": self.figures,
+            "values": self.values,
+        }
+        write_json_atomic(self.path, doc)
+        return self.path
+
+
+def load_results(notebook: str, profile: str, root: Path | None = None) -> dict | None:
+    """The results document of ``notebook`` at ``profile``, or ``None`` if it was not run.
+
+    A file that is not a results document raises ``ValueError`` naming the file."""
+    path = (Path(root) if root else results_dir(profile)) / f"{notebook}.json"
+    if not path.exists():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise ValueError(f"{path}: field 'format': expected {FORMAT!r}")
+    if doc.get("format_version") != FORMAT_VERSION:
+        got = doc.get("format_version")
+        raise ValueError(f"{path}: field 'format_version': expected {FORMAT_VERSION}, got {got!r}")
+    return doc
+
+
+def flatten(values: dict, prefix: str = "") -> dict[str, Any]:
+    """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``: one entry per leaf value."""
+    out: dict[str, Any] = {}
+    for k, v in values.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and v:
+            out |= flatten(v, key + ".")
+        else:
+            out[key] = v
+    return out
+
+
+def diff_values(old: dict, new: dict) -> list[dict]:
+    """Value by value, every dotted key of either document whose value differs (``old``/``new``
+    None where the key is missing on that side)."""
+    a, b = flatten(old), flatten(new)
+    return [{"key": k, "old": a.get(k), "new": b.get(k)} for k in sorted(a.keys() | b.keys())
+            if a.get(k) != b.get(k) or (k in a) != (k in b)]
+
+
+def check_all(root: Path | None = None) -> tuple[list[str], list[str]]:
+    """``(errors, stale)`` over every ``<profile>/<notebook>.json`` under the results folder: files
+    that do not parse as results documents, and files whose artefacts the code no longer makes."""
+    from flair_lib.artifact.inventory import stale_reasons
+
+    base = Path(root) if root else results_dir()
+    errors, stale = [], []
+    for path in sorted(base.glob("*/*.json")):
+        if path.parent.name not in ("smoke", "quick", "paper"):
+            continue
+        try:
+            doc = load_results(path.stem, path.parent.name, root=path.parent)
+        except ValueError as e:
+            errors.append(str(e))
+            continue
+        if why := stale_reasons(doc):
+            stale.append(f"{path}: stale: {'; '.join(why)}")
+    return errors, stale

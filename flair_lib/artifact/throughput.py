@@ -1,0 +1,156 @@
+"""Speed measurements of the rollout engine and its baselines (used by ``make bench`` and the
+``rollout_throughput`` notebook). Every function returns environment (control) steps per second.
+
+Baselines are measured in the same process as the engine, so that ratios compare like with like.
+"""
+
+from __future__ import annotations
+
+import time
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from flair_lib.base.seeding import rng, torch_generator
+from flair_lib.data.domains import get_domain
+from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy
+from flair_lib.sim import box2d_batch
+from flair_lib.sim.envs import make
+from flair_lib.sim.mujoco_batch import InvertedPendulumBatch
+from flair_lib.sim.rollout import Trajectories, episode_seeds, rollout
+
+
+def strategies(domain: str, k: int, hidden=(64, 64), seed: int = 0) -> list[GaussianMLPPolicy]:
+    """K randomly initialised strategy policies (speed does not depend on the weights)."""
+    s = get_domain(domain)
+    return [GaussianMLPPolicy(s.obs_dim, s.act_dim, hidden, generator=torch_generator(seed, "bench", domain, i))
+            for i in range(k)]
+
+
+def random_mixture(domain: str, n: int, k: int = 5, seed: int = 0) -> MixturePolicy:
+    """n candidate mixtures of k strategies, weights drawn as FLAIR's random search draws them."""
+    w = rng(seed, "bench-weights", domain).uniform(size=(n, k))
+    return MixturePolicy(strategies(domain, k, seed=seed), w / w.sum(axis=1, keepdims=True))
+
+
+def timed(fn, *args, **kwargs):
+    t0 = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t0
+
+
+def engine(domain: str, policy, n: int, seed: int, horizon: int | None = None, workers: int = 2):
+    """The engine's rollout: (steps per second, trajectories)."""
+    h = horizon or get_domain(domain).horizon
+    traj, dt = timed(rollout, domain, policy, n, seed, horizon=h, workers=workers)
+    return n * h / dt, traj
+
+
+def ip_physics_limit(traj: Trajectories, seed: int, threads: int = 2) -> float:
+    """Open-loop ``mujoco.rollout`` of the same initial states and the same controls as ``traj``
+    (the same physics work, with no policy and no Python per step): control steps per second."""
+    n, h = traj.actions.shape[:2]
+    env = InvertedPendulumBatch(n, threads=1)
+    env.reset(episode_seeds(seed, n)[0])
+    m, spec = env.model, mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.empty((n, mujoco.mj_stateSize(m, spec)))
+    data = mujoco.MjData(m)
+    for i in range(n):  # load row i of the batch into an MjData and read its full physics state
+        data.qpos[:], data.qvel[:] = env.qpos[i], env.qvel[i]
+        mujoco.mj_getState(m, data, state0[i], spec)
+    ctrl = np.repeat(traj.actions.astype(np.float64), env.frame_skip, axis=1)  # (n, h * frame_skip, 1)
+    with mj_rollout.Rollout(nthread=threads) as ro:
+        datas = [mujoco.MjData(m) for _ in range(threads)]
+        _, dt = timed(ro.rollout, [m] * n, datas, state0, ctrl)
+    return n * h / dt
+
+
+def _per_call_mixture_action(policies, weights, obs: np.ndarray, g) -> np.ndarray:
+    """The mixture action for one observation with one torch call per strategy (the baselines' way)."""
+    o = obs.astype(np.float32)[None]
+    return sum(w * p.act(o, g)[0] for w, p in zip(weights, policies, strict=True))
+
+
+def naive_loop(domain: str, policies: list[GaussianMLPPolicy], weights: np.ndarray, episodes: int,
+               seed: int, horizon: int | None = None) -> float:
+    """One gymnasium environment, one torch call per strategy per step (how a straightforward
+    implementation rolls out a mixture)."""
+    env = make(domain)
+    h = horizon or get_domain(domain).horizon
+    g = torch_generator(seed, "naive")
+    t0 = time.perf_counter()
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        for _ in range(h):
+            obs, *_ = env.step(_per_call_mixture_action(policies, weights, obs, g))
+    return episodes * h / (time.perf_counter() - t0)
+
+
+def sync_vector_env(domain: str, policies: list[GaussianMLPPolicy], weights: np.ndarray, n: int, seed: int,
+                    horizon: int | None = None) -> float:
+    """gymnasium's SyncVectorEnv of n copies, one torch call per strategy per environment per step."""
+    h = horizon or get_domain(domain).horizon
+    venv = gym.vector.SyncVectorEnv([lambda: make(domain) for _ in range(n)])
+    g = torch_generator(seed, "sync")
+    obs, _ = venv.reset(seed=seed)
+    t0 = time.perf_counter()
+    for _ in range(h):
+        obs, *_ = venv.step(np.stack([_per_call_mixture_action(policies, weights, o, g) for o in obs]))
+    dt = time.perf_counter() - t0
+    venv.close()
+    return n * h / dt
+
+
+def warm_box2d_pool(domain: str, workers: int = 2) -> None:
+    """Start the worker processes and import the domain there: paid once per session, not per rollout."""
+    if workers > 1:
+        box2d_batch._pool(workers)
+        rollout(domain, strategies(domain, 1)[0], 2 * box2d_batch.N_GROUPS, 0, horizon=5, workers=workers)
+
+
+def airl_training(iterations: int, seed: int, episodes: int = 10) -> tuple[float, float]:
+    """Inverted Pendulum AIRL training throughput (rollouts, discriminator and TRPO updates, in
+    environment steps per second) and the bare engine rollout of the same batches."""
+    from flair_lib.irl.airl import AIRL, AIRLConfig
+
+    pol = strategies("inverted_pendulum", 1, hidden=(32, 32), seed=seed)[0]
+    demo = rollout("inverted_pendulum", pol, 3, seed)
+    cfg = AIRLConfig(iterations=iterations, episodes_per_iteration=episodes)
+    model = AIRL("inverted_pendulum", demo.states, demo.actions, cfg, seed)
+    model.iteration(0)  # warm-up
+    h = get_domain("inverted_pendulum").horizon
+    t0 = time.perf_counter()
+    for i in range(1, iterations + 1):
+        model.iteration(i)
+    train = iterations * episodes * h / (time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    for i in range(1, iterations + 1):
+        rollout("inverted_pendulum", model.policy, episodes, seed + i)
+    bare = iterations * episodes * h / (time.perf_counter() - t0)
+    return train, bare
+
+
+def mixture_step_vs_new_strategy(seed: int, candidates: int = 2000, batch: int = 30, k: int = 3,
+                                 airl_iterations: int = 600, episodes: int = 10) -> dict[str, float]:
+    """FLAIR's 'fast' on Inverted Pendulum: one mixture-optimisation step at the paper's settings
+    (random search over ``k`` strategies, batches of ``batch`` candidates, one rollout each, run to
+    the cap of ``candidates`` with no early stop: the worst case) against training one new AIRL
+    strategy for ``airl_iterations`` (``episodes`` each). Wall seconds and episodes of both; both
+    are measured in full, not extrapolated."""
+    from flair_lib.flair.mixture import MixtureObjective, RandomSearch, SearchConfig, search
+    from flair_lib.irl.airl import AIRL, AIRLConfig
+
+    pols = strategies("inverted_pendulum", k, hidden=(32, 32), seed=seed)
+    demo = rollout("inverted_pendulum", pols[0], 3, seed)
+    obj = MixtureObjective("inverted_pendulum", pols, demo.state_samples(), rollouts=1, seed=seed)
+    res = search(obj, RandomSearch(k, seed), SearchConfig(batch=batch, cap=candidates, epsilon=float("-inf")))
+    model = AIRL("inverted_pendulum", demo.states, demo.actions,
+                 AIRLConfig(iterations=airl_iterations, episodes_per_iteration=episodes), seed)
+    t0 = time.perf_counter()
+    for i in range(airl_iterations):
+        model.iteration(i)
+    airl_s = time.perf_counter() - t0
+    return {"mixture_step_s": res.wall_s, "mixture_step_episodes": float(res.episodes),
+            "new_strategy_s": airl_s, "new_strategy_episodes": float(airl_iterations * episodes)}

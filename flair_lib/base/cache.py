@@ -1,0 +1,192 @@
+"""Content-addressed cache of expensive results, and training checkpoints, in safe formats only.
+
+An artefact's key hashes its kind, the version its producing module declares, its typed
+configuration, the sha256 of its inputs (data by content, assets by file, upstream artefacts by
+their keys) and torch's thread count. The source text is not part of it: a comment or docstring
+never retrains anything, and a change of behaviour is declared by bumping the version (the
+fingerprint tests in ``tests/test_fingerprints.py`` fail until it is). Entries hold safetensors files plus a
+``meta.json`` with each file's sha256; an entry whose files are missing or do not match is reported
+as corrupt and rebuilt, never silently loaded. Checkpoints are ``torch.save`` files read back with
+``weights_only=True`` (tensors and plain containers only), with a sha256 sidecar.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fcntl
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+import warnings
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from flair_lib.base.files import sha256_file, to_jsonable
+from flair_lib.base.paths import cache_dir
+from flair_lib.base.provenance import note_use
+
+
+def artefact_key(kind: str, version: int, config: Any, inputs: Iterable[str] = ()) -> str:
+    """The name of an artefact: a hash of ``kind``, its producer's declared ``version``, its
+    ``config`` (dataclasses and plain values), the sha256 or keys of its ``inputs`` and the thread
+    count torch computes with (the same seed trains other weights at another count)."""
+    if not isinstance(version, int) or version < 1:
+        raise ValueError(f"{kind}: version: expected a positive int, got {version!r}")
+    blob = json.dumps({"kind": kind, "version": version, "config": _plain(config), "inputs": list(inputs),
+                       "torch_threads": torch.get_num_threads()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+
+
+def _plain(x: Any) -> Any:
+    """``x`` as JSON values; a value with no faithful JSON form is an error, not its repr."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, Mapping):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    x = to_jsonable(x)
+    if x is None or isinstance(x, (bool, int, float, str)):
+        return x
+    raise TypeError(f"artefact config: {type(x).__name__} has no JSON form for a key")
+
+
+def tensors_sha256(tensors: Mapping[str, Any]) -> str:
+    """sha256 of named tensors (a state dict, or a dict of them), in name order: the identity of
+    weights, for fingerprints and for artefacts made from a policy that has no key."""
+    h = hashlib.sha256()
+
+    def add(prefix: str, node: Any) -> None:
+        if isinstance(node, Mapping):
+            for k in sorted(node):
+                add(f"{prefix}/{k}", node[k])
+        else:
+            t = torch.as_tensor(node).detach().contiguous()
+            h.update(f"{prefix}:{t.dtype}:{tuple(t.shape)}".encode())
+            h.update(t.numpy().tobytes())
+
+    add("", tensors)
+    return h.hexdigest()
+
+
+def arrays_sha256(*arrays: Any) -> str:
+    """sha256 of numpy arrays' dtypes, shapes and bytes: the identity of in-memory data."""
+    import numpy as np
+
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype}:{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+class CorruptEntry(RuntimeError):
+    pass
+
+
+class Entry:
+    """One cache entry: ``<cache>/<kind>/<key>/`` with ``*.safetensors`` and ``meta.json``."""
+
+    def __init__(self, kind: str, key: str, root: Path | None = None):
+        self.kind, self.key = kind, key
+        self.path = (root or cache_dir()) / kind / key
+
+    @property
+    def checkpoint_dir(self) -> Path:
+        return self.path.with_name(self.key + ".work")
+
+    def exists(self) -> bool:
+        return (self.path / "meta.json").exists()
+
+    def load(self) -> tuple[dict[str, dict[str, torch.Tensor]], dict]:
+        """``({name: tensors}, meta)``; ``CorruptEntry`` if any file is missing or altered."""
+        try:
+            meta = json.loads((self.path / "meta.json").read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise CorruptEntry(f"{self.path}/meta.json: {e}") from None
+        out = {}
+        for name, sha in meta.get("files", {}).items():
+            f = self.path / f"{name}.safetensors"
+            if not f.is_file() or sha256_file(f) != sha:
+                raise CorruptEntry(f"{f}: missing or its sha256 does not match meta.json")
+            out[name] = load_file(f)
+        return out, meta
+
+    def save(self, tensors: dict[str, dict[str, torch.Tensor]], meta: dict) -> None:
+        """Write all files to a temporary folder, then move it into place in one rename."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=self.path.parent, prefix=f".{self.key}.tmp-"))
+        try:
+            files = {}
+            for name, tdict in tensors.items():
+                f = tmp / f"{name}.safetensors"
+                save_file({k: v.detach().contiguous() for k, v in tdict.items()}, f)
+                files[name] = sha256_file(f)
+            (tmp / "meta.json").write_text(json.dumps(to_jsonable({**meta, "files": files}), indent=1))
+            shutil.rmtree(self.path, ignore_errors=True)
+            os.replace(tmp, self.path)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    def discard(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+def load_or_build(entry: Entry, build: Callable[[Path], tuple[dict, dict]]):
+    """The entry's contents, building (and saving) them first if absent or corrupt.
+
+    ``build(checkpoint_dir)`` returns ``(tensors, meta)``; it may checkpoint into that folder so that an
+    interrupted build resumes. Two processes asking for the same entry do not both build it: the
+    second waits on a lock file and then loads what the first saved. Returns ``(tensors, meta, built)``."""
+    entry.path.parent.mkdir(parents=True, exist_ok=True)
+    note_use(entry.kind, entry.key)
+    with open(entry.path.with_name(entry.key + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return _load_or_build_locked(entry, build)
+
+
+def _load_or_build_locked(entry: Entry, build):
+    if entry.exists():
+        try:
+            tensors, meta = entry.load()
+            return tensors, meta, False
+        except CorruptEntry as e:
+            warnings.warn(f"cache entry is corrupt, rebuilding it: {e}", stacklevel=2)
+            entry.discard()
+    entry.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    tensors, meta = build(entry.checkpoint_dir)
+    entry.save(tensors, meta)
+    shutil.rmtree(entry.checkpoint_dir, ignore_errors=True)
+    tensors, meta = entry.load()
+    return tensors, meta, True
+
+
+def save_checkpoint(path: Path, state: dict) -> None:
+    """Atomically write ``state`` (tensors, numbers, strings, lists, dicts) and its sha256."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    sha = sha256_file(tmp)
+    os.replace(tmp, path)
+    side = path.with_name(path.name + ".sha256")
+    side_tmp = side.with_name(side.name + ".tmp")
+    side_tmp.write_text(sha + "\n")
+    os.replace(side_tmp, side)
+
+
+def load_checkpoint(path: Path) -> dict | None:
+    """The checkpoint at ``path``, or ``None`` if there is none or it fails its checksum."""
+    side = path.with_name(path.name + ".sha256")
+    if not path.exists() or not side.exists():
+        return None
+    if sha256_file(path) != side.read_text().strip():
+        warnings.warn(f"{path}: checkpoint fails its checksum; starting over", stacklevel=2)
+        return None
+    return torch.load(path, weights_only=True)

@@ -1,0 +1,275 @@
+"""Heterogeneous demonstrations: DIAYN skills that also solve the task (supplementary §3.2).
+
+K skill policies are trained together. Each step of skill z earns
+
+    r_t = r_env(s_t, a_t) + lambda * (log q(z | s_t+1) - log p(z)),    p(z) = 1 / K,
+
+where q is a skill discriminator (an MLP over states, trained by cross-entropy to tell the skills
+apart): the environment term keeps every skill solving the task, the diversity term pays a skill for
+visiting states the other skills do not. Every skill rolls out in the same batched engine call (a
+``MixturePolicy`` with one-hot weights) and takes its own TRPO step.
+
+Ours, and why: each skill is its *own* Gaussian MLP rather than one network conditioned on z (the
+DIAYN paper's choice), so that a skill is directly a ``GaussianMLPPolicy`` that the mixture,
+AIRL and KL code take as they are, and skills share no representation that would pull them
+together. The optimiser is the project's TRPO (on-policy, batched rollouts), not an off-policy
+learner: rollouts are our cheap step, and one optimiser for experts, AIRL and skills keeps one code
+path to trust.
+
+Policies of varying success for the task-reward test set are snapshots of every skill taken every
+``snapshot_every`` iterations during training; the test set rolls them out again afterwards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+
+from flair_lib.base import cache
+from flair_lib.base.seeding import rng, seed_sequence, torch_generator
+from flair_lib.data import DemoSet
+from flair_lib.data.domains import get_domain
+from flair_lib.rl import training
+from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy, mlp
+from flair_lib.rl.trpo import TRPO, TRPOConfig, gae
+from flair_lib.sim.rollout import rollout
+
+# Bump when the same config, seed and inputs would make other skills or other recorded arrays;
+# tests/test_fingerprints.py fails until the right one is bumped.
+SKILLS_VERSION = 1
+SET_VERSIONS = {"diayn": 1, "test_set": 1, "scalability": 1}
+
+
+@dataclass(frozen=True)
+class SkillConfig:
+    iterations: int
+    skills: int = 10
+    episodes_per_skill: int = 2  # per iteration, so one TRPO batch per skill
+    diversity_weight: float = 1.0  # lambda, per step, in units of the domain's reward
+    disc_hidden: tuple[int, ...] = (64, 64)
+    disc_lr: float = 1e-3
+    disc_updates: int = 20
+    disc_batch: int = 512
+    policy_hidden: tuple[int, ...] = (32, 32)
+    init_log_std: float = -0.5  # as AIRL's policies (flair_lib.irl.airl)
+    snapshot_every: int = 10  # iterations between the snapshots the test set is rolled out from
+    # skills start from the domain's TRPO expert (trained on the true reward) and their value
+    # baselines are fitted for ``value_warmup`` iterations before the first policy step; see the
+    # module docstring for why
+    warm_start: bool = True
+    value_warmup: int = 5
+    # a trust region ten times smaller than the paper's 0.01: fine-tuning a warm-started expert with
+    # max KL 0.01 knocked balanced Inverted Pendulum skills over within 10-20 iterations even with a
+    # diversity weight of 0.002; at 0.001 they stayed balanced while diverging (both measured here)
+    trpo: TRPOConfig = field(default_factory=lambda: TRPOConfig(max_kl=0.001))
+    horizon: int | None = None  # None: the domain's fixed horizon (shorter only in tests)
+
+
+class SkillTrainer:
+    """DIAYN + environment reward; ``iteration(i)`` is one rollout of every skill and one update of
+    the discriminator and of every skill's policy."""
+
+    def __init__(self, domain: str, cfg: SkillConfig, seed: int, init: GaussianMLPPolicy | None = None):
+        s = get_domain(domain)
+        self.domain, self.cfg, self.seed = domain, cfg, seed
+        self.policies = [GaussianMLPPolicy(s.obs_dim, s.act_dim, cfg.policy_hidden, init_log_std=cfg.init_log_std,
+                                           generator=torch_generator(seed, "skill-policy", k))
+                         for k in range(cfg.skills)]
+        if cfg.warm_start:
+            if init is None:
+                raise ValueError("SkillConfig.warm_start: expected the expert policy as `init`, got None")
+            for p in self.policies:
+                p.load_state_dict(init.state_dict())
+        self.trpo = [TRPO(p, cfg.trpo, generator=torch_generator(seed, "skill-value", k))
+                     for k, p in enumerate(self.policies)]
+        self.disc = mlp((s.obs_dim, *cfg.disc_hidden, cfg.skills), "relu", torch_generator(seed, "skill-disc"))
+        self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=cfg.disc_lr)
+        self.snapshots: list[dict[str, torch.Tensor]] = []  # one flat state dict per (snapshot, skill)
+
+    def skill_of_episode(self) -> np.ndarray:
+        return np.repeat(np.arange(self.cfg.skills), self.cfg.episodes_per_skill)
+
+    @torch.no_grad()
+    def diversity_reward(self, next_states: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """``log q(z | s') - log p(z)`` for next states (N, H, d) of episodes whose skills are z (N,)."""
+        n, h, d = next_states.shape
+        logq = torch.log_softmax(self.disc(torch.as_tensor(next_states.reshape(-1, d))), -1).reshape(n, h, -1)
+        picked = logq[torch.arange(n)[:, None], torch.arange(h)[None, :], torch.as_tensor(z)[:, None]]
+        return picked.numpy() + np.log(self.cfg.skills)
+
+    def _disc_update(self, states: np.ndarray, z: np.ndarray, r: np.random.Generator) -> float:
+        n, h, d = states.shape
+        flat = torch.as_tensor(states.reshape(-1, d))
+        labels = torch.as_tensor(np.repeat(z, h))
+        acc = 0.0
+        for _ in range(self.cfg.disc_updates):
+            i = torch.as_tensor(r.integers(0, len(flat), size=self.cfg.disc_batch))
+            logits = self.disc(flat[i])
+            loss = nn.functional.cross_entropy(logits, labels[i])
+            self.disc_opt.zero_grad()
+            loss.backward()
+            self.disc_opt.step()
+            acc = float((logits.argmax(-1) == labels[i]).float().mean())
+        return acc
+
+    def iteration(self, i: int) -> dict[str, float]:
+        cfg, e = self.cfg, self.cfg.episodes_per_skill
+        z = self.skill_of_episode()
+        policy = MixturePolicy.for_candidates(self.policies, np.eye(cfg.skills), repeats=e)
+        traj = rollout(self.domain, policy, cfg.skills * e, seed_sequence(self.seed, "skill-roll", i),
+                       horizon=cfg.horizon)
+        div = self.diversity_reward(traj.next_observations, z)
+        reward = traj.rewards + cfg.diversity_weight * div
+        acc = self._disc_update(traj.next_observations, z, rng(self.seed, "skill-disc", i))
+        for k, opt in enumerate(self.trpo):
+            sl = slice(k * e, (k + 1) * e)
+            g = torch_generator(self.seed, "skill-v", i, k)
+            if i < cfg.value_warmup:
+                _fit_value(opt, traj.states[sl], reward[sl], g)
+            else:
+                opt.update(traj.states[sl], traj.actions[sl], reward[sl], generator=g)
+        if (i + 1) % cfg.snapshot_every == 0:
+            self.snapshots += [{k: v.detach().clone() for k, v in p.state_dict().items()} for p in self.policies]
+        per_skill = traj.returns.reshape(cfg.skills, e).mean(1)
+        return {"return": float(per_skill.mean()), "worst_skill_return": float(per_skill.min()),
+                "diversity": float(div.mean()), "disc_acc": acc}
+
+    def state(self) -> dict:
+        return {"trpo": [t.state_dict() for t in self.trpo], "disc": self.disc.state_dict(),
+                "disc_opt": self.disc_opt.state_dict(), "snapshots": self.snapshots}
+
+    def load_state(self, st: dict) -> None:
+        for t, s in zip(self.trpo, st["trpo"], strict=True):
+            t.load_state_dict(s)
+        self.disc.load_state_dict(st["disc"])
+        self.disc_opt.load_state_dict(st["disc_opt"])
+        self.snapshots = list(st["snapshots"])
+
+
+def _fit_value(opt: TRPO, states: np.ndarray, rewards: np.ndarray, g: torch.Generator) -> None:
+    """Fit ``opt``'s value baseline to GAE targets without a policy step: a warm-started policy
+    with an untrained baseline would otherwise take its first steps along noise."""
+    n, h = rewards.shape
+    s = torch.as_tensor(states, dtype=torch.float32)
+    with torch.no_grad():
+        v = opt.value(s.reshape(-1, s.shape[-1])).reshape(n, h + 1).double().numpy()
+    _, targets = gae(rewards.astype(np.float64), v, opt.cfg.gamma, opt.cfg.gae_lambda)
+    opt.value.fit(s[:, :-1].reshape(n * h, -1), torch.as_tensor(targets.reshape(-1), dtype=torch.float32),
+                  opt.value_opt, opt.cfg.value_epochs, opt.cfg.value_minibatch, g)
+
+
+@dataclass
+class Skills:
+    """Trained skill policies, the snapshots taken during training and the training history."""
+
+    domain: str
+    policies: list[GaussianMLPPolicy]
+    snapshots: list[GaussianMLPPolicy]  # in training order, skills within a snapshot in order
+    history: list[dict[str, float]]
+    key: str  # the cache key: the provenance of everything made from these skills
+    snapshot_every: int = 1  # training iterations between snapshots
+    # per skill, the index into ``snapshots`` that ``policies`` holds (-1: the final policy); see
+    # ``flair_lib.demos.selection.select_successful``
+    selected: list[int] | None = None
+
+
+def skills_key(domain: str, cfg: SkillConfig, seed: int, init_key: str | None) -> str:
+    """The cache key of ``train_skills``' skills; ``init_key`` names the policy they start from
+    (the expert's key, or the sha256 of its weights)."""
+    inputs = [init_key] if cfg.warm_start and init_key else []
+    return cache.artefact_key("skills", SKILLS_VERSION, {"domain": get_domain(domain), "config": cfg, "seed": seed},
+                              inputs)
+
+
+def train_skills(domain: str, cfg: SkillConfig, seed: int, init: GaussianMLPPolicy | None = None,
+                 progress: bool = True, init_key: str | None = None) -> Skills:
+    """The domain's skills, trained (resumably) or loaded from the cache; ``init`` is the policy
+    they start from when ``cfg.warm_start``, ``init_key`` its artefact key (default: the sha256 of
+    its weights)."""
+    if init_key is None and init is not None:
+        init_key = cache.tensors_sha256(init.state_dict())
+    key = skills_key(domain, cfg, seed, init_key)
+    entry = cache.Entry("skills", key)
+
+    def build(work):
+        t = SkillTrainer(domain, cfg, seed, init=init)
+        hist = training.run(t, cfg.iterations, work / "checkpoint.pt", every=5, desc=f"skills {domain}",
+                            show=("return", "worst_skill_return", "disc_acc"), progress=progress)
+        tensors = {f"skill{k}": p.state_dict() for k, p in enumerate(t.policies)}
+        tensors |= {f"snapshot{j}": s for j, s in enumerate(t.snapshots)}
+        return tensors, {"history": hist, "config": asdict(cfg), "domain": domain,
+                         "snapshots": len(t.snapshots)}
+
+    tensors, meta, _ = cache.load_or_build(entry, build)
+    s = get_domain(domain)
+    pols = [GaussianMLPPolicy.from_weights(tensors[f"skill{k}"], s.obs_dim, s.act_dim, cfg.policy_hidden)
+            for k in range(cfg.skills)]
+    snaps = [GaussianMLPPolicy.from_weights(tensors[f"snapshot{j}"], s.obs_dim, s.act_dim, cfg.policy_hidden)
+             for j in range(meta["snapshots"])]
+    return Skills(domain, pols, snaps, meta["history"], key, cfg.snapshot_every)
+
+
+def _demoset(name: str, domain: str, traj_list, index, provenance: dict, **extra) -> DemoSet:
+    return DemoSet(
+        name=name, domain=domain,
+        observations=np.concatenate([t.observations for t in traj_list]),
+        next_observations=np.concatenate([t.next_observations for t in traj_list]),
+        actions=np.concatenate([t.actions for t in traj_list]),
+        rewards=np.concatenate([t.rewards for t in traj_list]),
+        returns=np.concatenate([t.returns for t in traj_list]),
+        demo_index=np.asarray(index), provenance=provenance, **extra)
+
+
+def record_demonstrations(skills: Skills, trajectories: int, seed: int, name: str,
+                          deterministic: bool = False, horizon: int | None = None) -> DemoSet:
+    """One demonstration per skill, ``trajectories`` fixed-horizon trajectories each.
+
+    Recorded with sampled actions: AIRL trained on a stochastic expert demonstration matched it
+    more closely (KL 12.5) than AIRL trained on a mean-action one (33.7), Inverted Pendulum, quick."""
+    k = len(skills.policies)
+    traj = rollout(skills.domain, MixturePolicy.for_candidates(skills.policies, np.eye(k), repeats=trajectories),
+                   k * trajectories, seed_sequence(seed, "demos", name), deterministic=deterministic, horizon=horizon)
+    return _demoset(name, skills.domain, [traj], np.repeat(np.arange(k), trajectories),
+                    {"source": "flair_lib.demos.diayn.record_demonstrations (DIAYN + environment reward skills)",
+                     "skills_cache_key": skills.key, "seed": seed, "deterministic": deterministic},
+                    strategy_labels=[f"skill {j}" for j in range(k)])
+
+
+def record_test_set(skills: Skills, trajectories_per_policy: int, seed: int, name: str,
+                    horizon: int | None = None) -> DemoSet:
+    """Trajectories with their ground-truth returns from every training snapshot of every skill
+    (policies of varying success, for the task-reward correlation); one 'demonstration' per snapshot
+    policy, labelled with its skill and training iteration."""
+    k, every, n = len(skills.policies), skills.snapshot_every, trajectories_per_policy
+    trajs = []
+    for j in range(0, len(skills.snapshots), k):  # one snapshot (k policies) per engine call
+        pols = skills.snapshots[j:j + k]
+        trajs.append(rollout(skills.domain, MixturePolicy.for_candidates(pols, np.eye(len(pols)), repeats=n),
+                             len(pols) * n, seed_sequence(seed, "test-set", name, j), horizon=horizon))
+    labels = [f"skill {j % k}, iteration {(j // k + 1) * every}" for j in range(len(skills.snapshots))]
+    return _demoset(name, skills.domain, trajs, np.repeat(np.arange(len(skills.snapshots)), n),
+                    {"source": "flair_lib.demos.diayn.record_test_set (snapshots of DIAYN skills during training)",
+                     "skills_cache_key": skills.key, "seed": seed}, strategy_labels=labels)
+
+
+def scalability_weights(base: int, mixtures: int, seed: int) -> np.ndarray:
+    """The ``base`` one-hot vectors, then ``mixtures`` uniform draws on the simplex (flat Dirichlet):
+    ``(base + mixtures, base)``."""
+    w = rng(seed, "scalability-weights").dirichlet(np.ones(base), size=mixtures)
+    return np.concatenate([np.eye(base), w])
+
+
+def record_scalability_set(skills: Skills, base: int, mixtures: int, trajectories: int, seed: int,
+                           name: str, horizon: int | None = None) -> DemoSet:
+    """``base`` strategies (the first skills) and ``mixtures`` random policy mixtures of them, with
+    their true mixture weights; sampled actions, as the demonstrations."""
+    w = scalability_weights(base, mixtures, seed)
+    traj = rollout(skills.domain, MixturePolicy.for_candidates(skills.policies[:base], w, repeats=trajectories),
+                   len(w) * trajectories, seed_sequence(seed, "scalability", name), horizon=horizon)
+    return _demoset(name, skills.domain, [traj], np.repeat(np.arange(len(w)), trajectories),
+                    {"source": "flair_lib.demos.diayn.record_scalability_set (mixtures of DIAYN skills)",
+                     "skills_cache_key": skills.key, "seed": seed},
+                    mixture_weights=w)

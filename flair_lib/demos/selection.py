@@ -1,0 +1,62 @@
+"""Which snapshot of each skill becomes its demonstration, and which recorded trajectories fail."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flair_lib.base.seeding import seed_sequence
+from flair_lib.data import DataFormatError, DemoSet
+from flair_lib.demos.diayn import Skills
+from flair_lib.rl.experts import normalised
+from flair_lib.rl.policies import MixturePolicy
+from flair_lib.sim.rollout import rollout
+
+# candidate policies per rollout call in ``select_successful``: each policy's tensors reach the worker
+# processes as shared-memory file descriptors, and the 1,010 candidates of 1000 skill iterations
+# (the paper profile) ran out of this machine's 20,000 open files; the quick profile's 110 fit in one.
+# The first chunk keeps the stream's original name, so sets made before chunking are made again alike.
+SELECTION_CHUNK = 256
+
+
+def select_successful(sk: Skills, random: float, expert: float, threshold: float, episodes: int,
+                      seed: int) -> list[int]:
+    """Per skill, the index into ``sk.snapshots`` of its last snapshot whose normalised return (random
+    0, expert 1) is at least ``threshold`` in *every one* of ``episodes`` rollouts (a mean let
+    through walkers that fell in one rollout of five); -1 keeps the final policy (when it passes, or
+    when no snapshot does)."""
+    k = len(sk.policies)
+    cands = sk.snapshots + sk.policies  # the final policies last
+    returns = []
+    for c in range(0, len(cands), SELECTION_CHUNK):
+        part = cands[c : c + SELECTION_CHUNK]
+        stream = seed_sequence(seed, "skill-selection") if c == 0 else seed_sequence(seed, "skill-selection", c)
+        traj = rollout(sk.domain, MixturePolicy.for_candidates(part, np.eye(len(part)), repeats=episodes),
+                       len(part) * episodes, stream)
+        returns.append(traj.returns.reshape(len(part), episodes))
+    ok = (normalised(np.concatenate(returns), random, expert) >= threshold).all(axis=1)
+    chosen = []
+    for z in range(k):
+        mine = [j for j in range(z, len(sk.snapshots), k)]
+        if ok[len(sk.snapshots) + z] or not any(ok[j] for j in mine):
+            chosen.append(-1)
+        else:
+            chosen.append(max(j for j in mine if ok[j]))
+    return chosen
+
+
+def failed_trajectories(ds: DemoSet, random: float, expert: float, threshold: float) -> list[dict]:
+    """One row per demonstration with a trajectory whose normalised return (random 0, expert 1) is
+    below ``threshold``, the rule ``select_successful`` applies to a snapshot's rollouts: the
+    demonstration, how many of its trajectories fail, and its worst trajectory's return. The
+    recorded trajectories are fresh episodes, so a snapshot that passed selection can still fail."""
+    if ds.returns is None:
+        raise DataFormatError(f"{ds.name}: field 'returns' is missing; expected one return per trajectory")
+    norm = normalised(np.asarray(ds.returns, float), random, expert)
+    rows = []
+    for i in range(ds.n_demonstrations):
+        mine = ds.demo_index == i
+        below = int((norm[mine] < threshold).sum())
+        if below:
+            rows.append({"demonstration": i, "trajectories below threshold": below, "of": int(mine.sum()),
+                         "worst return": float(ds.returns[mine].min()), "worst normalised": float(norm[mine].min())})
+    return rows

@@ -1,0 +1,200 @@
+"""The lifelong loop of FLAIR (NOTES.md, "as the code runs it"), one demonstration at a time.
+
+For each new demonstration:
+
+1. no strategy yet: train AIRL on it; it becomes strategy 1;
+2. else search mixture weights of the known strategies (``flair_lib.flair.mixture``), stopping early
+   below ``epsilon``; accept the best mixture if its KL is below ``epsilon``;
+3. else train a new AIRL policy on the demonstration alone and estimate its KL the same way; add it
+   as a strategy only if its KL is lower than the best mixture's, else record the mixture;
+4. when a strategy is added, every earlier weight vector gets a 0 appended and the new
+   demonstration a one-hot vector;
+5. from ``start_msrd`` strategies on, MSRD + BCD over all strategies after every demonstration.
+
+Every decision is recorded with every candidate tried, the episodes spent and the wall time; the
+learner checkpoints after each demonstration and resumes from there.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from flair_lib.base.cache import arrays_sha256, artefact_key, load_checkpoint, save_checkpoint
+from flair_lib.base.seeding import int_seed, rng
+from flair_lib.data.domains import get_domain
+from flair_lib.flair.mixture import MixtureObjective, SearchConfig, make_optimiser, search
+from flair_lib.irl import train as airl_train
+from flair_lib.irl.airl import AIRLConfig
+from flair_lib.irl.msrd import MSRD, MSRD_VERSION, MSRDConfig
+from flair_lib.rl.policies import GaussianMLPPolicy
+
+# Bump when the same config, seed, order and demonstrations would make another lifelong record;
+# tests/test_fingerprints.py fails until it is bumped.
+LIFELONG_VERSION = 1
+
+
+@dataclass(frozen=True)
+class FlairConfig:
+    airl: AIRLConfig  # a new strategy's AIRL (the paper: 600 / 1000 / 1800 iterations)
+    msrd: MSRDConfig  # MSRD + BCD after each demonstration once there are start_msrd strategies
+    search: SearchConfig  # batch, cap, epsilon
+    rollouts: int = 1  # per candidate mixture (the paper: 1 for IP, 3 for LL / BW)
+    optimiser: str = "random"
+    start_msrd: int = 3
+
+
+@dataclass
+class Flair:
+    """The learner's state: strategies, the demonstrations seen, their weights and the record."""
+
+    domain: str
+    cfg: FlairConfig
+    seed: int
+    strategies: list[GaussianMLPPolicy] = field(default_factory=list)
+    demos: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # (states (N,H+1,d), actions)
+    demo_ids: list[int] = field(default_factory=list)  # their indices in the arriving data set
+    weights: list[np.ndarray] = field(default_factory=list)  # one per demonstration, length K
+    pure: list[int] = field(default_factory=list)  # per strategy, its demonstration's position in demos
+    records: list[dict] = field(default_factory=list)
+    msrd: MSRD | None = None
+
+    def _kl_objective(self, states: np.ndarray, policies, tag) -> MixtureObjective:
+        return MixtureObjective(self.domain, policies, states[:, :-1].reshape(-1, states.shape[-1]),
+                                rollouts=self.cfg.rollouts, seed=int_seed(self.seed, "flair-kl", *tag))
+
+    def _new_strategy(self, demo_id: int, states, actions):
+        model, _, _ = airl_train.train_airl(self.domain, states, actions, self.cfg.airl, self.seed,
+                                         label=f"AIRL demo {demo_id}")
+        return model.policy
+
+    def observe(self, demo_id: int, states: np.ndarray, actions: np.ndarray) -> dict:
+        """Process one demonstration: ``states`` (N, H + 1, d), ``actions`` (N, H, a)."""
+        cfg, t0 = self.cfg, time.perf_counter()
+        h = get_domain(self.domain).horizon
+        rec = {"demo": int(demo_id), "strategies_before": len(self.strategies), "candidates": [], "kl": [],
+               "mixture_episodes": 0, "airl_episodes": 0}
+        self.demos.append((states, actions))
+        self.demo_ids.append(int(demo_id))
+        if not self.strategies:
+            self._add(self._new_strategy(demo_id, states, actions))
+            rec.update(decision="new strategy", reason="first demonstration", best_kl=None, new_kl=None,
+                       airl_episodes=cfg.airl.iterations * cfg.airl.episodes_per_iteration)
+        else:
+            k = len(self.strategies)
+            obj = self._kl_objective(states, self.strategies, ("mixture", demo_id))
+            res = search(obj, make_optimiser(cfg.optimiser, k, int_seed(self.seed, "flair-opt", demo_id),
+                                             batch=cfg.search.batch), cfg.search)
+            rec.update(candidates=res.weights.tolist(), kl=res.kl.tolist(), best_kl=res.best_kl,
+                       mixture_episodes=res.episodes)
+            if res.best_kl < cfg.search.epsilon:
+                self.weights.append(res.best_weights / res.best_weights.sum())
+                rec.update(decision="mixture", reason=f"best KL {res.best_kl:.3g} < epsilon {cfg.search.epsilon:g}",
+                           new_kl=None)
+            else:
+                pol = self._new_strategy(demo_id, states, actions)
+                new_kl = float(self._kl_objective(states, [pol], ("new", demo_id))(np.ones((1, 1)))[0])
+                rec.update(new_kl=new_kl, airl_episodes=cfg.airl.iterations * cfg.airl.episodes_per_iteration,
+                           mixture_episodes=res.episodes + cfg.rollouts)
+                if new_kl < res.best_kl:
+                    self._add(pol)
+                    rec.update(decision="new strategy",
+                               reason=f"best mixture KL {res.best_kl:.3g} >= epsilon; new policy's {new_kl:.3g} lower")
+                else:
+                    self.weights.append(res.best_weights / res.best_weights.sum())
+                    rec.update(decision="mixture",
+                               reason=f"best mixture KL {res.best_kl:.3g} >= epsilon but new policy's {new_kl:.3g} "
+                                      "is no lower")
+        if len(self.strategies) >= cfg.start_msrd:
+            self._run_msrd(demo_id)
+            rec["msrd_episodes"] = cfg.msrd.iterations * cfg.msrd.episodes_per_iteration * len(self.strategies)
+        rec.update(weights=self.weights[-1].tolist(), strategies_after=len(self.strategies),
+                   wall_s=time.perf_counter() - t0, horizon=h)
+        self.records.append(rec)
+        return rec
+
+    def _add(self, policy: GaussianMLPPolicy) -> None:
+        self.weights = [np.append(w, 0.0) for w in self.weights]  # earlier demonstrations: weight 0 on it
+        self.strategies.append(policy)
+        self.pure.append(len(self.demos) - 1)
+        self.weights.append(np.eye(len(self.strategies))[-1])
+
+    def _run_msrd(self, demo_id: int) -> None:
+        old = self.msrd
+        self.msrd = MSRD(self.domain, self.strategies, self.demos, np.stack(self.weights), self.pure, self.cfg.msrd,
+                         int_seed(self.seed, "flair-msrd", demo_id))
+        if old is not None:  # keep what was learnt: the task reward and the earlier strategies' nets
+            self.msrd.task.load_state_dict(old.task.state_dict())
+            for j in range(len(old.strategy)):
+                self.msrd.strategy[j].load_state_dict(old.strategy[j].state_dict())
+                self.msrd.shaping[j].load_state_dict(old.shaping[j].state_dict())
+        for i in range(self.cfg.msrd.iterations):
+            self.msrd.iteration(i)
+
+    # -- checkpoints: tensors and plain containers only (read back with weights_only=True) --
+    def state(self) -> dict:
+        return {"strategies": [p.state_dict() for p in self.strategies], "demo_ids": self.demo_ids,
+                "weights": [w.tolist() for w in self.weights], "pure": self.pure, "records": self.records,
+                "msrd": None if self.msrd is None else {"task": self.msrd.task.state_dict(),
+                                                        "strategy": [m.state_dict() for m in self.msrd.strategy],
+                                                        "shaping": [m.state_dict() for m in self.msrd.shaping]}}
+
+    def load_state(self, st: dict, demos: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        s = get_domain(self.domain)
+        hidden = self.cfg.airl.policy_hidden
+        self.strategies = [GaussianMLPPolicy.from_weights(sd, s.obs_dim, s.act_dim, hidden) for sd in st["strategies"]]
+        self.demo_ids, self.pure, self.records = list(st["demo_ids"]), list(st["pure"]), list(st["records"])
+        self.weights = [np.asarray(w) for w in st["weights"]]
+        self.demos = demos
+        if st["msrd"] is not None:
+            self.msrd = MSRD(self.domain, self.strategies, self.demos, np.stack(self.weights), self.pure,
+                             self.cfg.msrd, 0)
+            self.msrd.task.load_state_dict(st["msrd"]["task"])
+            for j, (a, b) in enumerate(zip(st["msrd"]["strategy"], st["msrd"]["shaping"], strict=True)):
+                self.msrd.strategy[j].load_state_dict(a)
+                self.msrd.shaping[j].load_state_dict(b)
+
+
+def lifelong_key(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int) -> str:
+    """The key of a lifelong run: its version (and MSRD's and AIRL's), configuration, order, seed
+    and the content of the demonstrations it sees."""
+    arrays = [ds.transitions(i) for i in order]
+    return artefact_key("lifelong", LIFELONG_VERSION,
+                        {"domain": get_domain(domain), "config": cfg, "order": [int(i) for i in order], "seed": seed,
+                         "msrd_version": MSRD_VERSION, "airl_version": airl_train.AIRL_VERSION},
+                        [arrays_sha256(*[a for pair in arrays for a in pair])])
+
+
+def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoint: Path | str | None = None,
+        progress: bool = True) -> Flair:
+    """FLAIR over the demonstrations of ``ds`` in ``order``, checkpointing after each one and
+    resuming from ``checkpoint`` if it exists (with the same data, order and configuration)."""
+    from tqdm.auto import tqdm
+
+    learner = Flair(domain, cfg, seed)
+    checkpoint = None if checkpoint is None else Path(checkpoint)
+    meta = {"order": [int(i) for i in order], "config": repr(asdict(cfg)), "seed": seed,
+            "torch_threads": torch.get_num_threads(), "version": LIFELONG_VERSION, "msrd_version": MSRD_VERSION}
+    if checkpoint is not None and (ck := load_checkpoint(checkpoint)) is not None:
+        if ck["meta"] != meta:
+            raise ValueError(f"{checkpoint}: a checkpoint of another run (order, configuration, seed or thread "
+                             "count differ); delete it or pass another path")
+        learner.load_state(ck["learner"], [ds.transitions(i) for i in ck["learner"]["demo_ids"]])
+    bar = tqdm(order, desc=f"FLAIR {domain}", disable=not progress, initial=len(learner.records), total=len(order))
+    for i in order[len(learner.records):]:
+        rec = learner.observe(i, *ds.transitions(i))
+        bar.update(1)
+        bar.set_postfix({"K": len(learner.strategies), "last": rec["decision"]}, refresh=False)
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, {"learner": learner.state(), "meta": meta})
+    bar.close()
+    return learner
+
+
+def arrival_order(n: int, seed: int) -> list[int]:
+    """The seeded order in which the demonstrations arrive."""
+    return [int(i) for i in rng(seed, "arrival-order").permutation(n)]

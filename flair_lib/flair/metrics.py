@@ -1,0 +1,110 @@
+"""The metrics of the supplementary's §3.5 (and NOTES.md), for FLAIR and its baselines.
+
+Per demonstration, with the policy a method uses for it (a strategy, or a mixture of strategies):
+
+- ``log_likelihood``: the demonstration's actions under the moment-matched mixture Gaussian with
+  every strategy's std fixed (``policies.mixture_log_likelihood``), summed over all its steps;
+- ``return_and_kl``: the policy's mean environment return and ``kl_knn(demonstration || policy)``;
+- ``predicted_weights`` / ``cosine_distance``: Equation 3, the weights the strategy rewards predict
+  against the mixture weights.
+
+Per method: ``task_reward_correlation``, Pearson's r between a learned reward summed over each test
+trajectory and the trajectory's ground-truth return.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from flair_lib.base.seeding import int_seed, seed_sequence
+from flair_lib.flair.divergence import kl_knn
+from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy, mixture_log_likelihood
+from flair_lib.sim.rollout import rollout
+
+
+def log_likelihood(policies: Sequence[GaussianMLPPolicy], weights: np.ndarray, states: np.ndarray,
+                   actions: np.ndarray) -> float:
+    """Log-likelihood of a demonstration, ``states`` (N, H + 1, d) and ``actions`` (N, H, a), under
+    the mixture ``weights`` (K,) of ``policies``; summed over its N * H steps."""
+    obs = states[:, :actions.shape[1]].reshape(-1, states.shape[-1])
+    return mixture_log_likelihood(policies, weights, obs, actions.reshape(-1, actions.shape[-1]))
+
+
+def return_and_kl(domain: str, policies: Sequence[GaussianMLPPolicy], weights: np.ndarray, states: np.ndarray,
+                  episodes: int, seed: int) -> tuple[float, float]:
+    """Mean environment return of ``episodes`` rollouts of the mixture and ``kl_knn`` of the
+    demonstration's visited states (``states`` (N, H + 1, d)) against the rollouts'."""
+    traj = rollout(domain, MixturePolicy(policies, np.asarray(weights, dtype=np.float64)), episodes,
+                   seed_sequence(seed, "metrics-rollout"))
+    demo = states[:, :-1].reshape(-1, states.shape[-1])
+    return float(traj.returns.mean()), kl_knn(demo, traj.state_samples())
+
+
+def task_reward_correlation(reward: Callable[[np.ndarray], np.ndarray], observations: np.ndarray,
+                            returns: np.ndarray) -> float:
+    """Pearson's r between ``reward`` summed over each trajectory, ``observations`` (N, H, d) ->
+    (N, H), and the ground-truth ``returns`` (N,). The horizon is fixed, so the sum and the per-step
+    mean give the same r."""
+    obs, ret = np.asarray(observations), np.asarray(returns, dtype=np.float64)
+    if obs.ndim != 3 or ret.shape != obs.shape[:1]:
+        raise ValueError(f"expected observations (N, H, d) and returns (N,), got {obs.shape} and {ret.shape}")
+    learned = np.asarray(reward(obs), dtype=np.float64).sum(axis=1)
+    if np.ptp(learned) == 0 or np.ptp(ret) == 0:
+        return float("nan")  # r is undefined for a constant
+    return float(stats.pearsonr(learned, ret).statistic)
+
+
+def predicted_weights(strategy_rewards: np.ndarray) -> np.ndarray:
+    """Supplementary Equation 3's labels: ``C[i, j] = exp(R_S_i(tau_j)) / max_k exp(R_S_i(tau_k))``
+    from ``strategy_rewards[i, j]``, strategy i's reward on demonstration j *averaged over steps*
+    (as BCD trains ``exp(mean_t r_S)`` to match the weights; the supplementary writes R without
+    saying sum or mean). Returned transposed, ``(demonstrations, strategies)``, to compare with
+    the mixture weights row by row (Figures 3-5 show this matrix)."""
+    r = np.asarray(strategy_rewards, dtype=np.float64)
+    c = np.exp(r - r.max(axis=1, keepdims=True))  # the max over k, in log space for stability
+    return c.T
+
+
+def cosine_distance(w: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Equation 3, row by row: ``1 - w . c / (|w| |c|)``."""
+    w, c = np.atleast_2d(w), np.atleast_2d(c)
+    return 1 - (w * c).sum(1) / (np.linalg.norm(w, axis=1) * np.linalg.norm(c, axis=1))
+
+
+def normalised_strategy_rewards(learner) -> np.ndarray | None:
+    """Figures 3-5's matrix for a finished ``flair.Flair``: ``predicted_weights`` of every strategy's
+    per-step mean reward on every demonstration, ``(demonstrations, strategies)``; None before MSRD."""
+    if learner.msrd is None:
+        return None
+    means = np.stack([[r.mean() for r in learner.msrd.strategy_rewards(s[:, :-1])] for s, _ in learner.demos], 1)
+    return predicted_weights(means)
+
+
+def evaluate_learner(learner, episodes: int, seed: int, test=None) -> tuple[pd.DataFrame, dict]:
+    """Every metric of a finished ``flair.Flair``: a tidy frame with one row per demonstration (its
+    position in arrival order, id, weights, return, log-likelihood, KL, cosine distance) and the
+    per-method scalars (the task-reward correlation on ``test``, a ``DemoSet`` with returns, if the
+    learner has a task reward; the number of strategies)."""
+    rows, strat = [], learner.strategies
+    c = normalised_strategy_rewards(learner)  # (demonstrations, strategies)
+    for pos, ((states, actions), w) in enumerate(zip(learner.demos, learner.weights, strict=True)):
+        ret, kl = return_and_kl(learner.domain, strat, w, states, episodes, int_seed(seed, "evaluate", pos))
+        rows.append({"position": pos, "demo": learner.demo_ids[pos], "weights": np.round(w, 3).tolist(),
+                     "pure": pos in learner.pure, "return": ret,
+                     "log_likelihood": log_likelihood(strat, w, states, actions), "kl": kl,
+                     "cosine_distance": float(cosine_distance(w, c[pos])[0]) if c is not None else np.nan})
+    scalars = {"strategies": len(strat), "task_reward_correlation": np.nan}
+    if learner.msrd is not None and test is not None:
+        scalars["task_reward_correlation"] = task_reward_correlation(learner.msrd.rewards, test.observations,
+                                                                     test.returns)
+    return pd.DataFrame(rows), scalars
+
+
+def policy_kl(domain: str, policy, demo_states: np.ndarray, episodes: int, seed: int) -> float:
+    """kl_knn(demonstration states || policy rollout states)."""
+    tr = rollout(domain, policy, episodes, seed_sequence(seed, "kl-eval"))
+    return kl_knn(demo_states.reshape(-1, demo_states.shape[-1]), tr.state_samples())
