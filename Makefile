@@ -71,16 +71,20 @@ pytest: $(STAMP)
 $(MATHJAX_DIR)/es5/tex-mml-chtml.js:
 	$(PY) scripts/fetch_mathjax.py --version $(MATHJAX_VERSION) --out $(MATHJAX_DIR)
 
+# Notebooks only load datasets; making them (training skills) is this explicit step.
 notebooks: $(STAMP)
+	$(PY) -m flair_lib data make --profile $(PROFILE)
 	$(PY) -m flair_lib notebooks run --profile $(PROFILE)
 
 book: $(STAMP) $(MATHJAX_DIR)/es5/tex-mml-chtml.js
+	$(PY) -m flair_lib data make --profile $(PROFILE)
 	$(PY) -m flair_lib notebooks run --profile $(PROFILE)
 	$(PY) -m flair_lib book build --profile $(PROFILE) --mathjax $(MATHJAX_DIR)
 	@echo ">> book: book/_build/html/index.html"
 
 test: lint pytest
 	$(MAKE) book PROFILE=smoke
+	$(PY) -m flair_lib book check
 	$(PY) -m flair_lib results check
 
 bench: $(STAMP)

@@ -28,6 +28,13 @@ parse:
 
 sphinx:
   config:
+    # Jupyter Book's default extensions less sphinx_thebe: the book runs no code, and sphinx_thebe
+    # declared its script constant twice on every page (a script error in the browser check) and
+    # points at a CDN.
+    extensions: ["sphinx_togglebutton", "sphinx_copybutton", "myst_nb", "jupyter_book", "sphinx_comments",
+                 "sphinx_external_toc", "sphinx.ext.intersphinx", "sphinx_design", "sphinx_book_theme"]
+    # an empty default mode made the theme log an error on a reader's first page
+    html_context: {"default_mode": "auto"}
     # MathJax from the build itself, not from a CDN: `make book` copies it to <html>/mathjax/
     # (a relative path here is relative to _static).
     mathjax_path: "../mathjax/es5/tex-mml-chtml.js"

@@ -6,6 +6,7 @@ parts:
     chapters:
       - file: reproducing
       - file: claims
+      - file: settings
   - caption: Simulation core
     chapters:
       - file: domains

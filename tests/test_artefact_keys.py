@@ -117,3 +117,13 @@ def test_cache_keys_lists_every_kind():
     assert {"expert", "skills", "set-diayn", "set-test_set", "set-scalability", "lifelong", "strike", "scratch",
             "tt_airl"} <= kinds
     assert main(["cache", "keys", "--profile", "smoke"]) == 0
+
+
+def test_a_loader_never_trains_a_missing_set_is_an_error_naming_make_data(tmp_path, monkeypatch):
+    from flair_lib.data import DataFormatError
+
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(demo_sets, "skills", lambda *a, **k: pytest.fail("the loader trained skills"))
+    with pytest.raises(DataFormatError, match=r"missing; run `make data PROFILE=smoke`"):
+        demo_sets.load("inverted_pendulum", "scalability", "smoke")
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").rglob("*.npz"))

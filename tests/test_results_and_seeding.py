@@ -76,3 +76,11 @@ def test_results_record_the_thread_count(tmp_path):
 
     path = Run("nb", get_profile("smoke"), root=tmp_path).save()
     assert json.loads(path.read_text())["environment"]["torch_threads"] == torch.get_num_threads()
+
+
+def test_the_repository_root_does_not_depend_on_the_working_directory(tmp_path, monkeypatch):
+    from flair_lib.base.paths import data_dir, repo_root
+
+    monkeypatch.delenv("FLAIR_ROOT", raising=False)
+    monkeypatch.chdir(tmp_path)
+    assert (repo_root() / "pyproject.toml").is_file() and (data_dir() / "MANIFEST.json").is_file()

@@ -9,6 +9,7 @@ assets loaded from another host, which would break reading offline.
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import subprocess
@@ -39,6 +40,48 @@ def external_assets(html_dir: Path) -> list[str]:
     return hits
 
 
+def reader_first(src: Path, dst: Path) -> None:
+    """Copy an executed notebook for the book so that a reader sees prose, figures and tables first:
+    every code cell's input is collapsed behind a toggle, and the parameters cells (the source's
+    and papermill's injected one) are left out of the page."""
+    nb = json.loads(src.read_text())
+    for cell in nb["cells"]:
+        if cell.get("cell_type") != "code":
+            continue
+        tags = cell.setdefault("metadata", {}).setdefault("tags", [])
+        if {"parameters", "injected-parameters"} & set(tags):
+            tags.append("remove-cell")
+        elif "hide-input" not in tags:
+            tags.append("hide-input")
+    dst.write_text(json.dumps(nb, indent=1, ensure_ascii=False))
+
+
+def verdict_figure(assessments, path: Path) -> None:
+    """A stacked bar per notebook: how many of its claims have each verdict (the ledger's summary)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from flair_lib.artifact.claims import VERDICTS
+
+    books = list(dict.fromkeys(a.claim.notebook for a in assessments))
+    counts = {v: [sum(a.claim.notebook == b and a.verdict == v for a in assessments) for b in books]
+              for v in VERDICTS}
+    colours = {"reproduced": "#2a9d55", "same direction": "#e9c46a", "not reproduced": "#d1495b",
+               "not yet run": "#c8c8c8"}
+    fig, ax = plt.subplots(figsize=(8, 0.35 * len(books) + 1.2))
+    left = [0] * len(books)
+    for v in VERDICTS:
+        ax.barh(books, counts[v], left=left, color=colours[v], label=v)
+        left = [a + b for a, b in zip(left, counts[v], strict=True)]
+    ax.invert_yaxis()
+    ax.set_xlabel("claims")
+    ax.legend(ncol=4, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
 def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
     root = root or repo_root()
     st = root / "build" / profile / "book"
@@ -52,7 +95,7 @@ def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
         if not src.exists():
             missing.append(name)
             continue
-        shutil.copy2(src, nb_out / src.name)
+        reader_first(src, nb_out / src.name)
         extra_src = st / "_extra" / "sources"
         extra_src.mkdir(parents=True, exist_ok=True)
         shutil.copy2(root / "notebooks" / src.name, extra_src / src.name)
@@ -64,7 +107,9 @@ def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
     if res.exists():
         shutil.copytree(res, st / "_extra" / "results", dirs_exist_ok=True,
                         ignore=shutil.ignore_patterns("*.tmp", ".*"))
-    (st / "claims.md").write_text(render_markdown(ledger(results_root=res)))
+    assessments = ledger(results_root=res)
+    verdict_figure(assessments, st / "claims_verdicts.png")
+    (st / "claims.md").write_text(render_markdown(assessments, figure="claims_verdicts.png"))
     if not (mathjax / "es5" / "tex-mml-chtml.js").exists():
         raise SystemExit(f"error: {mathjax}/es5/tex-mml-chtml.js missing; run `make book` (it fetches MathJax)")
     # Not under _static: Jupyter Book would add every .js file found there to every page.

@@ -148,8 +148,9 @@ def _fmt(x: float | None) -> str:
     return f"{x:.4g}"
 
 
-def render_markdown(assessments: list[Assessment], link_results: bool = True) -> str:
-    """The ledger as a MyST page: a summary count, then one table row per claim."""
+def render_markdown(assessments: list[Assessment], link_results: bool = True, figure: str | None = None) -> str:
+    """The ledger as a MyST page: a summary count (and ``figure``, the verdicts per notebook, when
+    given), then one table row per claim."""
     counts = {v: sum(a.verdict == v for a in assessments) for v in VERDICTS}
     smoke = sum(a.profile == "smoke" for a in assessments)
     lines = [
@@ -157,7 +158,8 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True) ->
         "",
         "Every quantitative claim of the supplementary (and the abstract's two headline numbers), the "
         "paper's value beside ours, the profile our value came from and a verdict. This page is generated "
-        "by `flair_lib.artifact.claims` from `flair_lib/artifact/claims.toml` and the results files; nothing on it is typed in.",
+        "by `flair_lib.artifact.claims` from `flair_lib/artifact/claims.toml` and the results files; "
+        "nothing on it is typed in.",
         "",
         "Verdicts: **reproduced** (within the claim's tolerance, and its qualitative direction holds), "
         "**same direction** (the number differs but the qualitative claim holds), **not reproduced**, "
@@ -166,6 +168,9 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True) ->
         f"**{len(assessments)} claims**: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS) + ".",
         "",
     ]
+    if figure:
+        lines += [f"```{{figure}} {figure}", ":alt: verdicts per notebook", "",
+                  "Verdicts per notebook, counted from the table below.", "```", ""]
     stale = sorted({(a.claim.notebook, a.profile, a.stale) for a in assessments if a.stale})
     if stale:
         lines += ["```{warning}",

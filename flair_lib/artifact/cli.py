@@ -10,6 +10,7 @@
                                                   execute the book's notebooks with papermill
     flair notebooks check                         committed notebooks are clean and listed
     flair book build --profile P --mathjax DIR    build the HTML book from the executed notebooks
+    flair book check [--html DIR]                 every page in headless Chromium, network off
     flair claims [--json]                         the claims ledger in the terminal
     flair results check                           every results file parses; list the stale ones
     flair results verify NOTEBOOK [--profile P]   re-run a notebook, compare value by value with results/
@@ -117,6 +118,17 @@ def _cmd_book_build(args) -> int:
     html = build(args.profile, Path(args.mathjax))
     print(f"book: {html / 'index.html'}")
     return 0
+
+
+def _cmd_book_check(args) -> int:
+    from flair_lib.artifact.browser import book_pages, check_book
+
+    problems = check_book(Path(args.html))
+    for page, why in problems.items():
+        for w in why:
+            print(f"error: {page}: {w}", file=sys.stderr)
+    print(f"book: {len(book_pages(Path(args.html)))} pages read in headless Chromium, {len(problems)} with problems")
+    return 1 if problems else 0
 
 
 def _cmd_claims(args) -> int:
@@ -236,6 +248,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
     p.add_argument("--mathjax", required=True, help="folder holding MathJax 3 (es5/tex-mml-chtml.js)")
     p.set_defaults(fn=_cmd_book_build)
+    p = book.add_parser("check", help="read every page in headless Chromium, network off: no failed request, "
+                                      "script error or untypeset math")
+    p.add_argument("--html", default="book/_build/html")
+    p.set_defaults(fn=_cmd_book_check)
 
     p = sub.add_parser("claims", help="the claims ledger")
     p.add_argument("--json", action="store_true")

@@ -140,10 +140,11 @@ def is_stale(domain: str, which: str, profile: str) -> bool:
     return False
 
 
-def load(domain: str, which: str, profile: str, make: bool = True, progress: bool = True) -> DemoSet:
-    """The set, read from disk; made first (and saved) if it is missing and ``make``. A set on disk
-    that fails validation, or that another producer made (``StaleDataset``), is an error naming the
-    file, never silently replaced."""
+def load(domain: str, which: str, profile: str, make: bool = False, progress: bool = True) -> DemoSet:
+    """The set, read from disk. A missing set is an error naming the ``make data`` command (or, with
+    ``make=True``, an explicit request, it is made and saved first); a set on disk that fails
+    validation, or that another producer made (``StaleDataset``), is an error naming the file, never
+    silently replaced."""
     if which not in SETS:
         raise ValueError(f"which: expected one of {list(SETS)}, got {which!r}")
     path = set_path(domain, which, profile)
@@ -153,7 +154,8 @@ def load(domain: str, which: str, profile: str, make: bool = True, progress: boo
         note_use(f"set-{which}", ds.provenance["key"])
         return ds
     if not make:
-        raise DataFormatError(f"{path}: missing; run `make data PROFILE={profile}`")
+        raise DataFormatError(f"{path}: missing; run `make data PROFILE={profile}` (flair data make --profile "
+                              f"{profile}) to make it")
     ds = _record(skills(domain, profile, progress), which, domain, profile)
     save_demoset(ds, path)
     note_use(f"set-{which}", ds.provenance["key"])

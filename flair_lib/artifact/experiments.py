@@ -17,9 +17,9 @@ from flair_lib.flair.mixture import SearchConfig
 from flair_lib.irl.msrd import MSRDConfig
 
 
-def load_demos(domain: str, demos: str, profile: str, make: bool = True):
-    """The ten demonstrations FLAIR learns from: ``diayn`` (ours, at ``profile``; recorded first if
-    missing and ``make``) or ``reference`` (the original authors' Lunar Lander strategies,
+def load_demos(domain: str, demos: str, profile: str, make: bool = False):
+    """The ten demonstrations FLAIR learns from: ``diayn`` (ours, at ``profile``; recorded first only
+    when ``make``) or ``reference`` (the original authors' Lunar Lander strategies,
     ``data/reference``)."""
     from flair_lib.artifact import demo_sets
 

@@ -66,23 +66,8 @@ class Learning:
     # Inverted Pendulum AIRL Single and Batch are also trained from the profile's seed + 0 .. seeds - 1 (the
     # notebook's seed-robustness table): one seed meeting the 0.9 bar says little on its own
     seeds: int = 4
-    # The demonstrator (TRPO on -|theta|) chatters: its actions change sign on ~100% of steps. AIRL
-    # matches its return but mostly balances smoothly, so its KL to the demonstration stays above the
-    # second expert's (the notebook explains why). Tried on IP AIRL Single at quick, seeds + 0 (+ 1),
-    # to make it chatter, none robustly (KL against the second expert's 14.35): policy reward r(s_t+1)
-    # 14.30, 16.34; disc_lr 3e-4 15.94; 3e-4 and 800 iterations 16.27 (return -1.68, the expert's);
-    # r(s_t+1), 3e-4 and 800 iterations 11.75 (one seed); entropy weight 0.01 15.68, 14.98; entropy
-    # 0.05 and the logit reward f - log pi both blow the action std up (to ~200 and ~2e12; the
-    # environment clips actions, so a wider Gaussian costs nothing) and never balance.
-    # The discriminator's Adam step per domain; None: IP and LL 1e-4, BW 1e-3 (the original code's
-    # 1e-3). IP at 1e-3 saturates (99-100% accuracy within ~20 iterations) and its policy never
-    # balances (see AIRLConfig.disc_lr). BW at 1e-4 is too slow: accuracy stays at 0.5 for ~35
-    # iterations while the policy climbs the *random* initial r(s) (correlation -0.55 with the true
-    # reward here), learns to fall within 8 iterations and never gets up again (return -96,000 at
-    # 200 iterations, below random). At 1e-3, same seed, AIRL Single stays up (return -4.3, reward
-    # correlation 0.65 at the last iteration) but AIRL Batch still falls (-91,800); at 3e-4 Single
-    # wavers between -80 and -90,000 (all measured at quick). At this budget BW AIRL still depends
-    # on its seed.
+    # Discriminator Adam step per domain; None: IP and LL 1e-4, BW 1e-3 (the original code's). Why, and
+    # the AIRL variants tried on the IP demonstrator's chatter: book/settings.md.
     disc_lr: dict | None = None
 
     def __post_init__(self):
@@ -113,9 +98,8 @@ class Demos:
     scalability_base: int = 5
     scalability_mixtures: int = 95
     scalability_trajectories: int = 3
-    # normalised return (random 0, expert 1) a skill snapshot needs in every one of
-    # ``selection_episodes`` rollouts to count as solving the task. 0.99, not 0.9: the random
-    # policy's returns are so low (IP -1559) that 0.9 still admitted pendulums that fell (-111)
+    # normalised return (random 0, expert 1) a snapshot needs in every one of ``selection_episodes``
+    # rollouts to count as solving the task; 0.9 let fallen pendulums through (book/settings.md)
     success_threshold: float = 0.99
     selection_episodes: int = 5
 
@@ -225,24 +209,12 @@ def _per_domain(ip: int, ll: int, bw: int) -> dict:
     return {"inverted_pendulum": ip, "lunar_lander": ll, "bipedal_walker": bw}
 
 
-# DIAYN's diversity weight lambda per domain: small beside each domain's penalty for failing (IP: ~1.5
-# a step once fallen) so that skills differ while solving the task. IP 0.02: warm-started skills
-# stayed balanced for ~40 iterations (0.2 from scratch made them fall). LL 0.2: its shaping rewards
-# are ~10x larger a step; at 0.2 pairwise KL was 10-25 after 100 iterations and at 1.0 10-24, every
-# pair below FLAIR's epsilon of 40 either way (the original authors' demonstrations: 23-95). 100
-# iterations are too few for LL skills to separate: 4 of 90 ordered pairs of different skills lay above
-# the largest KL between two recordings of one skill (22.7). After 1000 iterations (quick's LL budget,
-# the paper's; 33 min of training here) 38 of 90 do (pairwise 13.9-32.7, still all below 40, against
-# 23-95 for the authors' set); the data uses 1.0.
-# BW 0.5 (with trust region 0.01): at 0.05 / 0.003 nine of ten walkers were near-duplicates (pairwise
-# KL 0.7-4, below FLAIR's epsilon 8); at 0.5 / 0.01 pairwise KL 2.3-27 (both measured, quick).
+# DIAYN's diversity weight per domain: small beside each domain's penalty for failing, so that skills
+# differ while solving the task (the values tried: book/settings.md).
 _DIVERSITY = _per_domain(0.02, 1.0, 0.5)
 
-# the skills' TRPO trust region per domain: fine-tuning a warm-started Inverted Pendulum expert with
-# the paper's 0.01 knocked balanced skills over within 10-20 iterations even at lambda 0.002; 0.001
-# kept them up (both measured). Lunar Lander tolerates 0.01 and needs it to diverge at all (at 0.001
-# and lambda 0.02 its discriminator stayed at chance, 0.09 for 10 skills, after 85 iterations); so
-# does Bipedal Walker (see _DIVERSITY).
+# the skills' TRPO trust region: IP needs 10x less than the paper's 0.01 to stay balanced, LL and BW
+# need 0.01 to diverge at all (book/settings.md).
 _SKILL_MAX_KL = _per_domain(0.001, 0.01, 0.01)
 
 _SEED = 20221214  # one seed for every profile: the CoRL 2022 presentation date
@@ -291,13 +263,8 @@ PROFILES: dict[str, Profile] = {
         reference_demos=ReferenceDemos(trajectories_plotted=3),
         # the paper's batches: 2000 IP candidates (the random-search cap), 9 x 3 rollouts for LL/BW
         throughput=Throughput(ip_episodes=2000, box2d_episodes=27, baseline_episodes=4, horizon_fraction=1.0),
-        # The paper gives AIRL budgets (600 / 1000 / 1800), not expert ones; the expert budgets are ours.
-        # Inverted Pendulum's TRPO expert converges by ~110-150 iterations and then keeps dipping from ~-2
-        # to as low as -1,238 and back (measured here: seed 20221214 below -100 at iterations 159-161,
-        # 289-294, 452-455, 558-561 and 597-599, its 600th iterate evaluating at ~-695; seed + 1 at
-        # 161-180 and ending at -301 after 600). So paper uses quick's 250 IP iterations, the same expert
-        # (its last iterate: training return -1.67). Keeping the best iterate would be the durable fix;
-        # it edits experts.py and so retrains every expert and skill and remakes every dataset.
+        # expert budgets are ours (the paper gives AIRL's): IP keeps quick's 250, its 600th iterate lies in one
+        # of its dips (book/settings.md).
         learning=Learning(expert_iterations=_per_domain(250, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800),
                           seeds=5),
         # 10 skills x 100 snapshots x 10 trajectories: the paper's 10,000 test trajectories

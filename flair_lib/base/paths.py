@@ -16,7 +16,7 @@ from pathlib import Path
 def repo_root() -> Path:
     if "FLAIR_ROOT" in os.environ:
         return Path(os.environ["FLAIR_ROOT"]).resolve()
-    here = Path(__file__).resolve().parent.parent
+    here = Path(__file__).resolve().parents[2]  # flair_lib/base/paths.py -> the repository
     if (here / "pyproject.toml").exists():
         return here
     return Path.cwd().resolve()

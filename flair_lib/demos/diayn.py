@@ -61,9 +61,7 @@ class SkillConfig:
     # module docstring for why
     warm_start: bool = True
     value_warmup: int = 5
-    # a trust region ten times smaller than the paper's 0.01: fine-tuning a warm-started expert with
-    # max KL 0.01 knocked balanced Inverted Pendulum skills over within 10-20 iterations even with a
-    # diversity weight of 0.002; at 0.001 they stayed balanced while diverging (both measured here)
+    # ten times smaller than the paper's 0.01: warm-started IP skills fell over at 0.01 (book/settings.md)
     trpo: TRPOConfig = field(default_factory=lambda: TRPOConfig(max_kl=0.001))
     horizon: int | None = None  # None: the domain's fixed horizon (shorter only in tests)
 

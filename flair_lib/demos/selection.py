@@ -11,10 +11,8 @@ from flair_lib.rl.experts import normalised
 from flair_lib.rl.policies import MixturePolicy
 from flair_lib.sim.rollout import rollout
 
-# candidate policies per rollout call in ``select_successful``: each policy's tensors reach the worker
-# processes as shared-memory file descriptors, and the 1,010 candidates of 1000 skill iterations
-# (the paper profile) ran out of this machine's 20,000 open files; the quick profile's 110 fit in one.
-# The first chunk keeps the stream's original name, so sets made before chunking are made again alike.
+# candidates per rollout call: each policy's tensors reach the workers as file descriptors, and 1,010
+# at once exhausted the open files. The first chunk keeps the stream's name, so old sets are made alike.
 SELECTION_CHUNK = 256
 
 

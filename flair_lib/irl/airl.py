@@ -35,18 +35,14 @@ class AIRLConfig:
     episodes_per_iteration: int = 10  # 10 x horizon steps, the paper's batch of 10,000 for IP
     disc_updates: int = 10
     disc_batch: int = 32  # expert and policy samples each
-    # 1e-4, not 1e-3: at 1e-3 the discriminator reaches 99-100% accuracy within ~20 iterations on
-    # Inverted Pendulum, its reward stops tracking the task and the policy never learns (the failure
-    # the issue reports for the `imitation` library); at 1e-4 its reward correlates ~0.9 with the truth.
+    # 1e-4, not 1e-3: at 1e-3 the IP discriminator saturates and the policy never learns (book/settings.md)
     disc_lr: float = 1e-4
     gamma_d: float = 1.0
     reward_hidden: tuple[int, ...] = (32, 32)
     fusion_size: int = 10000  # trajectories kept
     fusion_steps: int = 100  # steps kept per trajectory
     policy_hidden: tuple[int, ...] = (32, 32)
-    # initial action std exp(-0.5) = 0.61, not 1: with std 1 on Inverted Pendulum's +-3 actions the
-    # first policies flail, every rollout falls within ~20 steps and AIRL (with the profile's seed)
-    # did not learn in 400 iterations; at 0.61 it matched the expert after ~130 (both measured here).
+    # initial action std 0.61, not 1: at 1 the first IP policies flail and AIRL did not learn (book/settings.md)
     init_log_std: float = -0.5
     # "r": the policy is trained on r(s_t) (NOTES.md: the original code); "r_next": on r(s_t+1), the
     # state its action leads to (as gymnasium pays rewards); "logit": on the discriminator logit

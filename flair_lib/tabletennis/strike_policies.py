@@ -153,9 +153,8 @@ def warm_start(env: TableTennisEnv, demo: Demonstration, demo_launch: int, launc
         collect(cfg.dagger_episodes, beta=cfg.dagger_beta**it)
         fit_and_score("dagger", it)
     bar.close()
-    # later DAgger data lie ever farther from the swing and can cost the fit its accuracy on it
-    # (measured: push landed 4 of 4 after DAgger iteration 1, 1 of 4 after 8), so the fit that did
-    # best on its own evaluation rollouts is kept; fresh launches score it afterwards
+    # late DAgger data lie far from the swing and can cost the fit its accuracy on it: keep the fit that
+    # did best on its own evaluation rollouts (fresh launches score it afterwards)
     policy.load_state_dict(best["state"])
     for h in history:
         h["kept"] = h is history[best["fit"]]

@@ -29,12 +29,8 @@ from flair_lib.tabletennis.environment import HOME, SCENE, TableTennisEnv, arm_a
 from flair_lib.tabletennis.vision import BallEKF
 
 HIT_X = -1.45  # the plane in which the paddle meets the ball
-# when the demonstrator re-plans (policy steps; the ball bounces at about step 28 and reaches the
-# hitting plane at about 54). Measured (``prediction_error``, 20 launches): the EKF's predicted
-# crossing height is off by 0.5-1.6 cm (sd) before the bounce, 4.9-6.0 cm at steps 30-35 while the
-# filter absorbs the bounce, 2.0 cm at 40; the lateral error is 3-4 cm until the bounce and 1.6 cm at
-# 40. Re-planning at (15, 30), inside the transient, put the push's blade 6 cm above the ball and
-# replays on 20 new balls landed 8 times; at (15, 25, 40), 18 times.
+# when the demonstrator re-plans (policy steps): around the bounce (step ~28) the EKF's prediction is
+# off by ~5 cm, so no re-plan falls inside it (book/settings.md)
 REPLAN_STEPS = (15, 25, 40)
 
 
@@ -58,11 +54,7 @@ class Strike:
         return d / np.linalg.norm(d)
 
 
-# slice's path is 0.3 m: at 0.4 its follow-through went down out of the arm's reach on some balls
-# (IK error up to 14 cm, no contact); its kept demonstrations then landed on 1-3 of 12 new launches
-# against 5-11 at 0.3. Topspin's blade is tilted 0.3 rad, not 0.2: at 0.2 its off-centre hits left the
-# blade flat (exit vz ~0 m/s on new balls) and went into the net; its kept demonstrations landed on
-# 6 and 14 of 20 new balls at 0.2, 13 and 17 at 0.3
+# the slice's 0.3 m path and topspin's 0.3 rad tilt are the values that land (book/settings.md)
 STRIKES = {
     "push": Strike("push", (1.0, 0.1), 0.7, 0.35, length=0.35),
     "slice": Strike("slice", (1.0, -0.8), 1.8, 0.5, length=0.3),
