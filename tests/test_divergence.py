@@ -75,3 +75,21 @@ def test_precomputed_equals_one_shot():
 def test_bad_input_is_a_clear_error(p, q, match):
     with pytest.raises(ValueError, match=match):
         kl_knn(p, q)
+
+
+def test_kl_matrix_and_near_duplicates():
+    import numpy as np
+
+    from flair_lib.data import DemoSet
+    from flair_lib.flair.divergence import kl_knn, kl_matrix, near_duplicates
+
+    r = np.random.default_rng(0)
+    obs = np.concatenate([r.normal(size=(2, 200, 4)), r.normal(size=(2, 200, 4)), r.normal(3, 1, size=(2, 200, 4))])
+    ds = DemoSet(name="t", domain="inverted_pendulum", observations=np.pad(obs, ((0, 0), (0, 800), (0, 0))),
+                 actions=np.zeros((6, 1000, 1)), demo_index=np.repeat(np.arange(3), 2), provenance={"source": "test"})
+    m = kl_matrix(ds)
+    assert m.shape == (3, 3) and np.isnan(np.diag(m)).all()
+    assert m[0, 2] == kl_knn(ds.pooled_states(0), ds.pooled_states(2))
+    assert near_duplicates(m, 0.5) == [(0, 1)]  # 0 and 1 are one distribution; 2 lies far from both
+    one_way = np.array([[np.nan, 0.1], [5.0, np.nan]])
+    assert near_duplicates(one_way, 1.0) == []  # below epsilon in one direction only

@@ -20,13 +20,11 @@ from flair_lib.artifact.profiles import get_profile
 from flair_lib.base.cache import artefact_key
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import note_use
-from flair_lib.base.seeding import seed_sequence
 from flair_lib.data import DataFormatError, DemoSet, load_demoset, save_demoset
 from flair_lib.demos import diayn as demos_mod
 from flair_lib.demos.selection import select_successful
-from flair_lib.rl.experts import ExpertConfig, expert_key, random_return, train_expert
+from flair_lib.rl.experts import ExpertConfig, expert_key, reference_returns, train_expert
 from flair_lib.rl.trpo import TRPOConfig
-from flair_lib.sim.rollout import rollout
 
 COMMITTED_PROFILE = "quick"  # the profile whose demonstrations are committed under data/demos/
 CONTROL_DOMAINS = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
@@ -80,6 +78,14 @@ def set_key(domain: str, which: str, profile: str) -> str:
                          "selection": selection}, [skills_key(domain, profile)])
 
 
+def expert_and_reference_returns(domain: str, profile: str, progress: bool = True):
+    """``(expert, random return, expert return)`` of the profile's TRPO expert of ``domain``: the
+    policy the skills start from, and the 0 and 1 of every normalised return (cached training)."""
+    p = get_profile(profile)
+    expert, _, _ = train_expert(domain, expert_config(domain, profile), seed=p.seed, progress=progress)
+    return (expert, *reference_returns(domain, expert, p.learning.eval_episodes, p.seed))
+
+
 def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills:
     """The profile's skills of ``domain`` (warm-started from the profile's TRPO expert); cached.
 
@@ -88,13 +94,10 @@ def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills
     pushed some of them over after ~40 iterations (measured), so the final policy of a skill is not
     always one that solves the task."""
     p = get_profile(profile)
-    ecfg = expert_config(domain, profile)
-    expert, _, _ = train_expert(domain, ecfg, seed=p.seed, progress=progress)
+    expert, rnd, exp_ret = expert_and_reference_returns(domain, profile, progress)
     sk = demos_mod.train_skills(domain, skill_config(domain, profile), p.seed, init=expert, progress=progress,
-                                init_key=expert_key(domain, ecfg, p.seed))
-    ret = rollout(domain, expert, p.learning.eval_episodes, seed_sequence(p.seed, "eval-expert", domain)).returns
-    chosen = select_successful(sk, random_return(domain, p.learning.eval_episodes, p.seed), float(ret.mean()),
-                               p.demos.success_threshold, p.demos.selection_episodes, p.seed)
+                                init_key=expert_key(domain, expert_config(domain, profile), p.seed))
+    chosen = select_successful(sk, rnd, exp_ret, p.demos.success_threshold, p.demos.selection_episodes, p.seed)
     sk.selected = chosen
     sk.policies = [sk.snapshots[j] if j >= 0 else sk.policies[k] for k, j in enumerate(chosen)]
     return sk

@@ -74,3 +74,22 @@ def gaussian_kl(mu0: np.ndarray, cov0: np.ndarray, mu1: np.ndarray, cov1: np.nda
     _, logdet0 = np.linalg.slogdet(cov0)
     _, logdet1 = np.linalg.slogdet(cov1)
     return float(0.5 * (np.trace(inv1 @ cov0) + diff @ inv1 @ diff - d + logdet1 - logdet0))
+
+
+def kl_matrix(ds, k: int = 3) -> np.ndarray:
+    """``m[i, j] = kl_knn(demonstration i || demonstration j)`` over a ``DemoSet``'s pooled states,
+    shape (n, n), NaN on the diagonal."""
+    n = ds.n_demonstrations
+    m = np.full((n, n), np.nan)
+    for i in range(n):
+        for j in range(n):
+            if i != j:
+                m[i, j] = kl_knn(ds.pooled_states(i), ds.pooled_states(j), k)
+    return m
+
+
+def near_duplicates(m: np.ndarray, epsilon: float) -> list[tuple[int, int]]:
+    """Pairs ``(i, j)``, i < j, whose KL lies below ``epsilon`` in *both* directions: a mixture
+    threshold of ``epsilon`` could explain either demonstration by the other."""
+    both = np.fmax(m, m.T)
+    return [(int(i), int(j)) for i, j in zip(*np.triu_indices(len(m), 1), strict=True) if both[i, j] < epsilon]

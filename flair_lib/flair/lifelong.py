@@ -64,8 +64,8 @@ class Flair:
     msrd: MSRD | None = None
 
     def _kl_objective(self, states: np.ndarray, policies, tag) -> MixtureObjective:
-        return MixtureObjective(self.domain, policies, states[:, :-1].reshape(-1, states.shape[-1]),
-                                rollouts=self.cfg.rollouts, seed=int_seed(self.seed, "flair-kl", *tag))
+        return MixtureObjective.for_trajectories(self.domain, policies, states, self.cfg.rollouts,
+                                                 int_seed(self.seed, "flair-kl", *tag))
 
     def _new_strategy(self, demo_id: int, states, actions):
         model, _, _ = airl_train.train_airl(self.domain, states, actions, self.cfg.airl, self.seed,

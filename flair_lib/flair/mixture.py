@@ -57,6 +57,13 @@ class MixtureObjective:
         self.kl = KnnKL(demo_states)
         self.calls = 0
 
+    @classmethod
+    def for_trajectories(cls, domain: str, strategies: list[GaussianMLPPolicy], states: np.ndarray,
+                         rollouts: int = 1, seed: int = 0) -> MixtureObjective:
+        """The objective for a demonstration given as trajectories ``states`` (N, T + 1, d), as
+        ``DemoSet.transitions`` returns them: its N * T states before the last are the target."""
+        return cls(domain, strategies, states[:, :-1].reshape(-1, states.shape[-1]), rollouts, seed)
+
     def __call__(self, weights: np.ndarray) -> np.ndarray:
         """KL of each row of ``weights`` (M, K), shape (M,)."""
         w = np.asarray(weights, dtype=np.float64)

@@ -87,6 +87,13 @@ def random_return(domain: str, episodes: int, seed: int) -> float:
                          seed_sequence(seed, "random-return")).returns.mean())
 
 
+def reference_returns(domain: str, expert: GaussianMLPPolicy, episodes: int, seed: int) -> tuple[float, float]:
+    """``(random, expert)``: the mean returns that are 0 and 1 of normalised returns, from
+    ``episodes`` rollouts of uniformly random actions and of ``expert`` (each its own stream)."""
+    exp = rollout(domain, expert, episodes, seed_sequence(seed, "eval-expert", domain)).returns.mean()
+    return random_return(domain, episodes, seed), float(exp)
+
+
 def normalised(ret: float, random: float, expert: float) -> float:
     return (ret - random) / (expert - random)
 

@@ -144,6 +144,28 @@ def score(raw: np.ndarray) -> tuple[int, int]:
     return strat, int(coded.sum() - strat)
 
 
+def administer(env, person: Participant, acts: dict, own: list[np.ndarray], repeats: int, launch,
+               r: np.random.Generator, respondent: Respondent = Respondent()) -> tuple[list[dict], list[dict]]:
+    """The questionnaire protocol for one participant: each policy of ``acts`` (name -> action
+    function) strikes ``repeats`` times in an order shuffled by ``r``, strike j on feeder launch
+    ``launch(j)``; after each strike the participant answers the ten items. ``own``: the paddle
+    paths of their own demonstrations. Returns ``(answers, seen)``: one row per strike with the
+    strategy and task scores and the raw items, and one with what the participant perceived."""
+    from flair_lib.tabletennis.strikes import play
+
+    answers, seen = [], []
+    order = r.permutation([name for name in acts for _ in range(repeats)])
+    for j, name in enumerate(order):
+        ep = play(env, acts[name], launch(j))
+        saw = observe(ep, own, respondent)
+        raw = respond(saw["u_task"], saw["u_style"], person.bias, r, respondent)
+        strategy, task = score(raw)
+        seen.append({"participant": person.index, "policy": str(name), "order": j, **saw})
+        answers.append({"participant": person.index, "policy": str(name), "strategy": strategy, "task": task,
+                        **{f"item {i + 1}": int(x) for i, x in enumerate(raw)}})
+    return answers, seen
+
+
 def demos_digest(episodes: list[dict]) -> str:
     """sha256 of a participant's demonstrations (their joint trajectories): the input of their
     cached policies."""

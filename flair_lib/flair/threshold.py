@@ -1,0 +1,46 @@
+"""Figure 9's cases: is FLAIR's test "best mixture KL above epsilon" a good reason to train a new strategy?
+
+For each demonstration i and each of ``pools`` random pools of the *other* demonstrations'
+strategies, the best mixture of the pool is searched to the full cap (no early stop), and compared
+with the KL of demonstration i's own AIRL strategy: a case is positive when the new strategy
+explains the demonstration better than any mixture of the pool.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flair_lib.base.seeding import int_seed, rng
+from flair_lib.flair.lifelong import FlairConfig
+from flair_lib.flair.mixture import MixtureObjective, SearchConfig, make_optimiser, search
+from flair_lib.rl.policies import GaussianMLPPolicy
+
+
+def threshold_cases(domain: str, demos: list[tuple[np.ndarray, np.ndarray]], strategies: list[GaussianMLPPolicy],
+                    cfg: FlairConfig, pools: int, max_pool: int, seed: int) -> list[dict]:
+    """One row per (demonstration, pool): ``demo``, ``pool`` (strategy indices), ``best mixture
+    KL``, ``new strategy KL``, ``new is better``, ``episodes``. ``demos[i]`` is demonstration i's
+    ``(states (N, T + 1, d), actions)`` and ``strategies[i]`` the AIRL policy trained on it."""
+    n = len(demos)
+    if len(strategies) != n or n < 2:
+        raise ValueError(f"strategies: expected one per demonstration (at least 2), got {len(strategies)} for {n}")
+
+    def objective(i: int, pols, *tag) -> MixtureObjective:
+        return MixtureObjective.for_trajectories(domain, pols, demos[i][0], cfg.rollouts,
+                                                 int_seed(seed, "figure9", i, *tag))
+
+    new_kl = [float(objective(i, [strategies[i]], "new")(np.ones((1, 1)))[0]) for i in range(n)]
+    no_stop = SearchConfig(batch=cfg.search.batch, cap=cfg.search.cap, epsilon=float("-inf"))
+    pick = rng(seed, "figure9", "pools")
+    rows = []
+    for i in range(n):
+        others = [j for j in range(n) if j != i]
+        for p in range(pools):
+            size = int(pick.integers(1, min(max_pool, len(others)) + 1))
+            pool = sorted(int(j) for j in pick.choice(others, size=size, replace=False))
+            res = search(objective(i, [strategies[j] for j in pool], "pool", p),
+                         make_optimiser(cfg.optimiser, size, int_seed(seed, "figure9", "opt", i, p),
+                                        batch=cfg.search.batch), no_stop)
+            rows.append({"demo": i, "pool": pool, "best mixture KL": res.best_kl, "new strategy KL": new_kl[i],
+                         "new is better": new_kl[i] < res.best_kl, "episodes": res.episodes})
+    return rows
