@@ -85,6 +85,7 @@ book: $(STAMP) $(MATHJAX_DIR)/es5/tex-mml-chtml.js
 test: lint pytest
 	$(MAKE) book PROFILE=smoke
 	$(PY) -m flair_lib book check
+	$(PY) -m flair_lib run --all --profile smoke --compare
 	$(PY) -m flair_lib results check
 
 bench: $(STAMP)

@@ -57,3 +57,24 @@ def test_bad_set_parameter_is_named(item, message):
 
     with pytest.raises(SystemExit, match=message):
         main(["notebooks", "run", "--profile", "smoke", "--set", item])
+
+
+def test_flair_run_writes_a_notebooks_results_without_the_notebook(tmp_path, monkeypatch, capsys):
+    import json
+
+    from flair_lib.artifact.cli import main
+    from flair_lib.artifact.studies import Result, study
+
+    monkeypatch.setenv("FLAIR_RESULTS", str(tmp_path))
+    assert main(["run", "reference_demonstrations", "--profile", "smoke"]) == 0
+    doc = json.loads((tmp_path / "smoke" / "reference_demonstrations.json").read_text())
+    assert doc["values"]["n_strategies"] == 10 and doc["profile"] == "smoke"
+    assert main(["run", "reference_demonstrations", "--profile", "smoke", "--compare"]) == 0
+    assert "0 values differ" in capsys.readouterr().out
+    doc["values"]["n_strategies"] = 9  # as if the notebook had computed another number
+    (tmp_path / "smoke" / "reference_demonstrations.json").write_text(json.dumps(doc))
+    assert main(["run", "reference_demonstrations", "--profile", "smoke", "--compare"]) == 1
+    assert "n_strategies" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="no library function yet"):
+        study("no_such_notebook")
+    assert Result(timing=("*.ms_per_call",)).is_timing("gaussian.d2.n100.ms_per_call")

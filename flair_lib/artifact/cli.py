@@ -12,6 +12,7 @@
     flair book build --profile P --mathjax DIR    build the HTML book from the executed notebooks
     flair book check [--html DIR]                 every page in headless Chromium, network off
     flair claims [--json]                         the claims ledger in the terminal
+    flair run NOTEBOOK [--profile P] [--compare]  a table's results from its library function, no notebook
     flair results check                           every results file parses; list the stale ones
     flair results verify NOTEBOOK [--profile P]   re-run a notebook, compare value by value with results/
     flair cache keys [--profile P] [--json]       every artefact of a profile, its key and whether it is made
@@ -85,11 +86,10 @@ def _cmd_data_make(args) -> int:
     return 0
 
 
-def _cmd_notebooks_run(args) -> int:
-    from flair_lib.artifact.notebooks import run_notebooks
-
+def _parameters(items: list[str]) -> dict:
+    """``--set NAME=JSON`` items as a dict; a clear error for a bad one."""
     params = {}
-    for item in args.set:
+    for item in items:
         name, sep, value = item.partition("=")
         if not sep or not name.isidentifier():
             raise SystemExit(f"error: --set {item!r}: expected NAME=JSON, e.g. domains='[\"inverted_pendulum\"]'")
@@ -99,8 +99,47 @@ def _cmd_notebooks_run(args) -> int:
             params[name] = json.loads(value)
         except json.JSONDecodeError as e:
             raise SystemExit(f"error: --set {name}: the value is not JSON ({e.msg}): {value!r}") from None
-    run_notebooks(args.profile, only=args.only, parameters=params)
+    return params
+
+
+def _cmd_notebooks_run(args) -> int:
+    from flair_lib.artifact.notebooks import run_notebooks
+
+    run_notebooks(args.profile, only=args.only, parameters=_parameters(args.set))
     return 0
+
+
+def _cmd_run(args) -> int:
+    import tempfile
+
+    from flair_lib.artifact.profiles import get_profile
+    from flair_lib.artifact.results import Run, diff_values, load_results
+    from flair_lib.artifact.studies import STUDIES, study
+
+    names = list(STUDIES) if args.all else [args.notebook] if args.notebook else []
+    if not names:
+        raise SystemExit("error: name a notebook, or --all")
+    params, P, failed = _parameters(args.set), get_profile(args.profile), 0
+    for name in names:
+        mod = study(name)
+        with tempfile.TemporaryDirectory(prefix="flair-run-") as tmp:
+            run = Run(name, P, root=Path(tmp) if args.compare else None)
+            res = mod.compute(P, **params)
+            run.log_values(res.values)
+            path = run.save()
+            if not args.compare:
+                print(f"wrote {path}")
+                continue
+            notebook = load_results(name, args.profile)
+            if notebook is None:
+                raise SystemExit(f"error: results/{args.profile}/{name}.json: missing; run the notebook first")
+            fresh = json.loads(path.read_text())["values"]
+            diffs = [d for d in diff_values(notebook["values"], fresh) if not res.is_timing(d["key"])]
+        for d in diffs:
+            print(f"differs: {name}: {d['key']}: notebook {d['old']!r}, flair run {d['new']!r}", file=sys.stderr)
+        print(f"{name}: {len(diffs)} values differ from the notebook's results (timings left out)")
+        failed += bool(diffs)
+    return 1 if failed else 0
 
 
 def _cmd_notebooks_check(args) -> int:
@@ -264,6 +303,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demos", default="diayn", choices=["diayn", "reference"],
                    help="ours (DIAYN) or, on lunar_lander, the original authors' demonstrations")
     p.set_defaults(fn=_cmd_lifelong)
+    p = sub.add_parser("run", help="regenerate a table or figure's results without its notebook")
+    p.add_argument("notebook", nargs="?")
+    p.add_argument("--all", action="store_true", help="every notebook that has a library function")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--set", action="append", default=[], metavar="NAME=JSON", help="a parameter of the study")
+    p.add_argument("--compare", action="store_true",
+                   help="write nothing; compare the values with the notebook's results/<profile>/<notebook>.json")
+    p.set_defaults(fn=_cmd_run)
     res = sub.add_parser("results", help="the results files").add_subparsers(dest="action", required=True)
     p = res.add_parser("check", help="every results file parses (exit 1 if not); list the stale ones")
     p.set_defaults(fn=_cmd_results_check)

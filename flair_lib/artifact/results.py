@@ -70,6 +70,11 @@ class Run:
         node[last] = to_jsonable(value)
         return value
 
+    def log_values(self, values: dict[str, Any]) -> None:
+        """``log`` every dotted key of ``values`` (a study's ``Result.values``), in order."""
+        for key, value in values.items():
+            self.log(key, value)
+
     def figure(self, fig, name: str, caption: str, show: bool = True):
         """Save ``fig`` as ``<results>/<notebook>/<name>.png`` and show it with a caption that links
         the notebook and the results file that made it."""

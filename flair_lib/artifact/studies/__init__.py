@@ -1,0 +1,42 @@
+"""One library function per table or figure: a profile's settings in, its results out.
+
+Each study module has ``compute(profile, **parameters) -> Result``. A notebook calls it, logs
+``result.values`` into its results file, and shows, plots and explains ``result.tables``;
+``flair run NOTEBOOK --profile P`` calls the same function and writes the same values, so a table
+can be regenerated without a notebook. ``STUDIES`` lists the notebooks that have one.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+from dataclasses import dataclass, field
+from importlib import import_module
+from typing import Any
+
+STUDIES = ("kl_estimator_validation", "reference_demonstrations", "rollout_throughput", "table_tennis_vision")
+
+
+@dataclass
+class Result:
+    """``values``: dotted key -> JSON value, exactly what the results file holds; ``tables``: the
+    frames and arrays the notebook shows; ``timing``: key patterns that are wall-clock measurements
+    (they differ between runs, so comparisons leave them out)."""
+
+    values: dict[str, Any] = field(default_factory=dict)
+    tables: dict[str, Any] = field(default_factory=dict)
+    timing: tuple[str, ...] = ()
+
+    def log(self, key: str, value: Any) -> Any:
+        self.values[key] = value
+        return value
+
+    def is_timing(self, key: str) -> bool:
+        return any(fnmatch.fnmatchcase(key, p) for p in self.timing)
+
+
+def study(notebook: str):
+    """The study module of ``notebook``; a clear error for a notebook that has none yet."""
+    if notebook not in STUDIES:
+        raise SystemExit(f"error: {notebook}: no library function yet (studies: {', '.join(STUDIES)}); "
+                         f"run it with `flair notebooks run --only {notebook}`")
+    return import_module(f"{__name__}.{notebook}")
