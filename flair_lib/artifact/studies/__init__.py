@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from importlib import import_module
 from typing import Any
 
-STUDIES = ("kl_estimator_validation", "reference_demonstrations", "rollout_throughput", "table_tennis_vision")
+STUDIES = ("kl_estimator_validation", "reference_demonstrations", "rollout_throughput", "table_tennis_vision",
+           "table2_mixture_optimisers", "table6_bcd_ablation", "figure9_threshold_roc")
 
 
 @dataclass

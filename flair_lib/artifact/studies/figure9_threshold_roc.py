@@ -1,0 +1,56 @@
+"""``figure9_threshold_roc``: how well "best mixture KL > epsilon" predicts that a new strategy is better."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+from sklearn.metrics import roc_auc_score, roc_curve
+
+from flair_lib.artifact import experiments
+from flair_lib.artifact.profiles import Profile
+from flair_lib.artifact.studies import Result
+from flair_lib.base.seeding import int_seed
+from flair_lib.flair.threshold import threshold_cases
+from flair_lib.irl.train import train_airl
+
+DOMAIN = "inverted_pendulum"
+
+
+def _auc(y: np.ndarray, score: np.ndarray) -> float:
+    return roc_auc_score(y, score) if 0 < y.sum() < len(y) else np.nan
+
+
+def compute(P: Profile) -> Result:
+    """The cases (``flair.threshold``) on Inverted Pendulum's demonstrations with their own AIRL
+    strategies, and the ROC of the best mixture's KL as the score (with a bootstrap interval of
+    its AUC and the paper's epsilon as an operating point). Tables: ``cases``, ``roc``."""
+    res, L = Result(), P.lifelong
+    cfg = experiments.config_from_profile(DOMAIN, P.name)
+    ds = experiments.load_demos(DOMAIN, "diayn", P.name)
+    demos = [ds.transitions(i) for i in range(ds.n_demonstrations)]
+    strategies = [train_airl(DOMAIN, s, a, cfg.airl, P.seed, label=f"AIRL demo {i}")[0].policy
+                  for i, (s, a) in enumerate(demos)]
+    cases = pd.DataFrame(threshold_cases(DOMAIN, demos, strategies, cfg, L.roc_pools, L.roc_max_pool, P.seed))
+    res.log("cases", cases.to_dict(orient="records"))
+    res.log("n_cases", len(cases))
+    res.log("n_positive", int(cases["new is better"].sum()))
+    y, score = cases["new is better"].to_numpy(), cases["best mixture KL"].to_numpy()
+    res.tables.update(cases=cases, roc=None, config=cfg)
+    if 0 < y.sum() < len(y):
+        fpr, tpr, thr = roc_curve(y, score)
+        boot = stats.bootstrap((y, score), _auc, paired=True, vectorized=False, n_resamples=1000, method="percentile",
+                               random_state=int_seed(P.seed, "figure9", "bootstrap"))
+        eps = cfg.search.epsilon
+        res.log("auc", float(_auc(y, score)))
+        res.log("auc_ci", [float(boot.confidence_interval.low), float(boot.confidence_interval.high)])
+        res.log("paper_epsilon_operating_point", {"tpr": float((score[y] > eps).mean()),
+                                                  "fpr": float((score[~y] > eps).mean())})
+        res.log("roc", {"fpr": fpr, "tpr": tpr, "threshold": np.where(np.isfinite(thr), thr, np.nan)})
+        res.tables["roc"] = (fpr, tpr)
+    else:
+        res.log("auc", None)
+    new_kl = cases["new strategy KL"].to_numpy()
+    res.log("best_mixture_kl_range", [float(score.min()), float(score.max())])
+    res.log("new_strategy_kl_range", [float(new_kl.min()), float(new_kl.max())])
+    return res
