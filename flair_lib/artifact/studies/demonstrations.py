@@ -1,0 +1,97 @@
+"""``demonstrations``: the DIAYN demonstrations, test and scalability sets of every domain, described."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from flair_lib.artifact import demo_sets
+from flair_lib.artifact.profiles import Profile
+from flair_lib.artifact.studies import Result
+from flair_lib.base.paths import repo_root
+from flair_lib.base.seeding import seed_sequence
+from flair_lib.data import load_demoset
+from flair_lib.data.domains import EPSILON
+from flair_lib.demos.selection import failed_trajectories
+from flair_lib.flair.divergence import kl_knn, kl_matrix, near_duplicates
+from flair_lib.rl.experts import normalised
+from flair_lib.rl.policies import MixturePolicy
+from flair_lib.sim.rollout import rollout
+
+WEAK_COLUMNS = ["domain", "demonstration", "trajectories below threshold", "of", "worst return", "worst normalised"]
+
+
+def compute(P: Profile) -> Result:
+    """Per domain: returns, pairwise KL and near-duplicates, failing trajectories, the KL between
+    two recordings of one skill (the estimator's floor); the same KL summary for the authors' Lunar
+    Lander set. Tables: ``sets`` (domain -> (demonstrations, test set, scalability set)),
+    ``skills``, ``summary``, ``kls``, ``weak``, ``floor``, ``reference`` ((DemoSet, KL matrix))."""
+    D, res, profile = P.demos, Result(), P.name
+    sets, skills, summary, kls, weak_rows, floor_rows = {}, {}, [], {}, [], []
+    for domain in demo_sets.CONTROL_DOMAINS:
+        sk = demo_sets.skills(domain, profile)
+        ds = demo_sets.load(domain, "diayn", profile)
+        test = demo_sets.load(domain, "test_set", profile)
+        scal = demo_sets.load(domain, "scalability", profile)
+        sets[domain], skills[domain] = (ds, test, scal), sk
+        _, rnd, exp_ret = demo_sets.expert_and_reference_returns(domain, profile)
+        ret = np.array([ds.returns[ds.demo_index == i].mean() for i in range(ds.n_demonstrations)])
+        norm = normalised(ret, rnd, exp_ret)
+        m = kls[domain] = kl_matrix(ds)
+        dup = near_duplicates(m, EPSILON[domain])
+        failing = [int(i) for i in np.flatnonzero(norm < 0.5)]
+        # per trajectory, against the rule that chose the snapshots (each of its selection rollouts passes)
+        weak = failed_trajectories(ds, rnd, exp_ret, D.success_threshold)
+        weak_rows.extend({"domain": domain, **w} for w in weak)
+        off = m[~np.isnan(m)]
+        row = {"domain": domain, "demonstrations": ds.n_demonstrations, "trajectories": len(ds.demo_index),
+               "KL min": off.min(), "KL median": float(np.median(off)), "KL max": off.max(),
+               "epsilon": EPSILON[domain], "near-duplicate pairs": len(dup), "failing": len(failing),
+               "with a failed trajectory": len(weak),
+               "trajectories failed": sum(w["trajectories below threshold"] for w in weak),
+               "return min": ret.min(), "return max": ret.max(), "expert return": exp_ret, "random return": rnd,
+               "test-set trajectories": len(test.demo_index), "scalability demonstrations": scal.n_demonstrations}
+        summary.append(row)
+        for k in ("KL min", "KL median", "KL max", "return min", "return max", "expert return", "random return"):
+            res.log(f"{domain}.{k.lower().replace(' ', '_')}", row[k])
+        res.log(f"{domain}.returns", ret)
+        res.log(f"{domain}.normalised_returns", norm)
+        res.log(f"{domain}.near_duplicates", dup)
+        res.log(f"{domain}.failing", failing)
+        res.log(f"{domain}.weak_demonstrations", [w["demonstration"] for w in weak])
+        res.log(f"{domain}.trajectories_failed", row["trajectories failed"])
+        res.log(f"{domain}.kl_matrix", m)
+        res.log(f"{domain}.test_set_trajectories", len(test.demo_index))
+        res.log(f"{domain}.scalability_demonstrations", scal.n_demonstrations)
+        res.log(f"{domain}.skill_iteration", ds.provenance.get("skill_iteration"))
+        res.log(f"{domain}.make_wall_s", ds.provenance.get("make_wall_s"))
+        row["skill iteration used"] = ds.provenance.get("skill_iteration")
+
+    for domain in demo_sets.CONTROL_DOMAINS:  # the floor: two recordings of the same skill
+        pols, ds, n = skills[domain].policies, sets[domain][0], D.trajectories
+        again = rollout(domain, MixturePolicy.for_candidates(pols, np.eye(len(pols)), repeats=n), len(pols) * n,
+                        seed_sequence(P.seed, "noise-floor", domain))
+        floor = np.array([kl_knn(ds.pooled_states(k), again.state_samples(slice(k * n, (k + 1) * n)))
+                          for k in range(len(pols))])
+        cross = kls[domain][~np.isnan(kls[domain])]
+        above = int((cross > floor.max()).sum())
+        res.log(f"{domain}.kl_floor", floor)
+        res.log(f"{domain}.kl_floor_max", float(floor.max()))
+        res.log(f"{domain}.pairs_above_floor", above)
+        floor_rows.append({"domain": domain, "same skill: median": float(np.median(floor)),
+                           "same skill: max": float(floor.max()), "different skills: min": float(cross.min()),
+                           "different skills: median": float(np.median(cross)),
+                           "ordered pairs above the same-skill max": f"{above} of {cross.size}",
+                           "epsilon": EPSILON[domain]})
+
+    ref = load_demoset(repo_root() / "data" / "reference" / "lunar_lander_flair_original")
+    mref = kl_matrix(ref)
+    off = mref[~np.isnan(mref)]
+    res.log("reference_ll.kl_min", off.min())
+    res.log("reference_ll.kl_median", float(np.median(off)))
+    res.log("reference_ll.kl_max", off.max())
+    res.log("reference_ll.near_duplicates", len(near_duplicates(mref, EPSILON["lunar_lander"])))
+    res.tables.update(sets=sets, skills=skills, summary=pd.DataFrame(summary).set_index("domain"), kls=kls,
+                      weak=pd.DataFrame(weak_rows, columns=WEAK_COLUMNS),
+                      floor=pd.DataFrame(floor_rows).set_index("domain"), reference=(ref, mref))
+    return res
