@@ -78,3 +78,20 @@ def test_flair_run_writes_a_notebooks_results_without_the_notebook(tmp_path, mon
     with pytest.raises(SystemExit, match="no library function yet"):
         study("no_such_notebook")
     assert Result(timing=("*.ms_per_call",)).is_timing("gaussian.d2.n100.ms_per_call")
+
+
+def test_results_verify_reruns_a_notebook_and_compares_value_by_value(tmp_path, monkeypatch):
+    import json
+
+    from flair_lib.artifact.cli import main
+    from flair_lib.artifact.notebooks import verify
+
+    monkeypatch.setenv("FLAIR_RESULTS", str(tmp_path))
+    assert main(["run", "reference_demonstrations", "--profile", "smoke"]) == 0  # the "committed" file
+    assert verify("reference_demonstrations", "smoke") == []
+    path = tmp_path / "smoke" / "reference_demonstrations.json"
+    doc = json.loads(path.read_text())
+    doc["values"]["horizon"] = 499
+    path.write_text(json.dumps(doc))
+    assert verify("reference_demonstrations", "smoke") == [{"key": "horizon", "old": 499, "new": 500}]
+    assert json.loads(path.read_text())["values"]["horizon"] == 499  # the committed file is left as it was
