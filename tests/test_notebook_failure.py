@@ -77,6 +77,8 @@ def test_flair_run_writes_a_notebooks_results_without_the_notebook(tmp_path, mon
     assert "n_strategies" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="no library function yet"):
         study("no_such_notebook")
+    with pytest.raises(SystemExit, match="takes no such parameter"):
+        main(["run", "reference_demonstrations", "--profile", "smoke", "--set", "domains=[1]"])
     assert Result(timing=("*.ms_per_call",)).is_timing("gaussian.d2.n100.ms_per_call")
 
 

@@ -110,6 +110,7 @@ def _cmd_notebooks_run(args) -> int:
 
 
 def _cmd_run(args) -> int:
+    import inspect
     import tempfile
 
     from flair_lib.artifact.profiles import get_profile
@@ -122,6 +123,10 @@ def _cmd_run(args) -> int:
     params, P, failed = _parameters(args.set), get_profile(args.profile), 0
     for name in names:
         mod = study(name)
+        accepted = list(inspect.signature(mod.compute).parameters)[1:]
+        if unknown := sorted(set(params) - set(accepted)):
+            raise SystemExit(f"error: --set {', '.join(unknown)}: {name} takes no such parameter "
+                             f"(it takes: {', '.join(accepted) or 'none'})")
         with tempfile.TemporaryDirectory(prefix="flair-run-") as tmp:
             run = Run(name, P, root=Path(tmp) if args.compare else None)
             res = mod.compute(P, **params)
