@@ -84,3 +84,25 @@ def test_the_repository_root_does_not_depend_on_the_working_directory(tmp_path, 
     monkeypatch.delenv("FLAIR_ROOT", raising=False)
     monkeypatch.chdir(tmp_path)
     assert (repo_root() / "pyproject.toml").is_file() and (data_dir() / "MANIFEST.json").is_file()
+
+
+def test_a_run_writing_results_does_not_make_the_tree_dirty(tmp_path, monkeypatch):
+    import subprocess
+
+    from flair_lib.base.provenance import git_commit
+
+    def git(*a):
+        subprocess.run(["git", *a], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "results" / "quick").mkdir(parents=True)
+    (tmp_path / "results" / "quick" / "x.json").write_text("{}")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    git("add", "-A")
+    git("-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "c")
+    monkeypatch.setenv("FLAIR_ROOT", str(tmp_path))
+    assert git_commit()["dirty"] is False
+    (tmp_path / "results" / "quick" / "x.json").write_text('{"a": 1}')  # a notebook rewrote its results
+    assert git_commit()["dirty"] is False
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert git_commit()["dirty"] is True

@@ -27,7 +27,8 @@ def git_commit() -> dict:
 
     try:
         sha = run("rev-parse", "HEAD")
-        dirty = bool(run("status", "--porcelain", "--untracked-files=no"))
+        # results/ is written by the runs themselves (results/quick/ is committed): not a code change
+        dirty = bool(run("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)results"))
         return {"commit": sha, "dirty": dirty}
     except (OSError, subprocess.SubprocessError):
         return {"commit": None, "dirty": None}
