@@ -82,7 +82,7 @@ def _cmd_data_manifest(args) -> int:
 def _cmd_data_make(args) -> int:
     from flair_lib.artifact.registry import make_data
 
-    make_data(args.profile, overwrite=args.overwrite)
+    make_data(args.profile, overwrite=args.overwrite, domains=args.domain)
     return 0
 
 
@@ -275,6 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = data.add_parser("make", help="(re)generate the datasets of a profile")
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
     p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--domain", action="append", choices=["inverted_pendulum", "lunar_lander", "bipedal_walker"],
+                   help="only this domain's DIAYN sets (repeatable; a first run on two cores: one per process)")
     p.set_defaults(fn=_cmd_data_make)
 
     nbs = sub.add_parser("notebooks", help="the book's notebooks").add_subparsers(dest="action", required=True)

@@ -14,6 +14,7 @@ now, without training anything, and refuses a set made by another producer.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from flair_lib.artifact.profiles import get_profile
@@ -23,7 +24,7 @@ from flair_lib.base.provenance import note_use
 from flair_lib.data import DataFormatError, DemoSet, load_demoset, save_demoset
 from flair_lib.demos import diayn as demos_mod
 from flair_lib.demos.selection import select_successful
-from flair_lib.rl.experts import ExpertConfig, expert_key, reference_returns, train_expert
+from flair_lib.rl.experts import ExpertConfig, expert_key, expert_snapshots, reference_returns, train_expert
 from flair_lib.rl.trpo import TRPOConfig
 
 COMMITTED_PROFILE = "quick"  # the profile whose demonstrations are committed under data/demos/
@@ -50,9 +51,23 @@ class StaleDataset(DataFormatError):
     """A set on disk whose recorded producer is not the one the code would use now."""
 
 
+# the controller an expert starts from (DAgger) before TRPO: on the fixed-horizon reward, TRPO from
+# scratch learns to hover over the Lunar Lander's pad, never to land (book/settings.md)
+TEACHERS = {"lunar_lander": "heuristic_lander"}
+
+
 def expert_config(domain: str, profile: str) -> ExpertConfig:
-    lr = get_profile(profile).learning
-    return ExpertConfig(iterations=lr.expert_iterations[domain], episodes_per_iteration=lr.episodes)
+    """The profile's TRPO expert of ``domain``: the skills start from it, and it is the 1 of
+    normalised returns."""
+    p = get_profile(profile)
+    return ExpertConfig(iterations=p.learning.expert_iterations[domain], episodes_per_iteration=p.learning.episodes,
+                        teacher=TEACHERS.get(domain), snapshots=p.demos.test_snapshots)
+
+
+def scratch_config(domain: str, profile: str) -> ExpertConfig:
+    """The run learning the task from scratch whose snapshots make half the test set: the expert's
+    own run where the expert has no teacher (one training for both)."""
+    return replace(expert_config(domain, profile), teacher=None)
 
 
 def skills_key(domain: str, profile: str) -> str:
@@ -71,11 +86,14 @@ def set_key(domain: str, which: str, profile: str) -> str:
                 "test_set": {"trajectories_per_policy": d.test_trajectories},
                 "scalability": {"base": d.scalability_base, "mixtures": d.scalability_mixtures,
                                 "trajectories": d.scalability_trajectories}}[which]
-    selection = {"threshold": d.success_threshold, "episodes": d.selection_episodes,
+    selection = {"threshold": d.success_threshold[domain], "episodes": d.selection_episodes,
                  "eval_episodes": p.learning.eval_episodes}
+    inputs = [skills_key(domain, profile)]
+    if which == "test_set":
+        inputs.append(expert_key(domain, scratch_config(domain, profile), p.seed))
     return artefact_key(f"set-{which}", demos_mod.SET_VERSIONS[which],
                         {"domain": domain, "name": f"{domain}_{which}", "seed": p.seed, "recorded": recorded,
-                         "selection": selection}, [skills_key(domain, profile)])
+                         "selection": selection}, inputs)
 
 
 def expert_and_reference_returns(domain: str, profile: str, progress: bool = True):
@@ -97,7 +115,7 @@ def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills
     expert, rnd, exp_ret = expert_and_reference_returns(domain, profile, progress)
     sk = demos_mod.train_skills(domain, skill_config(domain, profile), p.seed, init=expert, progress=progress,
                                 init_key=expert_key(domain, expert_config(domain, profile), p.seed))
-    chosen = select_successful(sk, rnd, exp_ret, p.demos.success_threshold, p.demos.selection_episodes, p.seed)
+    chosen = select_successful(sk, rnd, exp_ret, p.demos.success_threshold[domain], p.demos.selection_episodes, p.seed)
     sk.selected = chosen
     sk.policies = [sk.snapshots[j] if j >= 0 else sk.policies[k] for k, j in enumerate(chosen)]
     return sk
@@ -109,7 +127,8 @@ def _record(sk: demos_mod.Skills, which: str, domain: str, profile: str) -> Demo
     if which == "diayn":
         ds = demos_mod.record_demonstrations(sk, d.trajectories, p.seed, name)
     elif which == "test_set":
-        ds = demos_mod.record_test_set(sk, d.test_trajectories, p.seed, name)
+        scratch, its = expert_snapshots(domain, scratch_config(domain, profile), p.seed)
+        ds = demos_mod.record_test_set(sk, d.test_trajectories, p.seed, name, scratch, its)
     else:
         ds = demos_mod.record_scalability_set(sk, d.scalability_base, d.scalability_mixtures,
                                               d.scalability_trajectories, p.seed, name)

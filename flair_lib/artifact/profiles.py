@@ -93,15 +93,23 @@ class Demos:
     skills: int = 10  # the paper's ten demonstrations per domain
     episodes_per_skill: int = 4  # per iteration
     trajectories: int = 3  # per demonstration (the original Lunar Lander file: 3 x 500 steps)
-    snapshot_every: int = 10  # iterations between the test set's policy snapshots
-    test_trajectories: int = 10  # per snapshot policy (the paper: 10 every 100 iterations)
+    snapshot_every: int = 10  # iterations between the skills' snapshots
+    # the task-reward test set: this many policies of a run learning the task from scratch (log-spaced
+    # in iteration) and as many skill snapshots, ``test_trajectories`` each (the paper: 10 per policy)
+    test_snapshots: int = 25
+    test_trajectories: int = 10
     scalability_base: int = 5
     scalability_mixtures: int = 95
     scalability_trajectories: int = 3
-    # normalised return (random 0, expert 1) a snapshot needs in every one of ``selection_episodes``
-    # rollouts to count as solving the task; 0.9 let fallen pendulums through (book/settings.md)
-    success_threshold: float = 0.99
+    # per domain, the normalised return (random 0, expert 1) a snapshot needs in every one of
+    # ``selection_episodes`` rollouts to count as solving the task; None: IP and BW 0.99 (0.9 let fallen
+    # pendulums through), LL 0.9 (a lander resting 30 steps later than the expert scores 0.96;
+    # book/settings.md)
+    success_threshold: dict | None = None
     selection_episodes: int = 5
+
+    def __post_init__(self):
+        object.__setattr__(self, "success_threshold", self.success_threshold or _per_domain(0.99, 0.9, 0.99))
 
 
 @dataclass(frozen=True)
@@ -250,8 +258,8 @@ PROFILES: dict[str, Profile] = {
         reference_demos=ReferenceDemos(trajectories_plotted=3),
         throughput=Throughput(ip_episodes=500, box2d_episodes=16, baseline_episodes=4, horizon_fraction=0.5),
         learning=Learning(expert_iterations=_per_domain(250, 300, 300), airl_iterations=_per_domain(400, 200, 200)),
-        demos=Demos(skill_iterations=_per_domain(100, 1000, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
-                    test_trajectories=2),
+        demos=Demos(skill_iterations=_per_domain(100, 300, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
+                    test_trajectories=4),
         mixture_optimisers=MixtureOptimisers(cap=300, seeds=3),
         lifelong=Lifelong(airl_iterations=_per_domain(400, 200, 200), msrd_iterations=_per_domain(20, 10, 10),
                           cap=_per_domain(300, 90, 90)),
@@ -267,8 +275,9 @@ PROFILES: dict[str, Profile] = {
         # of its dips (book/settings.md).
         learning=Learning(expert_iterations=_per_domain(250, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800),
                           seeds=5),
-        # 10 skills x 100 snapshots x 10 trajectories: the paper's 10,000 test trajectories
-        demos=Demos(skill_iterations=_per_domain(1000, 1000, 1000), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL),
+        # (500 from scratch + 500 skill snapshots) x 10 trajectories: the paper's 10,000 test trajectories
+        demos=Demos(skill_iterations=_per_domain(1000, 1000, 1000), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
+                    test_snapshots=500),
         mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
         lifelong=Lifelong(airl_iterations=_per_domain(600, 1000, 1800), msrd_iterations=_per_domain(400, 100, 100),
                           cap=_per_domain(2000, 900, 900)),

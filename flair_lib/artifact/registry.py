@@ -105,13 +105,15 @@ def list_datasets(profile: str = "quick") -> list[dict]:
     return rows
 
 
-def make_data(profile: str, overwrite: bool = False) -> None:
+def make_data(profile: str, overwrite: bool = False, domains: list[str] | None = None) -> None:
+    """Every generated data set of ``profile`` (only the DIAYN sets of ``domains``, when given)."""
     from flair_lib.artifact import demo_sets
 
-    for e in REGISTRY:
-        if e.make is not None:
-            e.make(profile, overwrite)
-    demo_sets.make_all(profile, overwrite)
+    if domains is None:
+        for e in REGISTRY:
+            if e.make is not None:
+                e.make(profile, overwrite)
+    demo_sets.make_all(profile, overwrite, domains=domains or demo_sets.CONTROL_DOMAINS)
     write_data_manifest()
 
 

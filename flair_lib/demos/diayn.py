@@ -16,12 +16,13 @@ together. The optimiser is the project's TRPO (on-policy, batched rollouts), not
 learner: rollouts are our cheap step, and one optimiser for experts, AIRL and skills keeps one code
 path to trust.
 
-Policies of varying success for the task-reward test set are snapshots of every skill taken every
-``snapshot_every`` iterations during training; the test set rolls them out again afterwards.
+The task-reward test set (``record_test_set``) needs policies from failure to success: half are
+snapshots of a run learning the task from scratch, half snapshots of the skills during training.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -34,13 +35,13 @@ from flair_lib.data import DemoSet
 from flair_lib.data.domains import get_domain
 from flair_lib.rl import training
 from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy, mlp
-from flair_lib.rl.trpo import TRPO, TRPOConfig, gae
+from flair_lib.rl.trpo import TRPO, TRPOConfig, fit_value
 from flair_lib.sim.rollout import rollout
 
 # Bump when the same config, seed and inputs would make other skills or other recorded arrays;
 # tests/test_fingerprints.py fails until the right one is bumped.
 SKILLS_VERSION = 1
-SET_VERSIONS = {"diayn": 1, "test_set": 1, "scalability": 1}
+SET_VERSIONS = {"diayn": 1, "test_set": 2, "scalability": 1}  # test_set 2: from scratch too
 
 
 @dataclass(frozen=True)
@@ -126,7 +127,7 @@ class SkillTrainer:
             sl = slice(k * e, (k + 1) * e)
             g = torch_generator(self.seed, "skill-v", i, k)
             if i < cfg.value_warmup:
-                _fit_value(opt, traj.states[sl], reward[sl], g)
+                fit_value(opt, traj.states[sl], reward[sl], g)
             else:
                 opt.update(traj.states[sl], traj.actions[sl], reward[sl], generator=g)
         if (i + 1) % cfg.snapshot_every == 0:
@@ -145,18 +146,6 @@ class SkillTrainer:
         self.disc.load_state_dict(st["disc"])
         self.disc_opt.load_state_dict(st["disc_opt"])
         self.snapshots = list(st["snapshots"])
-
-
-def _fit_value(opt: TRPO, states: np.ndarray, rewards: np.ndarray, g: torch.Generator) -> None:
-    """Fit ``opt``'s value baseline to GAE targets without a policy step: a warm-started policy
-    with an untrained baseline would otherwise take its first steps along noise."""
-    n, h = rewards.shape
-    s = torch.as_tensor(states, dtype=torch.float32)
-    with torch.no_grad():
-        v = opt.value(s.reshape(-1, s.shape[-1])).reshape(n, h + 1).double().numpy()
-    _, targets = gae(rewards.astype(np.float64), v, opt.cfg.gamma, opt.cfg.gae_lambda)
-    opt.value.fit(s[:, :-1].reshape(n * h, -1), torch.as_tensor(targets.reshape(-1), dtype=torch.float32),
-                  opt.value_opt, opt.cfg.value_epochs, opt.cfg.value_minibatch, g)
 
 
 @dataclass
@@ -237,20 +226,32 @@ def record_demonstrations(skills: Skills, trajectories: int, seed: int, name: st
 
 
 def record_test_set(skills: Skills, trajectories_per_policy: int, seed: int, name: str,
+                    scratch: Sequence[GaussianMLPPolicy] = (), scratch_iterations: Sequence[int] = (),
                     horizon: int | None = None) -> DemoSet:
-    """Trajectories with their ground-truth returns from every training snapshot of every skill
-    (policies of varying success, for the task-reward correlation); one 'demonstration' per snapshot
-    policy, labelled with its skill and training iteration."""
+    """Trajectories with their ground-truth returns, from failure to success (the task-reward
+    correlation needs the spread): ``scratch``, the policies of a run that learnt the task *from
+    scratch* (``flair_lib.rl.experts.expert_snapshots``: the untrained policy first), and as many of
+    the skills' training snapshots, evenly spaced over training (all of them when ``scratch`` is
+    empty). One 'demonstration' per policy, ``trajectories_per_policy`` trajectories each, labelled
+    with where the policy comes from."""
     k, every, n = len(skills.policies), skills.snapshot_every, trajectories_per_policy
+    m = len(skills.snapshots)
+    picked = (np.unique(np.linspace(0, m - 1, len(scratch)).round().astype(int)) if len(scratch) else np.arange(m))
+    pols = [*scratch, *(skills.snapshots[j] for j in picked)]
+    labels = [f"from scratch, iteration {i}" for i in scratch_iterations]
+    labels += [f"skill {j % k}, iteration {(j // k + 1) * every}" for j in picked]
+    if len(labels) != len(pols):
+        raise ValueError(f"scratch_iterations: expected {len(scratch)} iterations, got {len(scratch_iterations)}")
     trajs = []
-    for j in range(0, len(skills.snapshots), k):  # one snapshot (k policies) per engine call
-        pols = skills.snapshots[j:j + k]
-        trajs.append(rollout(skills.domain, MixturePolicy.for_candidates(pols, np.eye(len(pols)), repeats=n),
-                             len(pols) * n, seed_sequence(seed, "test-set", name, j), horizon=horizon))
-    labels = [f"skill {j % k}, iteration {(j // k + 1) * every}" for j in range(len(skills.snapshots))]
-    return _demoset(name, skills.domain, trajs, np.repeat(np.arange(len(skills.snapshots)), n),
-                    {"source": "flair_lib.demos.diayn.record_test_set (snapshots of DIAYN skills during training)",
-                     "skills_cache_key": skills.key, "seed": seed}, strategy_labels=labels)
+    for lo in range(0, len(pols), k):  # k policies per engine call
+        part = pols[lo:lo + k]
+        trajs.append(rollout(skills.domain, MixturePolicy.for_candidates(part, np.eye(len(part)), repeats=n),
+                             len(part) * n, seed_sequence(seed, "test-set", name, lo), horizon=horizon))
+    return _demoset(name, skills.domain, trajs, np.repeat(np.arange(len(pols)), n),
+                    {"source": "flair_lib.demos.diayn.record_test_set (policies learning the task from scratch, "
+                               "and snapshots of the DIAYN skills during training)",
+                     "skills_cache_key": skills.key, "seed": seed, "scratch_policies": len(scratch)},
+                    strategy_labels=labels)
 
 
 def scalability_weights(base: int, mixtures: int, seed: int) -> np.ndarray:

@@ -190,3 +190,16 @@ class TRPO:
         self.policy.load_state_dict(st["policy"])
         self.value.load_state_dict(st["value"])
         self.value_opt.load_state_dict(st["value_opt"])
+
+
+def fit_value(opt: TRPO, states: np.ndarray, rewards: np.ndarray, g: torch.Generator) -> None:
+    """Fit ``opt``'s value baseline to GAE targets of ``states`` (N, H + 1, d) and ``rewards``
+    (N, H) without a policy step: a warm-started policy with an untrained baseline would otherwise
+    take its first steps along noise."""
+    n, h = rewards.shape
+    s = torch.as_tensor(states, dtype=torch.float32)
+    with torch.no_grad():
+        v = opt.value(s.reshape(-1, s.shape[-1])).reshape(n, h + 1).double().numpy()
+    _, targets = gae(rewards.astype(np.float64), v, opt.cfg.gamma, opt.cfg.gae_lambda)
+    opt.value.fit(s[:, :-1].reshape(n * h, -1), torch.as_tensor(targets.reshape(-1), dtype=torch.float32),
+                  opt.value_opt, opt.cfg.value_epochs, opt.cfg.value_minibatch, g)

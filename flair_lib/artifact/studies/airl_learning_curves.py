@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from flair_lib.artifact import demo_sets
 from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import Result
 from flair_lib.base.seeding import seed_sequence
@@ -15,7 +16,7 @@ from flair_lib.flair.divergence import kl_knn
 from flair_lib.flair.metrics import policy_kl
 from flair_lib.irl.airl import expert_transitions
 from flair_lib.irl.train import train_airl
-from flair_lib.rl.experts import ExpertConfig, expert_demonstrations, normalised, reference_returns, train_expert
+from flair_lib.rl.experts import expert_demonstrations, normalised, reference_returns, train_expert
 from flair_lib.rl.policies import UniformRandomPolicy
 from flair_lib.sim.envs import make_base
 from flair_lib.sim.rollout import rollout
@@ -55,8 +56,7 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
     res.log("domains", list(domains))
     curves, rows, models, demosets, experts = {}, [], {}, {}, {}
     for domain in domains:
-        ecfg = ExpertConfig(iterations=L.expert_iterations[domain], episodes_per_iteration=L.episodes)
-        expert, expert_hist, _ = train_expert(domain, ecfg, seed=P.seed)
+        expert, expert_hist, _ = train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed)
         rnd, exp_ret = reference_returns(domain, expert, L.eval_episodes, P.seed)
         demos = expert_demonstrations(domain, expert, L.demos, L.trajectories_per_demo, P.seed, f"{domain}_expert")
         acfg = L.airl_config(domain)
@@ -88,8 +88,7 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
 
     # Inverted Pendulum's yardstick: how close to demonstration 0 do policies that solve the task get?
     domain = "inverted_pendulum"
-    ecfg = ExpertConfig(iterations=L.expert_iterations[domain], episodes_per_iteration=L.episodes)
-    second, _, _ = train_expert(domain, ecfg, seed=P.seed + 1)
+    second, _, _ = train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed + 1)
     space = make_base(domain).action_space
     demo0 = demosets[domain].transitions([0])[0][:, :-1].reshape(-1, DOMAINS[domain].obs_dim)
     candidates = {  # label: (results key, policy, mean actions?)

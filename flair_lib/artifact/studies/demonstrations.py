@@ -41,7 +41,7 @@ def compute(P: Profile) -> Result:
         dup = near_duplicates(m, EPSILON[domain])
         failing = [int(i) for i in np.flatnonzero(norm < 0.5)]
         # per trajectory, against the rule that chose the snapshots (each of its selection rollouts passes)
-        weak = failed_trajectories(ds, rnd, exp_ret, D.success_threshold)
+        weak = failed_trajectories(ds, rnd, exp_ret, D.success_threshold[domain])
         weak_rows.extend({"domain": domain, **w} for w in weak)
         off = m[~np.isnan(m)]
         row = {"domain": domain, "demonstrations": ds.n_demonstrations, "trajectories": len(ds.demo_index),
