@@ -4,7 +4,9 @@ exactly what its fingerprint below records, at the version its producer declares
 Keys are made of declared versions, never of source text (``flair_lib.base.cache.artefact_key``), so a
 change of behaviour that forgets its version bump would silently reuse stale cache entries. These
 tests catch that: the recorded sha256 no longer matches and the message names the constant to bump.
-After bumping it, record the new sha256 the failure prints. Fingerprints are exact float hashes,
+After bumping it, record the new sha256 the failure prints. A fingerprint that moves only because
+an upstream artefact changed (its key is one of the inputs, so the cache cannot mix them up) is
+re-recorded at the same version. Fingerprints are exact float hashes,
 taken on this project's machines (2-core x86_64, one torch thread); another CPU may need them
 recorded anew.
 """
@@ -29,32 +31,32 @@ from flair_lib.tabletennis import robot_airl, strike_policies, strikes, user_stu
 
 # kind -> (version constant, the version the fingerprint was recorded at, sha256)
 FINGERPRINTS = {
-    "expert/inverted_pendulum": ("flair_lib.rl.experts.EXPERT_VERSION", 1,
-        "5c0a77a044b7daa832173ecf24cef5d1d6ecb362440845d5c6c577f58b65ad0c"),
-    "expert/lunar_lander": ("flair_lib.rl.experts.EXPERT_VERSION", 1,
-        "9b0c630b7c04ef5f29959b786726703f792ff0b2309ac2423c20bed0528d8c35"),
-    "expert/bipedal_walker": ("flair_lib.rl.experts.EXPERT_VERSION", 1,
-        "5183aba1a340d80d8057a07d9411f187c74f980119108798b47c32a3cea5f850"),
+    "expert/inverted_pendulum": ("flair_lib.rl.experts.EXPERT_VERSION", 2,
+        "73dddeea9b945230e312f944cc642d2e6464949ce44a5f3124f91f6c26afe31b"),
+    "expert/lunar_lander": ("flair_lib.rl.experts.EXPERT_VERSION", 2,
+        "0fbb5ea3e9b427c8c100ed754a92bc5a7eb9d0c10ed3bd4bb0f5989cfb82a381"),
+    "expert/bipedal_walker": ("flair_lib.rl.experts.EXPERT_VERSION", 2,
+        "fe5c53ff0a00e111bab72f7f9625869465838378e9a59b2152baeb74ccbf49bd"),
     "skills": ("flair_lib.demos.diayn.SKILLS_VERSION", 1,
-        "a8974d2f5c1a3b2b444d919a3841cb8762c2207e6710b216b04b8ff08c9a7821"),
+        "e4f3f62bff33383ef4fa47c2b45783508f491ed3e7eeffe94d6816b65987665e"),
     "set-diayn": ("flair_lib.demos.diayn.SET_VERSIONS['diayn']", 1,
-        "7a5d0da1d12237bd87e75a87a7276a8880a94c713699361a52dd74a9cefd4e5f"),
-    "set-test_set": ("flair_lib.demos.diayn.SET_VERSIONS['test_set']", 1,
-        "2aaf76cacc4aa5c1c8addfc76c4168c0dee582a81f57216a085854fa2bb42433"),
+        "9d0b7cb48fc76de34b43f6cbc9dbb1219242befb0429527dae872f3684921e9a"),
+    "set-test_set": ("flair_lib.demos.diayn.SET_VERSIONS['test_set']", 2,
+        "32a27dbc2d30c8beacef7845680c45c7c290e16b705e4449205541e969254a2a"),
     "set-scalability": ("flair_lib.demos.diayn.SET_VERSIONS['scalability']", 1,
-        "49385b4c97bd53efe863950d9f5e1b1c3d1bbe8bbb055793972aa2805f2304d7"),
-    "airl": ("flair_lib.irl.train.AIRL_VERSION", 1,
-        "354205037357a78ef7a946df04fa02691ae0ffae87cc4ca2be2fce35550dd548"),
-    "msrd": ("flair_lib.irl.msrd.MSRD_VERSION", 1,
-        "2b1e357b838111921a8aedfd809ddcb2861ef45339d0e8f75cb21887c370d843"),
-    "lifelong": ("flair_lib.flair.LIFELONG_VERSION", 1,
-        "8d9e89c87cc6ea1ac74277dd1ded19050d43d444e7e2f43a65f8a6a08fe164cf"),
+        "29d3c9482f4d3c9309ca6fe8dd01e0dc30577a81d2f39ae4e6f65e9f40ff0263"),
+    "airl": ("flair_lib.irl.train.AIRL_VERSION", 2,
+        "d52f87bcf8cfd946c1b55a9128c7f1575fb480e374e8f60c5416043dcee8e8f3"),
+    "msrd": ("flair_lib.irl.msrd.MSRD_VERSION", 2,
+        "b6bbb84a7ea0eb333387252c2dcf1cd2878d1364444fa93c469006cb111f3e09"),
+    "lifelong": ("flair_lib.flair.LIFELONG_VERSION", 2,
+        "790c9feb8134ad622d79424edc7a42a664ac0134ba52d5b76a6d44fe9aa097b6"),
     "strike": ("flair_lib.tabletennis.strike_policies.STRIKE_VERSION", 1,
-        "c15d4954789816cfdffe1e1eeb73c9581a21d16831fa1900943c60eb2d56163c"),
+        "bb71e739999a565768f99abced8435d6297525bacd16c6f45fae9f5f343dc8a7"),
     "scratch": ("flair_lib.tabletennis.user_study.SCRATCH_VERSION", 1,
-        "8cf732a75694cce6da692d76bbbfc429bbd671d9f78396c6625f7a04feca3cd8"),
+        "b0d31a18afa6d88ff5d6073554d27711d4134eb909aef2016afb26f0571c1984"),
     "tt_airl": ("flair_lib.tabletennis.robot_airl.TT_AIRL_VERSION", 1,
-        "a98fd463183162127537ee0b05883ceca31c13c4d2317e49079c9091fc291019"),
+        "2e17f4b4b9df392465ea10d0cd7b07d6dd3adb0c06eac94bcce3baa1f6990323"),
 }
 
 
@@ -118,24 +120,27 @@ def test_airl():
     states, actions = _ip_demos().transitions([0])
     model, _, _ = airl_train.train_airl("inverted_pendulum", states, actions, TINY_AIRL, seed=0, progress=False)
     tensors = {"policy": model.policy.state_dict(), "reward": model.disc.reward.state_dict(),
-               "shaping": model.disc.shaping.state_dict()}
+               "shaping": model.disc.shaping.state_dict(), "value": model.trpo.value.state_dict(),
+               "fusion": model.fusion.tensors()[0]}
     check("airl", airl_train.AIRL_VERSION, cache.tensors_sha256(tensors))
 
 
 def test_msrd():
     ds = _ip_demos()
     pols = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(k)) for k in range(2)]
-    m = MSRD("inverted_pendulum", pols, [ds.transitions([i]) for i in range(2)], np.eye(2), [0, 1],
-             MSRDConfig(iterations=2, episodes_per_iteration=1), seed=0)
-    for i in range(2):
-        m.iteration(i)
+    m = MSRD("inverted_pendulum", 4, 1, MSRDConfig(iterations=2, episodes_per_iteration=1, fusion_size=20,
+                                                   fusion_steps=10), seed=0)
+    for p in pols:
+        m.add_strategy(p)
+    m.set_demonstrations([ds.transitions([i]) for i in range(2)], np.eye(2), [0, 1])
+    m.train(2)
     tensors = {"task": m.task.state_dict(), "strategy": m.strategy.state_dict(), "shaping": m.shaping.state_dict(),
                "policies": {str(j): p.state_dict() for j, p in enumerate(pols)}}
     check("msrd", MSRD_VERSION, cache.tensors_sha256(tensors))
 
 
 def test_lifelong():
-    cfg = flair.FlairConfig(airl=AIRLConfig(iterations=1, episodes_per_iteration=1, fusion_size=4),
+    cfg = flair.FlairConfig(airl=AIRLConfig(iterations=1, episodes_per_iteration=1, fusion_size=4, reward_l2=0.01),
                             msrd=MSRDConfig(iterations=1, episodes_per_iteration=1),
                             search=SearchConfig(batch=2, cap=4, epsilon=-1e9), start_msrd=2)
     learner = flair.run("inverted_pendulum", _ip_demos(), [1, 0], cfg, seed=0, progress=False)

@@ -1,5 +1,7 @@
 """MSRD + BCD and the lifelong loop, on tiny budgets."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -7,8 +9,9 @@ import torch
 from flair_lib import flair
 from flair_lib.artifact import experiments
 from flair_lib.data import DemoSet
-from flair_lib.flair.metrics import cosine_distance, predicted_weights
+from flair_lib.flair.metrics import cosine_distance, predicted_weights, strategy_cosine_distances
 from flair_lib.flair.mixture import SearchConfig
+from flair_lib.irl import train as airl_train
 from flair_lib.irl.airl import AIRLConfig
 from flair_lib.irl.msrd import MSRD, MSRDConfig
 from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy
@@ -80,18 +83,71 @@ def test_resume_after_interruption_gives_the_same_record(tmp_path, monkeypatch):
         flair.run("inverted_pendulum", ds, [2, 1, 0], _cfg(), seed=1, checkpoint=ck, progress=False)
 
 
+def _msrd(pols, demos, weights, pure, cfg):
+    m = MSRD("inverted_pendulum", 4, 1, cfg, 0)
+    for p in pols:
+        m.add_strategy(p)
+    m.set_demonstrations(demos, weights, pure)
+    return m
+
+
 def test_msrd_bcd_step_and_weights_shape_are_checked():
     ds = _demos(2)
     pols = [GaussianMLPPolicy(4, 1, init_log_std=-2, generator=torch.Generator().manual_seed(k)) for k in range(2)]
     demos = [ds.transitions(i) for i in range(2)]
     with pytest.raises(ValueError, match="weights"):
-        MSRD("inverted_pendulum", pols, demos, np.eye(3), [0, 1], MSRDConfig(), 0)
-    m = MSRD("inverted_pendulum", pols, demos, np.eye(2), [0, 1], MSRDConfig(iterations=1, episodes_per_iteration=1), 0)
+        _msrd(pols, demos, np.eye(3), [0, 1], MSRDConfig())
+    with pytest.raises(ValueError, match="l2"):
+        MSRDConfig(l2="max")
+    m = _msrd(pols, demos, np.eye(2), [0, 1], MSRDConfig(iterations=1, episodes_per_iteration=1, fusion_size=4))
     before = [p.clone() for p in m.task.parameters()]
     stats = m.iteration(0)
     assert set(stats) == {"return", "disc_acc", "bcd_loss"}
     assert any((a != b).any() for a, b in zip(before, m.task.parameters(), strict=True))  # distilled once
     assert m.strategy_rewards(demos[0][0]).shape == (2, *demos[0][0].shape[:2])
+    assert m.fusion[0].size > 0  # the iteration's rollouts join the strategy's fusion buffer
+
+
+def test_msrd_l2_is_summed_over_the_batch_as_the_authors_code():
+    """The authors' dmsrd.py: ``l2 * reduce_sum(square(r))`` over the 32 + 32 samples, 64x a mean."""
+    ds = _demos(2)
+    pols = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(k)) for k in range(2)]
+    demos = [ds.transitions(i) for i in range(2)]
+    r = torch.full((64,), 2.0)
+    m = _msrd(pols, demos, np.eye(2), [0, 1], MSRDConfig())
+    assert float(m._l2(r)) == pytest.approx(64 * 4.0)
+    assert float(_msrd(pols, demos, np.eye(2), [0, 1], MSRDConfig(l2="mean"))._l2(r)) == pytest.approx(4.0)
+
+
+def test_a_new_strategy_carries_its_airl_into_msrd():
+    """r_S is the AIRL's reward net (trained with MSRD's L2), with its shaping net, value baseline and
+    fusion buffer: MSRD starts from what AIRL learnt, not from initialisation."""
+    smoke = experiments.config_from_profile("inverted_pendulum", "smoke")
+    assert smoke.airl.reward_l2 == smoke.msrd.strategy_l2 > 0
+    ds = _demos(2)
+    learner = flair.run("inverted_pendulum", ds, [0, 1], _cfg(start_msrd=9), seed=1, progress=False)  # no MSRD yet
+    states, actions = ds.transitions(0)
+    model, _, built = airl_train.train_airl("inverted_pendulum", states, actions, learner.cfg.airl, 1, progress=False)
+    assert not built  # the learner's own strategy, from the cache
+    m = learner.msrd
+    for name, got, want in (("r_S", m.strategy[0], model.disc.reward), ("h", m.shaping[0], model.disc.shaping),
+                            ("V", m.trpo[0].value, model.trpo.value)):
+        for a, b in zip(got.state_dict().values(), want.state_dict().values(), strict=True):
+            assert torch.equal(a, b), name
+    assert m.fusion[0].size == model.fusion.size > 0
+    np.testing.assert_array_equal(m.fusion[0].s[: m.fusion[0].size], model.fusion.s[: model.fusion.size])
+
+
+def test_airl_reward_l2_is_a_sum_and_off_by_default():
+    assert AIRLConfig().reward_l2 == 0.0
+    ds = _demos(1)
+    states, actions = ds.transitions(0)
+    cfg = AIRLConfig(iterations=1, episodes_per_iteration=1, fusion_size=4)
+    plain, _, _ = airl_train.train_airl("inverted_pendulum", states, actions, cfg, 2, progress=False)
+    reg, _, _ = airl_train.train_airl("inverted_pendulum", states, actions, replace(cfg, reward_l2=0.01), 2,
+                                      progress=False)
+    a, b = plain.disc.reward.state_dict(), reg.disc.reward.state_dict()
+    assert any(not torch.equal(a[k], b[k]) for k in a)
 
 
 def test_equation_3_labels_and_cosine_distance():
@@ -100,6 +156,18 @@ def test_equation_3_labels_and_cosine_distance():
     np.testing.assert_allclose(c, [[1.0, 0.25], [0.5, 1.0]])
     np.testing.assert_allclose(cosine_distance(np.array([[1.0, 0.0]]), np.array([[2.0, 0.0]])), [0.0], atol=1e-12)
     np.testing.assert_allclose(cosine_distance(np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]])), [1.0])
+
+
+def test_equation_3_is_per_strategy_not_per_demonstration():
+    """C_i is strategy i's vector over the demonstrations (the supplementary; the authors' ablation
+    script): a strategy whose reward ranks the demonstrations as its weights do scores 0, whatever
+    the rows look like."""
+    w = np.array([[1.0, 0.0], [0.5, 0.5], [0.0, 1.0]])  # (demonstrations, strategies)
+    c = np.array([[1.0, 0.0], [0.5, 0.5], [0.0, 1.0]]) * np.array([[1.0, 2.0]])  # columns scaled: same direction
+    np.testing.assert_allclose(strategy_cosine_distances(w, c), [0.0, 0.0], atol=1e-12)
+    assert cosine_distance(w, c)[1] > 0.05  # the per-demonstration rows would call strategy 1's scale an error
+    with pytest.raises(ValueError, match="shape"):
+        strategy_cosine_distances(w, c[:2])
 
 
 _CHILD = """

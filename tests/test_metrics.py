@@ -48,13 +48,15 @@ def test_task_reward_correlation_signs_and_shape_checks():
 def test_evaluate_learner_gives_one_row_per_demonstration():
     ds = _demos()
     learner = flair.run("inverted_pendulum", ds, [2, 0, 1], _cfg(start_msrd=1), seed=1, progress=False)
-    assert learner.msrd is not None  # MSRD ran, so every metric is defined
+    assert learner.distilled  # MSRD ran, so every metric is defined
     test = type("T", (), {"observations": ds.observations, "returns": ds.rewards.sum(1) if ds.rewards is not None
                           else -np.abs(ds.observations[..., 1]).sum(1)})
     df, scalars = metrics.evaluate_learner(learner, episodes=2, seed=0, test=test)
     assert list(df["demo"]) == [2, 0, 1] and df["pure"].sum() == len(learner.strategies)
     assert np.isfinite(df[["return", "log_likelihood", "kl"]].to_numpy()).all()
     assert scalars["strategies"] == len(learner.strategies)
-    assert df["cosine_distance"].between(0, 1).all() and -1 <= scalars["task_reward_correlation"] <= 1
+    assert 0 <= scalars["cosine_distance"] <= 1 and 0 <= scalars["cosine_distance_combined"] <= 1
+    assert len(scalars["cosine_distance_per_strategy"]) == len(learner.strategies)
+    assert -1 <= scalars["task_reward_correlation"] <= 1
     again, _ = metrics.evaluate_learner(learner, episodes=2, seed=0, test=test)
     np.testing.assert_array_equal(df["return"], again["return"])  # seeded

@@ -39,8 +39,10 @@ def config_from_profile(domain: str, profile: str, bcd: bool = True) -> FlairCon
     """The loop's settings for ``domain`` at ``profile`` (``flair_lib.artifact.profiles.Lifelong``)."""
     p = get_profile(profile)
     lf, lr = p.lifelong, p.learning
-    airl = lr.airl_config(domain, lf.airl_iterations[domain])
-    msrd = replace(MSRDConfig(iterations=lf.msrd_iterations[domain], episodes_per_iteration=lr.episodes), bcd=bcd)
+    msrd = MSRDConfig(iterations=lf.msrd_iterations[domain], episodes_per_iteration=lr.episodes, bcd=bcd,
+                      fusion_size=lr.fusion_size)
+    # a new strategy's AIRL trains its strategy reward with MSRD's L2 (the authors' code)
+    airl = replace(lr.airl_config(domain, lf.airl_iterations[domain]), reward_l2=msrd.strategy_l2)
     return FlairConfig(airl=airl, msrd=msrd, search=SearchConfig(batch=lf.batch[domain], cap=lf.cap[domain],
                                                                  epsilon=lf.epsilon[domain]),
                        rollouts=lf.rollouts[domain], start_msrd=lf.start_msrd)

@@ -141,6 +141,11 @@ class Lifelong:
     eval_episodes: int = 10  # rollouts per demonstration when scoring a finished run (flair_lib.flair.metrics)
     roc_pools: int = 4  # Figure 9: random pools of other demonstrations' strategies per demonstration
     roc_max_pool: int = 4  # Figure 9: strategies in a pool at most
+    floor_nets: int = 20  # untrained reward nets whose task-reward correlation is the floor beside a learned one
+    # Table 6's known-weights check (IP): the scalability set's 5 base skills as strategies, their
+    # pure demonstrations and this many mixtures, MSRD for this many iterations per arm
+    check_mixtures: int = 10
+    check_iterations: int = 100
 
     def __post_init__(self):
         from flair_lib.data.domains import EPSILON
@@ -243,7 +248,8 @@ PROFILES: dict[str, Profile] = {
         lifelong=Lifelong(airl_iterations=_per_domain(2, 2, 2), msrd_iterations=_per_domain(1, 1, 1),
                           cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3),
                           eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2, max_demos=3,
-                          epsilon=_per_domain(-1e9, -1e9, -1e9)),  # smoke: always try a new strategy
+                          epsilon=_per_domain(-1e9, -1e9, -1e9),  # smoke: always try a new strategy
+                          floor_nets=2, check_mixtures=1, check_iterations=1),
         table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, demo_replays=2, augment_episodes=2,
                                  dagger_iterations=1, dagger_episodes=1, fit_epochs=100, eval_episodes=1,
                                  strike_launches=2),
@@ -280,7 +286,7 @@ PROFILES: dict[str, Profile] = {
                     test_snapshots=500),
         mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
         lifelong=Lifelong(airl_iterations=_per_domain(600, 1000, 1800), msrd_iterations=_per_domain(400, 100, 100),
-                          cap=_per_domain(2000, 900, 900)),
+                          cap=_per_domain(2000, 900, 900), check_iterations=400),
         table_tennis=TableTennis(vision_launches=100, dagger_iterations=20, dagger_episodes=10, eval_episodes=10,
                                  strike_launches=100),
         user_study=UserStudy(airl_participants=28),

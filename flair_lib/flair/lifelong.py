@@ -8,7 +8,8 @@ For each new demonstration:
 3. else train a new AIRL policy on the demonstration alone and estimate its KL the same way; add it
    as a strategy only if its KL is lower than the best mixture's, else record the mixture;
 4. when a strategy is added, every earlier weight vector gets a 0 appended and the new
-   demonstration a one-hot vector;
+   demonstration a one-hot vector; the strategy joins MSRD with what its AIRL trained (its reward
+   as r_S, trained with MSRD's L2, shaping net, value baseline and fusion buffer);
 5. from ``start_msrd`` strategies on, MSRD + BCD over all strategies after every demonstration.
 
 Every decision is recorded with every candidate tried, the episodes spent and the wall time; the
@@ -35,7 +36,7 @@ from flair_lib.rl.policies import GaussianMLPPolicy
 
 # Bump when the same config, seed, order and demonstrations would make another lifelong record;
 # tests/test_fingerprints.py fails until it is bumped.
-LIFELONG_VERSION = 1
+LIFELONG_VERSION = 2  # 2: strategies carry their AIRL into MSRD, which persists
 
 
 @dataclass(frozen=True)
@@ -63,14 +64,21 @@ class Flair:
     records: list[dict] = field(default_factory=list)
     msrd: MSRD | None = None
 
+    @property
+    def distilled(self) -> bool:
+        """Whether MSRD + BCD has run (from ``start_msrd`` strategies on): the task and strategy
+        rewards mean something only then."""
+        return any("msrd_episodes" in r for r in self.records)
+
     def _kl_objective(self, states: np.ndarray, policies, tag) -> MixtureObjective:
         return MixtureObjective.for_trajectories(self.domain, policies, states, self.cfg.rollouts,
                                                  int_seed(self.seed, "flair-kl", *tag))
 
     def _new_strategy(self, demo_id: int, states, actions):
+        """A new strategy's AIRL model, trained on this demonstration alone (cached)."""
         model, _, _ = airl_train.train_airl(self.domain, states, actions, self.cfg.airl, self.seed,
                                          label=f"AIRL demo {demo_id}")
-        return model.policy
+        return model
 
     def observe(self, demo_id: int, states: np.ndarray, actions: np.ndarray) -> dict:
         """Process one demonstration: ``states`` (N, H + 1, d), ``actions`` (N, H, a)."""
@@ -96,12 +104,12 @@ class Flair:
                 rec.update(decision="mixture", reason=f"best KL {res.best_kl:.3g} < epsilon {cfg.search.epsilon:g}",
                            new_kl=None)
             else:
-                pol = self._new_strategy(demo_id, states, actions)
-                new_kl = float(self._kl_objective(states, [pol], ("new", demo_id))(np.ones((1, 1)))[0])
+                model = self._new_strategy(demo_id, states, actions)
+                new_kl = float(self._kl_objective(states, [model.policy], ("new", demo_id))(np.ones((1, 1)))[0])
                 rec.update(new_kl=new_kl, airl_episodes=cfg.airl.iterations * cfg.airl.episodes_per_iteration,
                            mixture_episodes=res.episodes + cfg.rollouts)
                 if new_kl < res.best_kl:
-                    self._add(pol)
+                    self._add(model)
                     rec.update(decision="new strategy",
                                reason=f"best mixture KL {res.best_kl:.3g} >= epsilon; new policy's {new_kl:.3g} lower")
                 else:
@@ -117,31 +125,26 @@ class Flair:
         self.records.append(rec)
         return rec
 
-    def _add(self, policy: GaussianMLPPolicy) -> None:
+    def _add(self, model) -> None:
+        """Strategy K from a trained ``AIRL`` model: its policy, and its nets into MSRD."""
+        if self.msrd is None:
+            d = get_domain(self.domain)
+            self.msrd = MSRD(self.domain, d.obs_dim, d.act_dim, self.cfg.msrd, int_seed(self.seed, "flair-msrd"))
         self.weights = [np.append(w, 0.0) for w in self.weights]  # earlier demonstrations: weight 0 on it
-        self.strategies.append(policy)
+        self.strategies.append(model.policy)
+        self.msrd.add_strategy(model.policy, model)
         self.pure.append(len(self.demos) - 1)
         self.weights.append(np.eye(len(self.strategies))[-1])
 
     def _run_msrd(self, demo_id: int) -> None:
-        old = self.msrd
-        self.msrd = MSRD(self.domain, self.strategies, self.demos, np.stack(self.weights), self.pure, self.cfg.msrd,
-                         int_seed(self.seed, "flair-msrd", demo_id))
-        if old is not None:  # keep what was learnt: the task reward and the earlier strategies' nets
-            self.msrd.task.load_state_dict(old.task.state_dict())
-            for j in range(len(old.strategy)):
-                self.msrd.strategy[j].load_state_dict(old.strategy[j].state_dict())
-                self.msrd.shaping[j].load_state_dict(old.shaping[j].state_dict())
-        for i in range(self.cfg.msrd.iterations):
-            self.msrd.iteration(i)
+        self.msrd.set_demonstrations(self.demos, np.stack(self.weights), self.pure)
+        self.msrd.train(self.cfg.msrd.iterations, tag=demo_id)
 
     # -- checkpoints: tensors and plain containers only (read back with weights_only=True) --
     def state(self) -> dict:
         return {"strategies": [p.state_dict() for p in self.strategies], "demo_ids": self.demo_ids,
                 "weights": [w.tolist() for w in self.weights], "pure": self.pure, "records": self.records,
-                "msrd": None if self.msrd is None else {"task": self.msrd.task.state_dict(),
-                                                        "strategy": [m.state_dict() for m in self.msrd.strategy],
-                                                        "shaping": [m.state_dict() for m in self.msrd.shaping]}}
+                "msrd": None if self.msrd is None else self.msrd.state()}
 
     def load_state(self, st: dict, demos: list[tuple[np.ndarray, np.ndarray]]) -> None:
         s = get_domain(self.domain)
@@ -151,12 +154,9 @@ class Flair:
         self.weights = [np.asarray(w) for w in st["weights"]]
         self.demos = demos
         if st["msrd"] is not None:
-            self.msrd = MSRD(self.domain, self.strategies, self.demos, np.stack(self.weights), self.pure,
-                             self.cfg.msrd, 0)
-            self.msrd.task.load_state_dict(st["msrd"]["task"])
-            for j, (a, b) in enumerate(zip(st["msrd"]["strategy"], st["msrd"]["shaping"], strict=True)):
-                self.msrd.strategy[j].load_state_dict(a)
-                self.msrd.shaping[j].load_state_dict(b)
+            self.msrd = MSRD(self.domain, s.obs_dim, s.act_dim, self.cfg.msrd, int_seed(self.seed, "flair-msrd"))
+            self.msrd.load_state(st["msrd"], self.strategies)
+            self.msrd.set_demonstrations(self.demos, np.stack(self.weights), self.pure)
 
 
 def lifelong_key(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int) -> str:

@@ -5,8 +5,9 @@ Per demonstration, with the policy a method uses for it (a strategy, or a mixtur
 - ``log_likelihood``: the demonstration's actions under the moment-matched mixture Gaussian with
   every strategy's std fixed (``policies.mixture_log_likelihood``), summed over all its steps;
 - ``return_and_kl``: the policy's mean environment return and ``kl_knn(demonstration || policy)``;
-- ``predicted_weights`` / ``cosine_distance``: Equation 3, the weights the strategy rewards predict
-  against the mixture weights.
+- ``predicted_weights`` / ``strategy_cosine_distances``: Equation 3, per *strategy*: strategy i's
+  normalised reward on every demonstration (C_i) against its weight in every demonstration, from
+  r_S (as the supplementary writes it) or r_T + r_S (``combined``, the authors' ablation script).
 
 Per method: ``task_reward_correlation``, Pearson's r between a learned reward summed over each test
 trajectory and the trajectory's ground-truth return.
@@ -59,46 +60,63 @@ def task_reward_correlation(reward: Callable[[np.ndarray], np.ndarray], observat
 
 
 def predicted_weights(strategy_rewards: np.ndarray) -> np.ndarray:
-    """Supplementary Equation 3's labels: ``C[i, j] = exp(R_S_i(tau_j)) / max_k exp(R_S_i(tau_k))``
-    from ``strategy_rewards[i, j]``, strategy i's reward on demonstration j *averaged over steps*
-    (as BCD trains ``exp(mean_t r_S)`` to match the weights; the supplementary writes R without
-    saying sum or mean). Returned transposed, ``(demonstrations, strategies)``, to compare with
-    the mixture weights row by row (Figures 3-5 show this matrix)."""
+    """Supplementary Equation 3's C: ``C[i, j] = exp(R_i(tau_j)) / max_k exp(R_i(tau_k))`` from
+    ``strategy_rewards[i, j]``, strategy i's reward on demonstration j *averaged over steps* (as BCD
+    trains ``exp(mean_t r_S)`` to match the weights, and as the authors' ablation script does).
+    Returned transposed, ``(demonstrations, strategies)``: the paper's heatmaps (Figures 3-5)."""
     r = np.asarray(strategy_rewards, dtype=np.float64)
     c = np.exp(r - r.max(axis=1, keepdims=True))  # the max over k, in log space for stability
     return c.T
 
 
 def cosine_distance(w: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Equation 3, row by row: ``1 - w . c / (|w| |c|)``."""
+    """Row by row: ``1 - w . c / (|w| |c|)``."""
     w, c = np.atleast_2d(w), np.atleast_2d(c)
     return 1 - (w * c).sum(1) / (np.linalg.norm(w, axis=1) * np.linalg.norm(c, axis=1))
 
 
-def normalised_strategy_rewards(learner) -> np.ndarray | None:
+def strategy_cosine_distances(weights: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Equation 3 per strategy: for every strategy i, the cosine distance between its column of the
+    mixture ``weights`` (demonstrations, strategies) and its column of ``c`` (the same shape,
+    ``predicted_weights``); ``(strategies,)``."""
+    w, c = np.asarray(weights, dtype=np.float64), np.asarray(c, dtype=np.float64)
+    if w.shape != c.shape or w.ndim != 2:
+        raise ValueError(f"expected weights and C of one shape (demonstrations, strategies), got {w.shape} and {c.shape}")
+    return cosine_distance(w.T, c.T)
+
+
+def normalised_strategy_rewards(learner, combined: bool = False) -> np.ndarray | None:
     """Figures 3-5's matrix for a finished ``flair.Flair``: ``predicted_weights`` of every strategy's
-    per-step mean reward on every demonstration, ``(demonstrations, strategies)``; None before MSRD."""
-    if learner.msrd is None:
+    per-step mean reward (r_S, or with ``combined`` r_T + r_S) on every demonstration (averaged over
+    its trajectories), ``(demonstrations, strategies)``; None before MSRD has run."""
+    if not learner.distilled:
         return None
-    means = np.stack([[r.mean() for r in learner.msrd.strategy_rewards(s[:, :-1])] for s, _ in learner.demos], 1)
+    means = np.stack([learner.msrd.strategy_rewards(s[:, :-1], combined).mean(axis=(1, 2)) for s, _ in learner.demos],
+                     1)
     return predicted_weights(means)
 
 
 def evaluate_learner(learner, episodes: int, seed: int, test=None) -> tuple[pd.DataFrame, dict]:
     """Every metric of a finished ``flair.Flair``: a tidy frame with one row per demonstration (its
-    position in arrival order, id, weights, return, log-likelihood, KL, cosine distance) and the
-    per-method scalars (the task-reward correlation on ``test``, a ``DemoSet`` with returns, if the
-    learner has a task reward; the number of strategies)."""
+    position in arrival order, id, weights, return, log-likelihood, KL) and the per-method scalars
+    (the number of strategies; once MSRD has run, Equation 3's cosine distance averaged over the
+    strategies, from r_S and from r_T + r_S, and the task-reward correlation on ``test``, a
+    ``DemoSet`` with returns)."""
     rows, strat = [], learner.strategies
-    c = normalised_strategy_rewards(learner)  # (demonstrations, strategies)
     for pos, ((states, actions), w) in enumerate(zip(learner.demos, learner.weights, strict=True)):
         ret, kl = return_and_kl(learner.domain, strat, w, states, episodes, int_seed(seed, "evaluate", pos))
         rows.append({"position": pos, "demo": learner.demo_ids[pos], "weights": np.round(w, 3).tolist(),
                      "pure": pos in learner.pure, "return": ret,
-                     "log_likelihood": log_likelihood(strat, w, states, actions), "kl": kl,
-                     "cosine_distance": float(cosine_distance(w, c[pos])[0]) if c is not None else np.nan})
-    scalars = {"strategies": len(strat), "task_reward_correlation": np.nan}
-    if learner.msrd is not None and test is not None:
+                     "log_likelihood": log_likelihood(strat, w, states, actions), "kl": kl})
+    scalars = {"strategies": len(strat), "task_reward_correlation": np.nan, "cosine_distance": np.nan,
+               "cosine_distance_combined": np.nan, "cosine_distance_per_strategy": []}
+    if learner.distilled:
+        w = np.stack(learner.weights)
+        per = strategy_cosine_distances(w, normalised_strategy_rewards(learner))
+        scalars.update(cosine_distance=float(per.mean()), cosine_distance_per_strategy=per.tolist(),
+                       cosine_distance_combined=float(
+                           strategy_cosine_distances(w, normalised_strategy_rewards(learner, True)).mean()))
+    if learner.distilled and test is not None:
         scalars["task_reward_correlation"] = task_reward_correlation(learner.msrd.rewards, test.observations,
                                                                      test.returns)
     return pd.DataFrame(rows), scalars
@@ -108,3 +126,25 @@ def policy_kl(domain: str, policy, demo_states: np.ndarray, episodes: int, seed:
     """kl_knn(demonstration states || policy rollout states)."""
     tr = rollout(domain, policy, episodes, seed_sequence(seed, "kl-eval"))
     return kl_knn(demo_states.reshape(-1, demo_states.shape[-1]), tr.state_samples())
+
+
+def untrained_reward_correlations(test, n: int, seed: int, hidden: tuple[int, ...] = (32, 32)) -> np.ndarray:
+    """``task_reward_correlation`` of ``n`` *untrained* reward nets (seeded, as a learned reward starts)
+    on the test set ``test`` (a ``DemoSet`` with returns): the floor a learned reward's correlation
+    must rise above, ``(n,)``. On a test set without spread in return, these are already large."""
+    import torch
+
+    from flair_lib.base.seeding import torch_generator
+    from flair_lib.irl.airl import StateReward
+
+    d = test.observations.shape[-1]
+    out = []
+    for k in range(n):
+        net = StateReward(d, hidden, torch_generator(seed, "untrained-reward", k))
+
+        def reward(obs, net=net):
+            with torch.no_grad():
+                return net(torch.as_tensor(obs, dtype=torch.float32).reshape(-1, d)).reshape(obs.shape[:-1]).numpy()
+
+        out.append(task_reward_correlation(reward, test.observations, test.returns))
+    return np.asarray(out)

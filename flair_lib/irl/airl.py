@@ -48,6 +48,9 @@ class AIRLConfig:
     # state its action leads to (as gymnasium pays rewards); "logit": on the discriminator logit
     # f(s_t, s_t+1) - log pi(a_t|s_t) (the AIRL paper's policy objective)
     policy_reward: str = "r"
+    # ``reward_l2 * sum(r(s)^2)`` over the discriminator batch's 2 x disc_batch states: 0 for AIRL
+    # alone; FLAIR's new strategies train their strategy reward r_S with MSRD's L2 (the authors' code)
+    reward_l2: float = 0.0
     trpo: TRPOConfig = field(default_factory=TRPOConfig)
 
     def __post_init__(self):
@@ -120,6 +123,11 @@ class FusionBuffer:
         self.s[:n], self.a[:n], self.s2[:n] = st["s"].numpy(), st["a"].numpy(), st["s2"].numpy()
         self.size, self.cursor = n, int(st["cursor"])
 
+    def tensors(self) -> tuple[dict[str, torch.Tensor], int]:
+        """``({"s", "a", "s2"}, cursor)``: the stored transitions, for a cache entry."""
+        st = self.state()
+        return {k: st[k] for k in ("s", "a", "s2")}, int(st["cursor"])
+
 
 def expert_transitions(states: np.ndarray, actions: np.ndarray):
     """(s, a, s') of demonstration trajectories: states (N, H + 1, d), actions (N, H, a)."""
@@ -164,8 +172,13 @@ class AIRL:
         a = torch.as_tensor(np.concatenate([ea, pa]))
         s2 = torch.as_tensor(np.concatenate([es2, ps2]))
         labels = torch.cat([torch.ones(b), torch.zeros(b)])
-        logits = self.disc.logit(s, a, s2, self.policy)
+        with torch.no_grad():
+            logp = self.policy.log_prob(s, a)
+        r_s = self.disc.reward(s)
+        logits = r_s + self.disc.gamma_d * self.disc.shaping(s2) - self.disc.shaping(s) - logp
         loss = nn.functional.binary_cross_entropy_with_logits(logits, labels)
+        if self.cfg.reward_l2:
+            loss = loss + self.cfg.reward_l2 * (r_s ** 2).sum()
         self.disc_opt.zero_grad()
         loss.backward()
         self.disc_opt.step()

@@ -1,13 +1,18 @@
 """MSRD (multi-strategy reward distillation) with Between-Class Discrimination (BCD), as FLAIR uses it.
 
 Strategy j's reward is ``r_T(s) + r_S_j(s)``: a task reward r_T shared by all strategies plus a
-strategy reward of its own. Each iteration, for every strategy j (NOTES.md):
+strategy reward of its own. A strategy joins with what its AIRL trained (``add_strategy``): AIRL
+trains r_S_j itself (with the same L2), and r_S_j, the shaping net h_j, the policy's value baseline
+and the fusion buffer carry over, as in the authors' code (NOTES.md, Round 2). Each iteration, for
+every strategy j:
 
-1. roll out policy j; 10 discriminator steps on j's *pure* demonstration against those rollouts,
-   AIRL's logit ``r_T(s) + r_S_j(s) + gamma_D h_j(s') - h_j(s) - log pi_j(a|s)`` and loss
-   ``BCE + 0.01 mean r_S_j^2 + 1e-4 mean r_T^2``; the strategy and shaping nets step every
-   discriminator step (Adam 1e-3), the task reward's gradient is summed over all steps and
-   strategies and applied once per iteration (Adam 1e-4): this is the distillation;
+1. roll out policy j; 10 discriminator steps on j's *pure* demonstration against policy samples
+   (half this iteration's rollouts, half j's fusion buffer), AIRL's logit
+   ``r_T(s) + r_S_j(s) + gamma_D h_j(s') - h_j(s) - log pi_j(a|s)`` and loss
+   ``BCE + 0.01 sum r_S_j^2 + 1e-4 sum r_T^2`` (summed over the 32 + 32 samples, the authors'
+   ``reduce_sum``; ``l2="mean"`` is the weaker variant we ran before); the strategy and shaping nets
+   step every discriminator step (Adam 1e-3), the task reward's gradient is summed over all steps
+   and strategies and applied once per iteration (Adam 1e-4): this is the distillation;
 2. BCD (supplementary Lemma 1): for each other demonstration i with weight w_ij on strategy j,
    ``(exp(mean_t r_S_j(tau_i)) - w_ij * stopgrad(exp(mean_t r_S_j(tau_mj))))^2`` over trajectories
    tau_i of i and tau_mj of j's pure demonstration; 10 Adam steps (1e-4) on r_S_j only;
@@ -25,14 +30,14 @@ import torch
 from torch import nn
 
 from flair_lib.base.seeding import rng, seed_sequence, torch_generator
-from flair_lib.irl.airl import StateReward
+from flair_lib.irl.airl import AIRL, FusionBuffer, StateReward
 from flair_lib.rl.policies import GaussianMLPPolicy
 from flair_lib.rl.trpo import TRPO, TRPOConfig
 from flair_lib.sim.rollout import rollout
 
 # Bump when the same config, seed and inputs would distil other rewards; part of every lifelong
 # run's key (tests/test_fingerprints.py fails until it is bumped).
-MSRD_VERSION = 1
+MSRD_VERSION = 2  # 2: summed L2, strategies carried over from their AIRL, fusion buffers
 
 
 @dataclass(frozen=True)
@@ -45,43 +50,74 @@ class MSRDConfig:
     task_lr: float = 1e-4
     strategy_l2: float = 0.01
     task_l2: float = 1e-4
+    l2: str = "sum"  # how the L2 terms reduce over the batch: "sum" (the authors') or "mean"
     bcd: bool = True
     bcd_lr: float = 1e-4
     bcd_steps: int = 10
     gamma_d: float = 1.0
     reward_hidden: tuple[int, ...] = (32, 32)
+    fusion_size: int = 10000  # trajectories per strategy (a strategy from AIRL brings its own)
+    fusion_steps: int = 100
     trpo: TRPOConfig = field(default_factory=TRPOConfig)
+
+    def __post_init__(self):
+        if self.l2 not in ("sum", "mean"):
+            raise ValueError(f"l2: expected 'sum' or 'mean', got {self.l2!r}")
 
 
 class MSRD:
-    """MSRD + BCD over K strategies.
+    """MSRD + BCD over the strategies added so far.
 
-    ``policies``: the K strategy policies (trained in place); ``demos``: every demonstration so far as
-    ``(states (N, H + 1, d), actions (N, H, a))``; ``weights`` (n_demos, K): each demonstration's
-    mixture weights (one-hot for a strategy's pure demonstration); ``pure[j]``: the index in ``demos``
-    of strategy j's pure demonstration."""
+    ``add_strategy`` adds a policy (trained in place from then on) with its AIRL's nets;
+    ``set_demonstrations`` gives every demonstration so far as ``(states (N, H + 1, d), actions
+    (N, H, a))``, ``weights`` (n_demos, K): each demonstration's mixture weights (one-hot for a
+    strategy's pure demonstration), and ``pure[j]``: the index in ``demos`` of strategy j's pure
+    demonstration; ``train(iterations, tag)`` runs MSRD + BCD."""
 
-    def __init__(self, domain: str, policies: list[GaussianMLPPolicy], demos: list[tuple[np.ndarray, np.ndarray]],
-                 weights: np.ndarray, pure: list[int], cfg: MSRDConfig, seed: int):
-        w = np.asarray(weights, dtype=np.float64)
-        if w.shape != (len(demos), len(policies)):
-            raise ValueError(f"weights: expected shape ({len(demos)}, {len(policies)}), got {w.shape}")
-        if len(pure) != len(policies):
-            raise ValueError(f"pure: expected one demonstration index per strategy ({len(policies)}), got {len(pure)}")
-        self.domain, self.policies, self.demos, self.weights, self.pure = domain, policies, demos, w, list(pure)
-        self.cfg, self.seed = cfg, seed
-        d = demos[0][0].shape[-1]
-        self.task = StateReward(d, cfg.reward_hidden, torch_generator(seed, "msrd-task"))
-        self.strategy = nn.ModuleList([StateReward(d, cfg.reward_hidden, torch_generator(seed, "msrd-strategy", j))
-                                       for j in range(len(policies))])
-        self.shaping = nn.ModuleList([StateReward(d, cfg.reward_hidden, torch_generator(seed, "msrd-shaping", j))
-                                      for j in range(len(policies))])
+    def __init__(self, domain: str, obs_dim: int, act_dim: int, cfg: MSRDConfig, seed: int):
+        self.domain, self.obs_dim, self.act_dim, self.cfg, self.seed = domain, obs_dim, act_dim, cfg, seed
+        self.task = StateReward(obs_dim, cfg.reward_hidden, torch_generator(seed, "msrd-task"))
         self.task_opt = torch.optim.Adam(self.task.parameters(), lr=cfg.task_lr)
-        self.strategy_opt = [torch.optim.Adam([*self.strategy[j].parameters(), *self.shaping[j].parameters()],
-                                              lr=cfg.strategy_lr) for j in range(len(policies))]
-        self.bcd_opt = [torch.optim.Adam(self.strategy[j].parameters(), lr=cfg.bcd_lr) for j in range(len(policies))]
-        self.trpo = [TRPO(p, cfg.trpo, generator=torch_generator(seed, "msrd-value", j))
-                     for j, p in enumerate(policies)]
+        self.policies: list[GaussianMLPPolicy] = []
+        self.strategy, self.shaping = nn.ModuleList(), nn.ModuleList()
+        self.strategy_opt: list[torch.optim.Adam] = []
+        self.bcd_opt: list[torch.optim.Adam] = []
+        self.trpo: list[TRPO] = []
+        self.fusion: list[FusionBuffer] = []
+        self.demos: list[tuple[np.ndarray, np.ndarray]] = []
+        self.weights = np.zeros((0, 0))
+        self.pure: list[int] = []
+
+    def add_strategy(self, policy: GaussianMLPPolicy, airl: AIRL | None = None) -> None:
+        """Strategy K: ``policy`` with its AIRL's reward (as r_S), shaping net, value baseline and
+        fusion buffer; fresh nets (from the seed) without ``airl``."""
+        j, cfg = len(self.policies), self.cfg
+        self.policies.append(policy)
+        if airl is not None:
+            rs, h, fusion = airl.disc.reward, airl.disc.shaping, airl.fusion
+        else:
+            rs = StateReward(self.obs_dim, cfg.reward_hidden, torch_generator(self.seed, "msrd-strategy", j))
+            h = StateReward(self.obs_dim, cfg.reward_hidden, torch_generator(self.seed, "msrd-shaping", j))
+            fusion = FusionBuffer(cfg.fusion_size, cfg.fusion_steps, self.obs_dim, self.act_dim)
+        self.strategy.append(rs)
+        self.shaping.append(h)
+        self.fusion.append(fusion)
+        self.strategy_opt.append(torch.optim.Adam([*rs.parameters(), *h.parameters()], lr=cfg.strategy_lr))
+        self.bcd_opt.append(torch.optim.Adam(rs.parameters(), lr=cfg.bcd_lr))
+        trpo = TRPO(policy, cfg.trpo, generator=torch_generator(self.seed, "msrd-value", j))
+        if airl is not None:
+            trpo.value.load_state_dict(airl.trpo.value.state_dict())
+        self.trpo.append(trpo)
+
+    def set_demonstrations(self, demos: list[tuple[np.ndarray, np.ndarray]], weights: np.ndarray,
+                           pure: list[int]) -> None:
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (len(demos), len(self.policies)):
+            raise ValueError(f"weights: expected shape ({len(demos)}, {len(self.policies)}), got {w.shape}")
+        if len(pure) != len(self.policies):
+            raise ValueError(f"pure: expected one demonstration index per strategy ({len(self.policies)}), "
+                             f"got {len(pure)}")
+        self.demos, self.weights, self.pure = demos, w, list(pure)
 
     @torch.no_grad()
     def rewards(self, states: np.ndarray, j: int | None = None) -> np.ndarray:
@@ -92,28 +128,39 @@ class MSRD:
         return r.reshape(s.shape[:-1]).numpy()
 
     @torch.no_grad()
-    def strategy_rewards(self, states: np.ndarray) -> np.ndarray:
-        """r_S_j(s) of every strategy, ``(..., d) -> (K, ...)``."""
+    def strategy_rewards(self, states: np.ndarray, combined: bool = False) -> np.ndarray:
+        """r_S_j(s) of every strategy (``combined``: r_T + r_S_j), ``(..., d) -> (K, ...)``."""
         s = torch.as_tensor(states, dtype=torch.float32)
         flat = s.reshape(-1, s.shape[-1])
-        return torch.stack([net(flat) for net in self.strategy]).reshape(len(self.strategy), *s.shape[:-1]).numpy()
+        base = self.task(flat) if combined else 0.0
+        return torch.stack([net(flat) + base for net in self.strategy]).reshape(len(self.strategy),
+                                                                               *s.shape[:-1]).numpy()
+
+    def _l2(self, r: torch.Tensor) -> torch.Tensor:
+        return (r ** 2).sum() if self.cfg.l2 == "sum" else (r ** 2).mean()
 
     def _disc_step(self, j: int, traj, r: np.random.Generator) -> float:
         cfg, b = self.cfg, self.cfg.disc_batch
         es, ea = self.demos[self.pure[j]]
         n, h = ea.shape[:2]
         ei, et = r.integers(0, n, size=b), r.integers(0, h, size=b)
-        pi, pt = r.integers(0, traj.n, size=b), r.integers(0, traj.actions.shape[1], size=b)
-        s = torch.as_tensor(np.concatenate([es[ei, et], traj.states[pi, pt]]), dtype=torch.float32)
-        s2 = torch.as_tensor(np.concatenate([es[ei, et + 1], traj.states[pi, pt + 1]]), dtype=torch.float32)
-        a = torch.as_tensor(np.concatenate([ea[ei, et], traj.actions[pi, pt]]), dtype=torch.float32)
+        fusion = self.fusion[j]
+        n_cur = b if fusion.size == 0 else b // 2
+        pi, pt = r.integers(0, traj.n, size=n_cur), r.integers(0, traj.actions.shape[1], size=n_cur)
+        ps, pa, ps2 = traj.states[pi, pt], traj.actions[pi, pt], traj.states[pi, pt + 1]
+        if n_cur < b:
+            fs, fa, fs2 = fusion.sample(b - n_cur, r)
+            ps, pa, ps2 = np.concatenate([ps, fs]), np.concatenate([pa, fa]), np.concatenate([ps2, fs2])
+        s = torch.as_tensor(np.concatenate([es[ei, et], ps]), dtype=torch.float32)
+        s2 = torch.as_tensor(np.concatenate([es[ei, et + 1], ps2]), dtype=torch.float32)
+        a = torch.as_tensor(np.concatenate([ea[ei, et], pa]), dtype=torch.float32)
         with torch.no_grad():
             logp = self.policies[j].log_prob(s, a)
         r_t, r_s = self.task(s), self.strategy[j](s)
         logits = r_t + r_s + cfg.gamma_d * self.shaping[j](s2) - self.shaping[j](s) - logp
         labels = torch.cat([torch.ones(b), torch.zeros(b)])
         loss = (nn.functional.binary_cross_entropy_with_logits(logits, labels)
-                + cfg.strategy_l2 * (r_s ** 2).mean() + cfg.task_l2 * (r_t ** 2).mean())
+                + cfg.strategy_l2 * self._l2(r_s) + cfg.task_l2 * self._l2(r_t))
         self.strategy_opt[j].zero_grad()  # the task reward's gradient is *not* zeroed: it accumulates
         loss.backward()
         self.strategy_opt[j].step()
@@ -139,38 +186,48 @@ class MSRD:
             self.bcd_opt[j].step()
         return float(loss.item())
 
-    def iteration(self, i: int) -> dict[str, float]:
+    def iteration(self, i: int, tag: int = 0) -> dict[str, float]:
+        """One MSRD + BCD iteration over every strategy; ``tag`` names the round (the lifelong loop:
+        the demonstration after which it runs) so that every round draws its own streams."""
         cfg = self.cfg
         self.task_opt.zero_grad()
         accs, bcd, returns = [], [], []
         for j, pol in enumerate(self.policies):
-            traj = rollout(self.domain, pol, cfg.episodes_per_iteration, seed_sequence(self.seed, "msrd-roll", i, j))
-            r = rng(self.seed, "msrd-disc", i, j)
+            traj = rollout(self.domain, pol, cfg.episodes_per_iteration,
+                           seed_sequence(self.seed, "msrd-roll", tag, i, j))
+            r = rng(self.seed, "msrd-disc", tag, i, j)
             accs += [self._disc_step(j, traj, r) for _ in range(cfg.disc_updates)]
+            self.fusion[j].add(traj.states, traj.actions, r)
             if cfg.bcd:
                 bcd.append(self._bcd(j, r))
             self.trpo[j].update(traj.states, traj.actions, self.rewards(traj.observations, j),
-                                generator=torch_generator(self.seed, "msrd-v", i, j))
+                                generator=torch_generator(self.seed, "msrd-v", tag, i, j))
             returns.append(float(traj.returns.mean()))
         self.task_opt.step()  # once per iteration, with the gradient summed over all steps and strategies
         return {"return": float(np.mean(returns)), "disc_acc": float(np.mean(accs)),
                 "bcd_loss": float(np.mean(bcd)) if bcd else 0.0}
 
+    def train(self, iterations: int, tag: int = 0) -> list[dict[str, float]]:
+        return [self.iteration(i, tag) for i in range(iterations)]
+
+    # -- checkpoints: tensors and plain containers only (read back with weights_only=True) --
     def state(self) -> dict:
-        return {"task": self.task.state_dict(), "strategy": self.strategy.state_dict(),
-                "shaping": self.shaping.state_dict(), "task_opt": self.task_opt.state_dict(),
+        return {"task": self.task.state_dict(), "task_opt": self.task_opt.state_dict(),
+                "strategy": [m.state_dict() for m in self.strategy], "shaping": [m.state_dict() for m in self.shaping],
                 "strategy_opt": [o.state_dict() for o in self.strategy_opt],
-                "bcd_opt": [o.state_dict() for o in self.bcd_opt], "trpo": [t.state_dict() for t in self.trpo]}
+                "bcd_opt": [o.state_dict() for o in self.bcd_opt], "trpo": [t.state_dict() for t in self.trpo],
+                "fusion": [f.state() for f in self.fusion]}
 
-    def load_state(self, st: dict) -> None:
+    def load_state(self, st: dict, policies: list[GaussianMLPPolicy]) -> None:
+        """Restore a ``state()`` onto fresh strategies for ``policies`` (whose weights it also holds)."""
+        for p in policies:
+            self.add_strategy(p)
         self.task.load_state_dict(st["task"])
-        self.strategy.load_state_dict(st["strategy"])
-        self.shaping.load_state_dict(st["shaping"])
         self.task_opt.load_state_dict(st["task_opt"])
-        for o, s in zip(self.strategy_opt, st["strategy_opt"], strict=True):
-            o.load_state_dict(s)
-        for o, s in zip(self.bcd_opt, st["bcd_opt"], strict=True):
-            o.load_state_dict(s)
-        for t, s in zip(self.trpo, st["trpo"], strict=True):
-            t.load_state_dict(s)
-
+        for j in range(len(policies)):
+            self.strategy[j].load_state_dict(st["strategy"][j])
+            self.shaping[j].load_state_dict(st["shaping"][j])
+            self.strategy_opt[j].load_state_dict(st["strategy_opt"][j])
+            self.bcd_opt[j].load_state_dict(st["bcd_opt"][j])
+            self.trpo[j].load_state_dict(st["trpo"][j])
+            self.fusion[j].load_state(st["fusion"][j])

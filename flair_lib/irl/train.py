@@ -17,7 +17,7 @@ from flair_lib.rl import training
 
 # Bump when the same config, seed and demonstrations would train another model (AIRL, TRPO, the
 # rollouts included); tests/test_fingerprints.py fails until it is bumped.
-AIRL_VERSION = 1
+AIRL_VERSION = 2  # 2: the model keeps its value baseline and fusion buffer
 CHECKPOINT_EVERY = 10  # iterations between training checkpoints
 
 
@@ -29,19 +29,24 @@ def airl_key(domain: str, states: np.ndarray, actions: np.ndarray, cfg: AIRLConf
 
 def train_airl(domain: str, states: np.ndarray, actions: np.ndarray, cfg: AIRLConfig, seed: int,
                progress: bool = True, label: str = "airl"):
-    """``(model, history, built)``: AIRL on the given demonstration trajectories; cached."""
+    """``(model, history, built)``: AIRL on the given demonstration trajectories; cached with what
+    FLAIR carries into MSRD (reward, shaping and value nets, fusion buffer)."""
     entry = cache.Entry("airl", airl_key(domain, states, actions, cfg, seed))
     model = AIRL(domain, states, actions, cfg, seed)
 
     def build(work):
         hist = training.run(model, cfg.iterations, work / "checkpoint.pt", every=CHECKPOINT_EVERY,
                             desc=f"{label} {domain}", progress=progress)
+        fusion, cursor = model.fusion.tensors()
         return ({"policy": model.policy.state_dict(), "reward": model.disc.reward.state_dict(),
-                 "shaping": model.disc.shaping.state_dict()},
-                {"history": hist, "config": asdict(cfg), "domain": domain})
+                 "shaping": model.disc.shaping.state_dict(), "value": model.trpo.value.state_dict(),
+                 "fusion": fusion},
+                {"history": hist, "config": asdict(cfg), "domain": domain, "fusion_cursor": cursor})
 
     tensors, meta, built = cache.load_or_build(entry, build)
     model.policy.load_state_dict(tensors["policy"])
     model.disc.reward.load_state_dict(tensors["reward"])
     model.disc.shaping.load_state_dict(tensors["shaping"])
+    model.trpo.value.load_state_dict(tensors["value"])
+    model.fusion.load_state({**tensors["fusion"], "cursor": meta["fusion_cursor"]})
     return model, meta["history"], built

@@ -13,7 +13,8 @@ from flair_lib.artifact.studies import Result
 from flair_lib.base.seeding import seed_sequence
 from flair_lib.data.domains import DOMAINS
 from flair_lib.flair.divergence import kl_knn
-from flair_lib.flair.metrics import policy_kl
+from flair_lib.base.seeding import int_seed
+from flair_lib.flair.metrics import policy_kl, task_reward_correlation, untrained_reward_correlations
 from flair_lib.irl.airl import expert_transitions
 from flair_lib.irl.train import train_airl
 from flair_lib.rl.experts import expert_demonstrations, normalised, reference_returns, train_expert
@@ -60,6 +61,10 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
         rnd, exp_ret = reference_returns(domain, expert, L.eval_episodes, P.seed)
         demos = expert_demonstrations(domain, expert, L.demos, L.trajectories_per_demo, P.seed, f"{domain}_expert")
         acfg = L.airl_config(domain)
+        test = demo_sets.load(domain, "test_set", P.name)
+        floor = untrained_reward_correlations(test, P.lifelong.floor_nets, int_seed(P.seed, "floor", domain))
+        res.log(f"{domain}.task_reward_floor.first", float(floor[0]))
+        res.log(f"{domain}.task_reward_floor.mean_abs", float(np.abs(floor).mean()))
         curves[domain] = {"expert": expert_hist}
         demosets[domain], experts[domain] = demos, expert
         for variant, which in (("single", [0]), ("batch", list(range(L.demos)))):
@@ -72,10 +77,15 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
             models[domain, variant] = model
             row = {"domain": domain, "AIRL": variant, "random return": rnd, "expert return": exp_ret,
                    "AIRL return": ret, "normalised return": normalised(ret, rnd, exp_ret), "KL(demo ‖ AIRL)": kl,
-                   "reward corr (last it.)": hist[-1]["reward_corr"], "disc acc (last it.)": hist[-1]["disc_acc"]}
+                   "task-reward corr (test set)": task_reward_correlation(model.reward, test.observations,
+                                                                         test.returns),
+                   "untrained nets' mean |r|": float(np.abs(floor).mean()),
+                   "per-step reward corr (last it.)": hist[-1]["reward_corr"],
+                   "disc acc (last it.)": hist[-1]["disc_acc"]}
             rows.append(row)
             for k, key in (("AIRL return", "return"), ("normalised return", "normalised_return"),
-                           ("KL(demo ‖ AIRL)", "kl"), ("reward corr (last it.)", "reward_corr"),
+                           ("KL(demo ‖ AIRL)", "kl"), ("task-reward corr (test set)", "task_reward_correlation"),
+                           ("per-step reward corr (last it.)", "per_step_reward_corr"),
                            ("disc acc (last it.)", "disc_acc")):
                 res.log(f"{domain}.airl_{variant}.{key}", row[k])
         # reference: the expert's own rollouts against its demonstrations
@@ -128,7 +138,7 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
     for variant in ("Single", "Batch"):
         res.log(f"inverted_pendulum.kl_close.{variant.lower()}", bool(yard.loc[f"AIRL {variant}", "KL(demo 0 ‖ policy)"]
                                                                        <= bar))
-    # the expert is every normalised return's 1: is its last iterate (the one kept) in one of TRPO's dips?
+    # the expert is every normalised return's 1: its best training batch against its evaluation (it keeps its best iterate)
     for d in domains:
         r = table.loc[(d, "single")]
         best_train = max(h["return"] for h in curves[d]["expert"])
@@ -137,6 +147,7 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
 
     # Inverted Pendulum AIRL across seeds, with the final discriminator's confidence on the demonstration
     acfg = L.airl_config(domain)
+    test_ip = demo_sets.load(domain, "test_set", P.name)
     rnd, exp_ret = table.loc[(domain, "single"), "random return"], table.loc[(domain, "single"), "expert return"]
     sweep = []
     for variant, which in (("single", [0]), ("batch", list(range(L.demos)))):
@@ -155,7 +166,8 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
                           "action sign flips": sign_flips(tr.actions),
                           f"first iteration at {RETURN_BAR}": next((i for i, x in enumerate(norm) if x >= RETURN_BAR),
                                                                    -1),
-                          "reward corr (last it.)": hist[-1]["reward_corr"],
+                          "task-reward corr (test set)": task_reward_correlation(model.reward, test_ip.observations,
+                                                                                test_ip.returns),
                           "median log π(a_E|s_E)": logp_e, "saturated demo steps": saturated})
     sweep = pd.DataFrame(sweep).set_index(["AIRL", "seed"])
     for variant in ("single", "batch"):

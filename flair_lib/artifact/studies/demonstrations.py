@@ -19,6 +19,28 @@ from flair_lib.rl.policies import MixturePolicy
 from flair_lib.sim.rollout import rollout
 
 WEAK_COLUMNS = ["domain", "demonstration", "trajectories below threshold", "of", "worst return", "worst normalised"]
+FAILED, SOLVED = 0.5, 0.9  # normalised return of a test trajectory: below FAILED it failed, from SOLVED on it solved
+
+
+def test_set_spread(test, rnd: float, exp_ret: float) -> dict:
+    """How far a test set's returns spread from failure to success: shares failed and solved,
+    percentiles of the return, and how many trajectories come from the run learning from scratch."""
+    norm = normalised(np.asarray(test.returns, float), rnd, exp_ret)
+    p5, p25, p50, p75, p95 = np.percentile(test.returns, [5, 25, 50, 75, 95])
+    labels = np.asarray(test.strategy_labels)[test.demo_index]
+    return {"trajectories": len(norm), "share_failed": float((norm < FAILED).mean()),
+            "share_solved": float((norm >= SOLVED).mean()), "p5": p5, "p25": p25, "median": p50, "p75": p75,
+            "p95": p95, "from_scratch": int(np.char.startswith(labels.astype(str), "from scratch").sum())}
+
+
+def lander_contact(ds) -> dict:
+    """Per Lunar Lander demonstration: the share of steps with a leg on the ground (observation
+    dimensions 6 and 7) and the share of its trajectories that end at rest (the environment pays
+    exactly +100 a step only then)."""
+    legs = [float(ds.observations[ds.demo_index == i][..., 6:8].max(-1).mean()) for i in range(ds.n_demonstrations)]
+    rest = ([float((ds.rewards[ds.demo_index == i][:, -1] == 100).mean()) for i in range(ds.n_demonstrations)]
+            if ds.rewards is not None else [float("nan")] * ds.n_demonstrations)
+    return {"leg_contact_share": legs, "at_rest_share": rest}
 
 
 def compute(P: Profile) -> Result:
@@ -39,6 +61,12 @@ def compute(P: Profile) -> Result:
         norm = normalised(ret, rnd, exp_ret)
         m = kls[domain] = kl_matrix(ds)
         dup = near_duplicates(m, EPSILON[domain])
+        n_pairs = ds.n_demonstrations * (ds.n_demonstrations - 1) // 2
+        res.log(f"{domain}.pairs_exceeding_epsilon", n_pairs - len(dup))  # in at least one direction
+        res.log(f"{domain}.pairs", n_pairs)
+        spread = test_set_spread(test, rnd, exp_ret)
+        for k, v in spread.items():
+            res.log(f"test_set.{domain}.{k}", v)
         failing = [int(i) for i in np.flatnonzero(norm < 0.5)]
         # per trajectory, against the rule that chose the snapshots (each of its selection rollouts passes)
         weak = failed_trajectories(ds, rnd, exp_ret, D.success_threshold[domain])
@@ -84,8 +112,22 @@ def compute(P: Profile) -> Result:
                            "ordered pairs above the same-skill max": f"{above} of {cross.size}",
                            "epsilon": EPSILON[domain]})
 
+    ll = "lunar_lander"  # does the demonstrator land? its expert, and every demonstration
+    expert, rnd, exp_ret = demo_sets.expert_and_reference_returns(ll, profile)
+    ev = rollout(ll, expert, P.learning.eval_episodes, seed_sequence(P.seed, "eval-expert", ll))
+    res.log("lunar_lander.expert_at_rest_share", float((ev.rewards[:, -1] == 100).mean()))
+    contact = lander_contact(sets[ll][0])
+    res.log("lunar_lander.leg_contact_share", contact["leg_contact_share"])
+    res.log("lunar_lander.at_rest_share", contact["at_rest_share"])
+    norm_ll = normalised(np.array([sets[ll][0].returns[sets[ll][0].demo_index == i].mean()
+                                   for i in range(sets[ll][0].n_demonstrations)]), rnd, exp_ret)
+    res.log("lunar_lander.demonstrations_solving", int((norm_ll >= SOLVED).sum()))
+
     ref = load_demoset(repo_root() / "data" / "reference" / "lunar_lander_flair_original")
+    res.log("reference_ll.leg_contact_share", lander_contact(ref)["leg_contact_share"])
     mref = kl_matrix(ref)
+    n_ref = ref.n_demonstrations * (ref.n_demonstrations - 1) // 2
+    res.log("reference_ll.pairs_exceeding_epsilon", n_ref - len(near_duplicates(mref, EPSILON[ll])))
     off = mref[~np.isnan(mref)]
     res.log("reference_ll.kl_min", off.min())
     res.log("reference_ll.kl_median", float(np.median(off)))
