@@ -2,10 +2,12 @@
 
 import numpy as np
 import pytest
+import torch
 
 from flair_lib.artifact import registry
 from flair_lib.demos import diayn
 from flair_lib.demos.diayn import SkillConfig, SkillTrainer
+from flair_lib.rl.policies import GaussianMLPPolicy
 
 
 def _trainer(skills=2, seed=0):
@@ -61,6 +63,47 @@ def test_recorded_sets_have_the_contracted_shapes():
     te = diayn.record_test_set(sk, trajectories_per_policy=1, seed=0, name="t", horizon=50)
     assert te.n_demonstrations == 2 and te.returns.shape == (2,)
     assert te.strategy_labels == ["skill 0, iteration 1", "skill 1, iteration 1"]
+
+
+def test_the_test_set_starts_from_the_untrained_policy_of_a_run_from_scratch():
+    """The test set needs failures (the quick IP set once ran from -1.7 to -1.6 between its 5th and
+    95th percentiles): half its policies learn the task from scratch, the untrained one first."""
+    from flair_lib.artifact import demo_sets
+    from flair_lib.rl.experts import snapshot_iterations
+
+    assert snapshot_iterations(250, 25)[0] == 0 and len(set(snapshot_iterations(250, 25))) <= 25
+    assert snapshot_iterations(3, 25) == [0, 1, 2]
+    for d in demo_sets.CONTROL_DOMAINS:
+        assert demo_sets.scratch_config(d, "quick").teacher is None  # learns from scratch, never imitates
+    t = _trainer()
+    t.iteration(0)
+    sk = diayn.Skills("inverted_pendulum", t.policies, t.policies + t.policies, [], "test")
+    untrained = GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(0))
+    te = diayn.record_test_set(sk, 2, seed=0, name="t", scratch=[untrained, t.policies[0]], scratch_iterations=[0, 9],
+                               horizon=50)
+    assert te.strategy_labels[:2] == ["from scratch, iteration 0", "from scratch, iteration 9"]
+    assert te.n_demonstrations == 4 and len(te.returns) == 8  # as many skill snapshots as scratch policies
+    with pytest.raises(ValueError, match="scratch_iterations"):
+        diayn.record_test_set(sk, 1, seed=0, name="t", scratch=[untrained], scratch_iterations=[], horizon=50)
+
+
+def test_committed_quick_results_hold_test_sets_from_failure_to_success_and_landers_that_land():
+    """The committed ``demonstrations`` results (quick): every test set at least 0.15 failed and 0.15
+    solved; the Lunar Lander expert at rest in at least 80% of its episodes, every demonstration
+    solving, at least 30 of 45 pairs above epsilon in one direction."""
+    import json
+
+    from flair_lib.base.paths import repo_root
+
+    path = repo_root() / "results" / "quick" / "demonstrations.json"
+    if not path.exists():
+        pytest.fail(f"{path}: missing; run `flair run demonstrations --profile quick` and commit it")
+    v = json.loads(path.read_text())["values"]
+    for d in ("inverted_pendulum", "lunar_lander", "bipedal_walker"):
+        assert v["test_set"][d]["share_failed"] >= 0.15 and v["test_set"][d]["share_solved"] >= 0.15, d
+    assert v["lunar_lander"]["expert_at_rest_share"] >= 0.8
+    assert v["lunar_lander"]["demonstrations_solving"] == 10
+    assert v["lunar_lander"]["pairs_exceeding_epsilon"] >= 30
 
 
 def test_data_list_names_every_kind_for_every_domain():

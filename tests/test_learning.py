@@ -63,6 +63,32 @@ def test_same_seed_same_result_and_another_seed_differs(tmp_path, monkeypatch):
     assert not torch.equal(_weights(a), _weights(c))
 
 
+def test_the_expert_is_its_best_iterate(tmp_path, monkeypatch):
+    """TRPO's last iterate can lie in a dip: the expert keeps the iterate whose batch scored best."""
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path))
+    cfg = ExpertConfig(iterations=6, episodes_per_iteration=2, snapshots=6)
+    policy, hist, _ = train_expert("inverted_pendulum", cfg, seed=3, progress=False)
+    snaps, its = experts.expert_snapshots("inverted_pendulum", cfg, seed=3, progress=False)
+    assert its == list(range(6))
+    best = int(np.argmax([h["return"] for h in hist]))
+    for a, b in zip(policy.state_dict().values(), snaps[best].state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_the_lunar_lander_expert_lands(tmp_path, monkeypatch):
+    """DAgger from gymnasium's heuristic pilot: at rest on the ground (the environment pays exactly +100
+    a step only then) at the end of at least 80% of sampled-action episodes; TRPO from scratch hovered."""
+    from flair_lib.sim.rollout import rollout
+
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path))
+    cfg = ExpertConfig(iterations=4, episodes_per_iteration=4, teacher="heuristic_lander", dagger_iterations=4)
+    policy, _, _ = train_expert("lunar_lander", cfg, seed=0, progress=False)
+    tr = rollout("lunar_lander", policy, 10, 11)
+    assert (tr.rewards[:, -1] == 100).mean() >= 0.8
+    with pytest.raises(KeyError, match="teacher"):
+        experts.ExpertTrainer("lunar_lander", ExpertConfig(iterations=1, teacher="autopilot"), 0)
+
+
 def test_cache_is_reused_and_a_corrupt_entry_is_rebuilt():
     a, _, built = train_expert("inverted_pendulum", TINY, seed=5, progress=False)
     assert built

@@ -146,6 +146,9 @@ class Lifelong:
     # pure demonstrations and this many mixtures, MSRD for this many iterations per arm
     check_mixtures: int = 10
     check_iterations: int = 100
+    # the lifelong runs Table 6 scores in both arms (short names of table6_bcd_ablation.RUNS); the
+    # paper's Table 6 is Inverted Pendulum only
+    table6_runs: tuple[str, ...] = ("ip", "ll", "bw", "ll_reference")
 
     def __post_init__(self):
         from flair_lib.data.domains import EPSILON
@@ -249,7 +252,7 @@ PROFILES: dict[str, Profile] = {
                           cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3),
                           eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2, max_demos=3,
                           epsilon=_per_domain(-1e9, -1e9, -1e9),  # smoke: always try a new strategy
-                          floor_nets=2, check_mixtures=1, check_iterations=1),
+                          floor_nets=2, check_mixtures=1, check_iterations=1, table6_runs=("ip",)),
         table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, demo_replays=2, augment_episodes=2,
                                  dagger_iterations=1, dagger_episodes=1, fit_epochs=100, eval_episodes=1,
                                  strike_launches=2),
@@ -267,8 +270,10 @@ PROFILES: dict[str, Profile] = {
         demos=Demos(skill_iterations=_per_domain(100, 300, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
                     test_trajectories=4),
         mixture_optimisers=MixtureOptimisers(cap=300, seeds=3),
+        # Table 6 at quick: Inverted Pendulum (the paper's table) only; a Lunar Lander or Bipedal Walker
+        # lifelong run trains up to ten 200-iteration AIRL strategies, and MSRD over them, per arm
         lifelong=Lifelong(airl_iterations=_per_domain(400, 200, 200), msrd_iterations=_per_domain(20, 10, 10),
-                          cap=_per_domain(300, 90, 90)),
+                          cap=_per_domain(300, 90, 90), table6_runs=("ip",)),
     ),
     "paper": Profile(
         name="paper",

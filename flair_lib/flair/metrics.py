@@ -81,7 +81,8 @@ def strategy_cosine_distances(weights: np.ndarray, c: np.ndarray) -> np.ndarray:
     ``predicted_weights``); ``(strategies,)``."""
     w, c = np.asarray(weights, dtype=np.float64), np.asarray(c, dtype=np.float64)
     if w.shape != c.shape or w.ndim != 2:
-        raise ValueError(f"expected weights and C of one shape (demonstrations, strategies), got {w.shape} and {c.shape}")
+        raise ValueError(f"expected weights and C of one shape (demonstrations, strategies), got {w.shape} and "
+                         f"{c.shape}")
     return cosine_distance(w.T, c.T)
 
 

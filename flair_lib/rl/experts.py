@@ -56,6 +56,8 @@ def snapshot_iterations(iterations: int, n: int) -> list[int]:
     change fastest early in training, so the snapshots span failure to success."""
     if iterations < 1 or n < 1:
         return []
+    if n >= iterations:
+        return list(range(iterations))
     its = np.unique(np.round(np.geomspace(1, iterations, n)).astype(int) - 1)
     return [int(i) for i in its]
 

@@ -10,10 +10,9 @@ import torch
 from flair_lib.artifact import demo_sets
 from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import Result
-from flair_lib.base.seeding import seed_sequence
+from flair_lib.base.seeding import int_seed, seed_sequence
 from flair_lib.data.domains import DOMAINS
 from flair_lib.flair.divergence import kl_knn
-from flair_lib.base.seeding import int_seed
 from flair_lib.flair.metrics import policy_kl, task_reward_correlation, untrained_reward_correlations
 from flair_lib.irl.airl import expert_transitions
 from flair_lib.irl.train import train_airl
@@ -138,7 +137,7 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
     for variant in ("Single", "Batch"):
         res.log(f"inverted_pendulum.kl_close.{variant.lower()}", bool(yard.loc[f"AIRL {variant}", "KL(demo 0 ‖ policy)"]
                                                                        <= bar))
-    # the expert is every normalised return's 1: its best training batch against its evaluation (it keeps its best iterate)
+    # the expert is every normalised return's 1 (its best iterate): its best training batch beside its evaluation
     for d in domains:
         r = table.loc[(d, "single")]
         best_train = max(h["return"] for h in curves[d]["expert"])

@@ -60,13 +60,14 @@ def known_weights_check(P: Profile, domain: str = "inverted_pendulum") -> tuple[
 
 
 def compute(P: Profile, runs: list[str] | None = None) -> Result:
-    """Every run (``runs``: their short names, default all) in both arms (cached lifelong
+    """Every run (``runs``: their short names, default the profile's ``table6_runs``) in both arms (cached lifelong
     checkpoints), scored per demonstration, and the known-weights check. Tables: ``learners``
     ((short, arm) -> learner), ``per_demo``, ``runs``, ``records``, ``table`` (Table 6: averages per
     run and arm), ``floors`` (untrained reward nets' correlation on each test set) and
     ``known_weights``."""
     res, profile = Result(timing=("*.wall_s", "known_weights.*.wall_s")), P.name
-    chosen = [r for r in RUNS if runs is None or r[2] in runs]
+    runs = P.lifelong.table6_runs if runs is None else runs
+    chosen = [r for r in RUNS if r[2] in runs]
     if not chosen:
         raise ValueError(f"parameter runs: expected some of {[r[2] for r in RUNS]}, got {runs!r}")
     learners, frames, scalars, floors = {}, [], [], []
