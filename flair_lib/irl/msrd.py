@@ -6,8 +6,8 @@ trains r_S_j itself (with the same L2), and r_S_j, the shaping net h_j, the poli
 and the fusion buffer carry over, as in the authors' code (NOTES.md, Round 2). Each iteration, for
 every strategy j:
 
-1. roll out policy j; 10 discriminator steps on j's *pure* demonstration against policy samples
-   (half this iteration's rollouts, half j's fusion buffer), AIRL's logit
+1. roll out policy j (every strategy in one engine call); 10 discriminator steps on j's *pure*
+   demonstration against policy samples (half this iteration's rollouts, half j's fusion buffer), AIRL's logit
    ``r_T(s) + r_S_j(s) + gamma_D h_j(s') - h_j(s) - log pi_j(a|s)`` and loss
    ``BCE + 0.01 sum r_S_j^2 + 1e-4 sum r_T^2`` (summed over the 32 + 32 samples, the authors'
    ``reduce_sum``; ``l2="mean"`` is the weaker variant we ran before); the strategy and shaping nets
@@ -31,7 +31,7 @@ from torch import nn
 
 from flair_lib.base.seeding import rng, seed_sequence, torch_generator
 from flair_lib.irl.airl import AIRL, FusionBuffer, StateReward
-from flair_lib.rl.policies import GaussianMLPPolicy
+from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy
 from flair_lib.rl.trpo import TRPO, TRPOConfig
 from flair_lib.sim.rollout import rollout
 
@@ -189,12 +189,14 @@ class MSRD:
     def iteration(self, i: int, tag: int = 0) -> dict[str, float]:
         """One MSRD + BCD iteration over every strategy; ``tag`` names the round (the lifelong loop:
         the demonstration after which it runs) so that every round draws its own streams."""
-        cfg = self.cfg
+        cfg, e, k = self.cfg, self.cfg.episodes_per_iteration, len(self.policies)
         self.task_opt.zero_grad()
         accs, bcd, returns = [], [], []
-        for j, pol in enumerate(self.policies):
-            traj = rollout(self.domain, pol, cfg.episodes_per_iteration,
-                           seed_sequence(self.seed, "msrd-roll", tag, i, j))
+        # every strategy's episodes in one engine call (a policy changes only by its own step below)
+        everyone = rollout(self.domain, MixturePolicy.for_candidates(self.policies, np.eye(k), repeats=e), k * e,
+                           seed_sequence(self.seed, "msrd-roll", tag, i))
+        for j in range(k):
+            traj = everyone.episodes(slice(j * e, (j + 1) * e))
             r = rng(self.seed, "msrd-disc", tag, i, j)
             accs += [self._disc_step(j, traj, r) for _ in range(cfg.disc_updates)]
             self.fusion[j].add(traj.states, traj.actions, r)

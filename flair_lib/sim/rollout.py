@@ -60,6 +60,11 @@ class Trajectories:
     def n(self) -> int:
         return self.states.shape[0]
 
+    def episodes(self, which: slice) -> Trajectories:
+        """The chosen episodes (views), e.g. one strategy's of a rollout of several together."""
+        return Trajectories(self.domain, self.states[which], self.actions[which], self.rewards[which],
+                            self.env_terminated[which])
+
     def state_samples(self, episodes: slice | np.ndarray | None = None) -> np.ndarray:
         """Visited states s_0 .. s_{H-1} of the chosen episodes pooled, (n * H, obs_dim): the samples of
         the state marginal that ``kl_knn`` compares."""
