@@ -266,8 +266,10 @@ PROFILES: dict[str, Profile] = {
         kl_validation=KLValidation(sample_sizes=(100, 300, 1000, 3000, 10000), dims=(2, 4, 8, 17, 24), seeds=10),
         reference_demos=ReferenceDemos(trajectories_plotted=3),
         throughput=Throughput(ip_episodes=500, box2d_episodes=16, baseline_episodes=4, horizon_fraction=0.5),
-        learning=Learning(expert_iterations=_per_domain(250, 300, 300), airl_iterations=_per_domain(400, 200, 200)),
-        demos=Demos(skill_iterations=_per_domain(100, 300, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
+        # Lunar Lander's expert: 8 DAgger + 5 value-only + 17 TRPO iterations; over 300, TRPO wore its landing
+        # down and the best training batch was a lucky one (book/settings.md)
+        learning=Learning(expert_iterations=_per_domain(250, 30, 300), airl_iterations=_per_domain(400, 200, 200)),
+        demos=Demos(skill_iterations=_per_domain(100, 100, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
                     test_trajectories=4),
         mixture_optimisers=MixtureOptimisers(cap=300, seeds=3),
         # Table 6 at quick: Inverted Pendulum (the paper's table) only; a Lunar Lander or Bipedal Walker
@@ -283,8 +285,8 @@ PROFILES: dict[str, Profile] = {
         # the paper's batches: 2000 IP candidates (the random-search cap), 9 x 3 rollouts for LL/BW
         throughput=Throughput(ip_episodes=2000, box2d_episodes=27, baseline_episodes=4, horizon_fraction=1.0),
         # expert budgets are ours (the paper gives AIRL's): IP keeps quick's 250, its 600th iterate lies in one
-        # of its dips (book/settings.md).
-        learning=Learning(expert_iterations=_per_domain(250, 1000, 1800), airl_iterations=_per_domain(600, 1000, 1800),
+        # of its dips; LL quick's 30, DAgger from the heuristic pilot and a short TRPO (book/settings.md).
+        learning=Learning(expert_iterations=_per_domain(250, 30, 1800), airl_iterations=_per_domain(600, 1000, 1800),
                           seeds=5),
         # (500 from scratch + 500 skill snapshots) x 10 trajectories: the paper's 10,000 test trajectories
         demos=Demos(skill_iterations=_per_domain(1000, 1000, 1000), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
