@@ -272,10 +272,10 @@ PROFILES: dict[str, Profile] = {
         demos=Demos(skill_iterations=_per_domain(100, 100, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
                     test_trajectories=4),
         mixture_optimisers=MixtureOptimisers(cap=300, seeds=3),
-        # Table 6 at quick: Inverted Pendulum (the paper's table) only; a Lunar Lander or Bipedal Walker
-        # lifelong run trains up to ten 200-iteration AIRL strategies, and MSRD over them, per arm
+        # Table 6 at quick: Inverted Pendulum (the paper's table) only, and its first six arrivals: a new
+        # strategy's 400 AIRL iterations took 17 minutes here beside other jobs, and MSRD runs over all strategies
         lifelong=Lifelong(airl_iterations=_per_domain(400, 200, 200), msrd_iterations=_per_domain(20, 10, 10),
-                          cap=_per_domain(300, 90, 90), table6_runs=("ip",)),
+                          cap=_per_domain(300, 90, 90), table6_runs=("ip",), max_demos=6),
     ),
     "paper": Profile(
         name="paper",
