@@ -138,7 +138,7 @@ def test_a_new_strategy_carries_its_airl_into_msrd():
     np.testing.assert_array_equal(m.fusion[0].s[: m.fusion[0].size], model.fusion.s[: model.fusion.size])
 
 
-def test_airl_reward_l2_is_a_sum_and_off_by_default():
+def test_airl_reward_l2_is_off_by_default_and_changes_the_reward_when_on():
     assert AIRLConfig().reward_l2 == 0.0
     ds = _demos(1)
     states, actions = ds.transitions(0)
