@@ -130,3 +130,26 @@ def test_failed_trajectories_lists_only_demonstrations_with_a_trajectory_below_t
     ds.returns = None
     with pytest.raises(DataFormatError, match="returns"):
         failed_trajectories(ds, random=-1000.0, expert=-1.0, threshold=0.99)
+
+
+def test_selection_keeps_the_last_fully_passing_snapshot_else_the_most_passing_candidate(monkeypatch):
+    from types import SimpleNamespace
+
+    from flair_lib.demos import selection
+
+    # 2 skills, 2 snapshots each (snapshot j belongs to skill j % 2), then the 2 final policies; the
+    # candidate's passing rollouts out of 4 (normalised 1 passes, 0 fails)
+    passes = {0: 4, 1: 2, 2: 4, 3: 3, 4: 1, 5: 1}  # skill 0: snapshots 0, 2 pass; skill 1: none does
+    fake = SimpleNamespace(domain="inverted_pendulum", snapshots=["s0", "s1", "s2", "s3"], policies=["f0", "f1"])
+
+    def fake_rollout(domain, policy, n, stream):
+        r = np.array([[1.0] * passes[c] + [0.0] * (4 - passes[c]) for c in range(6)])
+        return SimpleNamespace(returns=r.ravel())
+
+    monkeypatch.setattr(selection, "rollout", fake_rollout)
+    monkeypatch.setattr(selection.MixturePolicy, "for_candidates", staticmethod(lambda *a, **k: None))
+    assert selection.select_successful(fake, 0.0, 1.0, 0.9, 4, seed=0) == [2, 3]
+    passes.update({4: 4})  # a final policy that passes is kept
+    assert selection.select_successful(fake, 0.0, 1.0, 0.9, 4, seed=0) == [-1, 3]
+    passes.update({3: 2, 5: 2})  # ties go to the latest candidate: the final policy
+    assert selection.select_successful(fake, 0.0, 1.0, 0.9, 4, seed=0) == [-1, -1]

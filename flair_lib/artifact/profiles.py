@@ -106,7 +106,7 @@ class Demos:
     # pendulums through), LL 0.9 (a lander resting 30 steps later than the expert scores 0.96;
     # book/settings.md)
     success_threshold: dict | None = None
-    selection_episodes: int = 5
+    selection_episodes: int = 20  # 5 let through LL skills that fly off in one episode of 30
 
     def __post_init__(self):
         object.__setattr__(self, "success_threshold", self.success_threshold or _per_domain(0.99, 0.9, 0.99))
@@ -273,9 +273,11 @@ PROFILES: dict[str, Profile] = {
                     test_trajectories=4),
         mixture_optimisers=MixtureOptimisers(cap=300, seeds=3),
         # Table 6 at quick: Inverted Pendulum (the paper's table) only, and its first six arrivals: a new
-        # strategy's 400 AIRL iterations took 17 minutes here beside other jobs, and MSRD runs over all strategies
+        # strategy's 400 AIRL iterations took 17 minutes here beside other jobs, and MSRD runs over all strategies.
+        # MSRD from 2 strategies (the code's 3): at this AIRL budget the first six IP arrivals made 2, so with 3
+        # MSRD never ran and both BCD arms were one run (book/settings.md)
         lifelong=Lifelong(airl_iterations=_per_domain(400, 200, 200), msrd_iterations=_per_domain(20, 10, 10),
-                          cap=_per_domain(300, 90, 90), table6_runs=("ip",), max_demos=6),
+                          cap=_per_domain(300, 90, 90), table6_runs=("ip",), max_demos=6, start_msrd=2),
     ),
     "paper": Profile(
         name="paper",

@@ -41,7 +41,7 @@ from flair_lib.sim.rollout import rollout
 # Bump when the same config, seed and inputs would make other skills or other recorded arrays;
 # tests/test_fingerprints.py fails until the right one is bumped.
 SKILLS_VERSION = 1
-SET_VERSIONS = {"diayn": 1, "test_set": 2, "scalability": 1}  # test_set 2: from scratch too
+SET_VERSIONS = {"diayn": 2, "test_set": 2, "scalability": 2}  # test_set 2: from scratch too; diayn, scalability 2: most-passing fallback
 
 
 @dataclass(frozen=True)

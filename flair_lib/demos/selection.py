@@ -20,8 +20,10 @@ def select_successful(sk: Skills, random: float, expert: float, threshold: float
                       seed: int) -> list[int]:
     """Per skill, the index into ``sk.snapshots`` of its last snapshot whose normalised return (random
     0, expert 1) is at least ``threshold`` in *every one* of ``episodes`` rollouts (a mean let
-    through walkers that fell in one rollout of five); -1 keeps the final policy (when it passes, or
-    when no snapshot does)."""
+    through walkers that fell in one rollout of five); -1 is the final policy. The final policy is
+    kept when it passes; when nothing of the skill passes, its candidate with the most passing
+    rollouts is kept (the latest among ties), so a skill that solves the task most of the time is
+    not replaced by a final policy that rarely does."""
     k = len(sk.policies)
     cands = sk.snapshots + sk.policies  # the final policies last
     returns = []
@@ -31,14 +33,19 @@ def select_successful(sk: Skills, random: float, expert: float, threshold: float
         traj = rollout(sk.domain, MixturePolicy.for_candidates(part, np.eye(len(part)), repeats=episodes),
                        len(part) * episodes, stream)
         returns.append(traj.returns.reshape(len(part), episodes))
-    ok = (normalised(np.concatenate(returns), random, expert) >= threshold).all(axis=1)
+    passes = (normalised(np.concatenate(returns), random, expert) >= threshold).sum(axis=1)
     chosen = []
     for z in range(k):
-        mine = [j for j in range(z, len(sk.snapshots), k)]
-        if ok[len(sk.snapshots) + z] or not any(ok[j] for j in mine):
-            chosen.append(-1)
+        final = len(sk.snapshots) + z
+        mine = list(range(z, len(sk.snapshots), k)) + [final]  # in training order
+        full = [j for j in mine if passes[j] == episodes]
+        if passes[final] == episodes:
+            best = final
+        elif full:
+            best = full[-1]
         else:
-            chosen.append(max(j for j in mine if ok[j]))
+            best = max(reversed(mine), key=lambda j: passes[j])  # reversed: ties go to the latest
+        chosen.append(-1 if best == final else best)
     return chosen
 
 
