@@ -122,6 +122,8 @@ def compute(P: Profile) -> Result:
     norm_ll = normalised(np.array([sets[ll][0].returns[sets[ll][0].demo_index == i].mean()
                                    for i in range(sets[ll][0].n_demonstrations)]), rnd, exp_ret)
     res.log("lunar_lander.demonstrations_solving", int((norm_ll >= SOLVED).sum()))
+    # a trajectory can land late (a lower return) and still land: every trajectory at rest at its end
+    res.log("lunar_lander.demonstrations_all_at_rest", int((np.array(contact["at_rest_share"]) == 1).sum()))
 
     ref = load_demoset(repo_root() / "data" / "reference" / "lunar_lander_flair_original")
     res.log("reference_ll.leg_contact_share", lander_contact(ref)["leg_contact_share"])
