@@ -112,6 +112,27 @@ def test_results_record_their_artefacts_and_go_stale_when_a_version_is_bumped(tm
     assert len(errors) == 1 and "broken.json" in errors[0]
 
 
+def test_a_result_goes_stale_only_when_a_profile_section_its_notebook_reads_changes(tmp_path):
+    import json
+    from dataclasses import fields
+
+    from flair_lib.artifact.inventory import stale_reasons
+    from flair_lib.artifact.notebooks import toc_notebooks
+    from flair_lib.artifact.profiles import NOTEBOOK_SECTIONS, Profile
+
+    sections = {f.name for f in fields(Profile)}
+    for nb in toc_notebooks():
+        assert nb in NOTEBOOK_SECTIONS, f"{nb}: declare the profile sections it reads"
+        assert set(NOTEBOOK_SECTIONS[nb]) <= sections
+    doc = json.loads(Run("kl_estimator_validation", get_profile("quick"), root=tmp_path).save().read_text())
+    other = {**doc["settings"], "demos": {**doc["settings"]["demos"], "selection_episodes": -1}}
+    assert stale_reasons({**doc, "settings": other}) == []
+    mine = {**doc["settings"], "kl_validation": {**doc["settings"]["kl_validation"], "seeds": -1}}
+    (why,) = stale_reasons({**doc, "settings": mine})
+    assert "kl_validation" in why
+    assert stale_reasons({**doc, "notebook": "unlisted_nb", "settings": other})  # unlisted: every section
+
+
 def test_claims_json_has_a_stale_field(tmp_path, monkeypatch, capsys):
     import json
 

@@ -38,14 +38,18 @@ def stale_reasons(doc: dict) -> list[str]:
     """Why a results document no longer matches what the code makes (empty: current). A document
     is stale when an artefact it used was made at another version than the code declares, when a
     dataset it used is not the one the code would make now, or when its profile's settings differ."""
-    from flair_lib.artifact.profiles import PROFILE_NAMES
+    from flair_lib.artifact.profiles import PROFILE_NAMES, settings_read_by
 
     if "artefacts" not in doc:
         return ["it predates results that record their artefacts"]
     reasons = []
     profile = doc.get("profile")
-    if profile in PROFILE_NAMES and doc.get("settings") != _jsonable_settings(profile):
-        reasons.append(f"the {profile} profile's settings changed since")
+    if profile in PROFILE_NAMES:
+        nb, had = doc.get("notebook", ""), doc.get("settings")
+        now = settings_read_by(nb, _jsonable_settings(profile))
+        if not isinstance(had, dict) or settings_read_by(nb, had) != now:
+            changed = sorted(k for k in now if not isinstance(had, dict) or had.get(k) != now[k])
+            reasons.append(f"the {profile} profile's settings this notebook reads changed since ({', '.join(changed)})")
     sets = None
     for a in doc["artefacts"]:
         kind, key, version = a.get("kind"), a.get("key"), a.get("version")

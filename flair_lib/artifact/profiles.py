@@ -221,6 +221,34 @@ class Profile:
         return asdict(self)
 
 
+# The profile sections each notebook reads (directly or through the library), so that a change to
+# one section leaves the other notebooks' results current. A notebook not listed depends on all of
+# them. The control-domain studies read the data and expert settings through ``demo_sets``.
+_DOMAIN_STUDY = ("learning", "demos", "mixture_optimisers", "lifelong")
+NOTEBOOK_SECTIONS: dict[str, tuple[str, ...]] = {
+    "kl_estimator_validation": ("kl_validation",),
+    "reference_demonstrations": ("reference_demos",),
+    "rollout_throughput": ("throughput",),
+    "table_tennis_vision": ("table_tennis",),
+    "table_tennis_strikes": ("table_tennis",),
+    "table1_user_study": ("table_tennis", "user_study"),
+    "demonstrations": ("learning", "demos"),
+    "airl_learning_curves": _DOMAIN_STUDY,
+    "table2_mixture_optimisers": _DOMAIN_STUDY,
+    "table6_bcd_ablation": _DOMAIN_STUDY,
+    "figure9_threshold_roc": _DOMAIN_STUDY,
+}
+
+
+def settings_read_by(notebook: str, settings: dict) -> dict:
+    """The part of a profile's ``settings`` (``Profile.to_dict()``) that ``notebook`` depends on:
+    its seed and the sections ``NOTEBOOK_SECTIONS`` lists (all of them for a notebook not listed)."""
+    keep = NOTEBOOK_SECTIONS.get(notebook)
+    if keep is None:
+        return settings
+    return {k: v for k, v in settings.items() if k in ("name", "seed") or k in keep}
+
+
 def _per_domain(ip: int, ll: int, bw: int) -> dict:
     return {"inverted_pendulum": ip, "lunar_lander": ll, "bipedal_walker": bw}
 
