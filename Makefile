@@ -19,7 +19,7 @@ MATHJAX_DIR := .cache/mathjax-$(MATHJAX_VERSION)
 export MUJOCO_GL ?= egl
 export PYTHONHASHSEED := 0
 
-.PHONY: help setup test lint pytest notebooks book bench data lock clean
+.PHONY: help setup test lint pytest notebooks book bench data lock lab clean
 
 help:
 	@echo "make book PROFILE=smoke|quick|paper  run every notebook, build book/_build/html"
@@ -28,6 +28,7 @@ help:
 	@echo "make bench                           speed benchmarks -> results/bench.json"
 	@echo "make data PROFILE=...                regenerate the large datasets"
 	@echo "make lock                            recompile environment.lock from requirements.in"
+	@echo "make lab [LAB_PORT=8888]             JupyterLab on notebooks/ (FLAIR_PROFILE=smoke for seconds)"
 
 setup: $(STAMP)
 
@@ -93,6 +94,11 @@ bench: $(STAMP)
 
 data: $(STAMP)
 	$(PY) -m flair_lib data make --profile $(PROFILE)
+
+# JupyterLab on notebooks/ (localhost only); the notebooks read FLAIR_PROFILE, e.g. FLAIR_PROFILE=smoke make lab
+LAB_PORT ?= 8888
+lab: $(STAMP)
+	$(PY) -m flair_lib lab --port $(LAB_PORT)
 
 clean:
 	rm -rf book/_build build

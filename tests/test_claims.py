@@ -142,3 +142,29 @@ def test_claims_json_has_a_stale_field(tmp_path, monkeypatch, capsys):
     assert main(["claims", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert rows and all(r["stale"] is False for r in rows)
+
+
+def test_results_say_how_they_were_made_and_the_ledger_marks_interactive_ones(tmp_path, monkeypatch, capsys):
+    import json
+
+    from flair_lib.artifact.profiles import default_profile
+
+    monkeypatch.delenv("FLAIR_EXECUTION", raising=False)
+    run = Run("demo_nb", get_profile("smoke"), root=tmp_path / "smoke")
+    assert "profile 'smoke'" in capsys.readouterr().out and "no results at smoke yet" in run.banner()
+    run.log("v", 10.2)
+    assert json.loads(run.save().read_text())["execution"] == "interactive"
+    assert "took" in Run("demo_nb", get_profile("smoke"), root=tmp_path / "smoke").banner()
+    (a,) = ledger([_claim(notebook="demo_nb", key="v")], results_root=tmp_path)
+    assert a.execution == "interactive" and "(interactive)" in render_markdown([a])
+    capsys.readouterr()
+    monkeypatch.setenv("FLAIR_EXECUTION", "papermill")
+    Run("demo_nb", get_profile("smoke"), root=tmp_path / "smoke").save()
+    assert capsys.readouterr().out == ""  # no banner under the runners
+    (a,) = ledger([_claim(notebook="demo_nb", key="v")], results_root=tmp_path)
+    assert a.execution == "papermill" and "(interactive)" not in render_markdown([a])
+    monkeypatch.setenv("FLAIR_PROFILE", "smoke")
+    assert default_profile() == "smoke"
+    monkeypatch.setenv("FLAIR_PROFILE", "fast")
+    with pytest.raises(ValueError, match="FLAIR_PROFILE='fast'"):
+        default_profile()

@@ -52,6 +52,7 @@ class Assessment:
     verdict: str
     direction_holds: bool | None
     stale: tuple[str, ...] = ()  # why the results file no longer matches what the code makes
+    execution: str | None = None  # how the results file was made (results.EXECUTIONS)
 
 
 def load_claims(path: Path = CLAIMS_FILE) -> list[Claim]:
@@ -134,7 +135,7 @@ def ledger(claims: list[Claim] | None = None, results_root: Path | None = None) 
                 continue
             a = assess(claim, doc.get("values", {}), prof)
             if a.verdict != "not yet run":
-                best = dataclasses.replace(a, stale=stale[ck])
+                best = dataclasses.replace(a, stale=stale[ck], execution=doc.get("execution"))
                 break
         out.append(best)
     return out
@@ -171,6 +172,10 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True, fi
     if figure:
         lines += [f"```{{figure}} {figure}", ":alt: verdicts per notebook", "",
                   "Verdicts per notebook, counted from the table below.", "```", ""]
+    by_hand = sorted({(a.claim.notebook, a.profile) for a in assessments if a.execution == "interactive"})
+    if by_hand:
+        lines += ["Made interactively (in JupyterLab, not by `make book` or `flair run`), possibly with edited "
+                  "cells: " + ", ".join(f"`results/{p}/{nb}.json`" for nb, p in by_hand) + ".", ""]
     stale = sorted({(a.claim.notebook, a.profile, a.stale) for a in assessments if a.stale})
     if stale:
         lines += ["```{warning}",
@@ -208,6 +213,8 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True, fi
             if a.profile and link_results:
                 # raw HTML: a Markdown link to a file outside the book's sources is a broken MyST xref
                 prof = f'<a href="results/{a.profile}/{c.notebook}.json">{a.profile}</a>'
+            if a.execution == "interactive":
+                prof += " (interactive)"
             verdict = a.verdict + (" **(stale)**" if a.stale else "")
             if c.direction and a.direction_holds is not None:
                 verdict += " (direction holds)" if a.direction_holds else " (direction fails)"

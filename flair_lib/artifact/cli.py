@@ -128,7 +128,7 @@ def _cmd_run(args) -> int:
             raise SystemExit(f"error: --set {', '.join(unknown)}: {name} takes no such parameter "
                              f"(it takes: {', '.join(accepted) or 'none'})")
         with tempfile.TemporaryDirectory(prefix="flair-run-") as tmp:
-            run = Run(name, P, root=Path(tmp) if args.compare else None)
+            run = Run(name, P, root=Path(tmp) if args.compare else None, execution="flair run")
             res = mod.compute(P, **params)
             run.log_values(res.values)
             path = run.save()
@@ -145,6 +145,12 @@ def _cmd_run(args) -> int:
         print(f"{name}: {len(diffs)} values differ from the notebook's results (timings left out)")
         failed += bool(diffs)
     return 1 if failed else 0
+
+
+def _cmd_lab(args) -> int:
+    from flair_lib.artifact.lab import run_lab
+
+    return run_lab(args.port, args.profile)
 
 
 def _cmd_notebooks_check(args) -> int:
@@ -181,7 +187,8 @@ def _cmd_claims(args) -> int:
     rows = ledger()
     if args.json:
         print(json.dumps([{"id": a.claim.id, "paper": a.claim.paper, "ours": a.ours, "profile": a.profile,
-                           "verdict": a.verdict, "stale": bool(a.stale), "stale_because": list(a.stale)}
+                           "verdict": a.verdict, "stale": bool(a.stale), "stale_because": list(a.stale),
+                           "execution": a.execution}
                           for a in rows], indent=1))
     else:
         for a in rows:
@@ -196,7 +203,8 @@ def _cmd_lifelong(args) -> int:
     from flair_lib.artifact.results import Run
 
     tag = experiments.run_tag(args.domain, not args.no_bcd, args.demos)
-    run = Run(f"lifelong_{tag}", get_profile(args.profile))  # provenance (profile, seed, commit, versions)
+    # provenance (profile, seed, commit, versions)
+    run = Run(f"lifelong_{tag}", get_profile(args.profile), execution="flair run")
     learner = experiments.lifelong(args.domain, args.profile, bcd=not args.no_bcd, demos=args.demos)
     run.log("order", learner.demo_ids)
     run.log("strategies", len(learner.strategies))
@@ -330,6 +338,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=_cmd_cache_keys)
+    p = sub.add_parser("lab", help="JupyterLab on the notebooks, the venv as kernel (localhost; prints its URL)")
+    p.add_argument("--port", type=int, default=8888)
+    p.add_argument("--profile", choices=PROFILE_NAMES, default=None,
+                   help="the notebooks' profile (default: FLAIR_PROFILE when set, else quick)")
+    p.set_defaults(fn=_cmd_lab)
     p = sub.add_parser("bench", help="speed benchmarks (ratios measured in one process)")
     p.add_argument("--out", default="results/bench.json")
     p.set_defaults(fn=_cmd_bench)

@@ -8,6 +8,7 @@ Executed copies go to ``build/<profile>/notebooks/``; the sources stay untouched
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -82,9 +83,6 @@ def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None
     """Execute every book notebook at ``profile`` (``parameters``: more papermill parameters, e.g. a
     subset of domains). On a failure, print the notebook and the cell and exit non-zero; the partly
     executed copy is kept for inspection."""
-    import papermill as pm
-    from tqdm.auto import tqdm
-
     get_profile(profile)  # fail early on a bad name
     root = root or repo_root()
     names = [n for n in toc_notebooks(root) if not only or n in only]
@@ -92,6 +90,21 @@ def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None
         raise SystemExit(f"error: not in book/_toc.yml: {sorted(set(only) - set(names))}")
     out_dir = executed_dir(profile, root)
     out_dir.mkdir(parents=True, exist_ok=True)
+    before = os.environ.get("FLAIR_EXECUTION")
+    os.environ["FLAIR_EXECUTION"] = "papermill"  # the kernels inherit it: results say how they were made
+    try:
+        return _run_each(names, profile, root, out_dir, parameters)
+    finally:
+        if before is None:
+            os.environ.pop("FLAIR_EXECUTION", None)
+        else:
+            os.environ["FLAIR_EXECUTION"] = before
+
+
+def _run_each(names: list[str], profile: str, root: Path, out_dir: Path, parameters: dict | None) -> list[dict]:
+    import papermill as pm
+    from tqdm.auto import tqdm
+
     report = []
     for name in (bar := tqdm(names, desc=f"notebooks ({profile})", unit="nb", file=sys.stdout)):
         bar.set_postfix_str(name)
@@ -121,7 +134,6 @@ def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None
 def verify(notebook: str, profile: str, root: Path | None = None) -> list[dict]:
     """Run ``notebook`` at ``profile`` into a scratch results folder and compare its values, one by
     one, with the committed ``results/<profile>/<notebook>.json``; returns the differences."""
-    import os
     import tempfile
 
     from flair_lib.artifact.results import diff_values, load_results

@@ -337,3 +337,14 @@ def get_profile(name: str) -> Profile:
         return PROFILES[name]
     except KeyError:
         raise ValueError(f"unknown profile {name!r}; expected one of {list(PROFILE_NAMES)}") from None
+
+
+def default_profile() -> str:
+    """The profile a notebook opened interactively runs: ``FLAIR_PROFILE`` when set, else ``quick``
+    (papermill and ``make book`` pass their own)."""
+    import os
+
+    name = os.environ.get("FLAIR_PROFILE", "quick")
+    if name not in PROFILE_NAMES:
+        raise ValueError(f"environment variable FLAIR_PROFILE={name!r}: expected one of {list(PROFILE_NAMES)}")
+    return name

@@ -36,10 +36,23 @@ def get_path(values: dict, key: str) -> Any:
     return node
 
 
+# How a results file was made: the runners set FLAIR_EXECUTION for the kernels they start
+# (``flair notebooks run``: papermill; ``flair run``: the library function); anything else, a notebook
+# opened in JupyterLab among them, is "interactive".
+EXECUTIONS = ("papermill", "flair run", "interactive")
+
+
+def execution_mode() -> str:
+    import os
+
+    mode = os.environ.get("FLAIR_EXECUTION", "interactive")
+    return mode if mode in EXECUTIONS else "interactive"
+
+
 class Run:
     """One execution of one notebook at one profile."""
 
-    def __init__(self, notebook: str, profile: Profile, root: Path | None = None):
+    def __init__(self, notebook: str, profile: Profile, root: Path | None = None, execution: str | None = None):
         self.notebook = notebook
         self.profile = profile
         self.dir = Path(root) if root is not None else results_dir(profile.name)
@@ -48,6 +61,23 @@ class Run:
         self._t0 = time.perf_counter()
         self._uses = 0  # a notebook is one kernel: every artefact the process used counts
         self.started = datetime.now(UTC).isoformat(timespec="seconds")
+        self.execution = execution or execution_mode()
+        if self.execution == "interactive":
+            print(self.banner())
+
+    def banner(self) -> str:
+        """What an interactive reader needs first: the profile, how long the committed run of this
+        notebook took, and how to choose the cheap one."""
+        prof, path = self.profile.name, self.path
+        try:
+            before = json.loads(path.read_text())
+            how = ", ".join(str(x) for x in (before.get("execution"), before.get("started")) if x)
+            took = f"its last run at {prof} took {before['wall_time_s'] / 60:.1f} min ({how})"
+        except (OSError, ValueError, KeyError, TypeError):
+            took = f"it has no results at {prof} yet"
+        return (f"{self.notebook}: profile {prof!r}; {took}. Cached training is reused, so a re-run after "
+                f"`make book` takes minutes. FLAIR_PROFILE=smoke (e.g. `FLAIR_PROFILE=smoke make lab`) "
+                f"checks the wiring in seconds. Results go to {path} marked 'interactive'.")
 
     @property
     def seed(self) -> int:
@@ -118,6 +148,7 @@ class Run:
             "notebook": self.notebook,
             "profile": self.profile.name,
             "seed": self.seed,
+            "execution": self.execution,
             "settings": self.profile.to_dict(),
             "started": self.started,
             "wall_time_s": round(time.perf_counter() - self._t0, 3),

@@ -1,0 +1,56 @@
+"""``make lab``: JupyterLab on the notebooks folder, with the project's venv as the kernel.
+
+The server listens on localhost only and prints its URL with a fresh token. Kernels start in
+``notebooks/`` (as papermill runs them) from the server's own Python, so the kernel is the venv's;
+kernel specs installed in the user's home are hidden (``JUPYTER_DATA_DIR`` points into the cache),
+so a ``python3`` kernel from another environment cannot take its place.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from flair_lib.base.paths import repo_root
+
+
+def lab_command(port: int, token: str | None = None, root: Path | None = None) -> list[str]:
+    """The argv that starts JupyterLab on ``root/notebooks`` at ``127.0.0.1:port`` (``token``: None
+    lets the server draw one and print it in its URL)."""
+    root = root or repo_root()
+    argv = [sys.executable, "-m", "jupyterlab", "--no-browser", "--ServerApp.ip=127.0.0.1",
+            f"--ServerApp.port={port}", "--ServerApp.port_retries=0",
+            f"--ServerApp.root_dir={root / 'notebooks'}", "--MultiKernelManager.default_kernel_name=python3"]
+    if hasattr(os, "geteuid") and os.geteuid() == 0:  # containers and CI machines run as root
+        argv.append("--allow-root")
+    if token is not None:
+        argv.append(f"--IdentityProvider.token={token}")
+    return argv
+
+
+def lab_environment(profile: str | None = None) -> dict[str, str]:
+    """The server's environment (its kernels inherit it): ``FLAIR_PROFILE`` when given, no runner
+    mark (so results say "interactive"), and a project-local Jupyter data folder."""
+    env = {k: v for k, v in os.environ.items() if k != "FLAIR_EXECUTION"}
+    data = repo_root() / ".cache" / "jupyter"
+    data.mkdir(parents=True, exist_ok=True)
+    env["JUPYTER_DATA_DIR"] = str(data)
+    env.setdefault("MUJOCO_GL", "egl")
+    if profile is not None:
+        env["FLAIR_PROFILE"] = profile
+    return env
+
+
+def run_lab(port: int, profile: str | None = None) -> int:
+    """Start the server in the foreground (Ctrl-C stops it and its kernels)."""
+    import subprocess
+
+    if profile is not None:
+        from flair_lib.artifact.profiles import get_profile
+
+        get_profile(profile)  # fail early on a bad name
+    env = lab_environment(profile)
+    print(f"JupyterLab on notebooks/ at http://127.0.0.1:{port}/ (profile {env.get('FLAIR_PROFILE', 'quick')}); "
+          "open the URL with the token it prints below", flush=True)
+    return subprocess.call(lab_command(port), env=env)
