@@ -159,7 +159,9 @@ def test_results_say_how_they_were_made_and_the_ledger_marks_interactive_ones(tm
     assert a.execution == "interactive" and "(interactive)" in render_markdown([a])
     capsys.readouterr()
     monkeypatch.setenv("FLAIR_EXECUTION", "papermill")
-    Run("demo_nb", get_profile("smoke"), root=tmp_path / "smoke").save()
+    run = Run("demo_nb", get_profile("smoke"), root=tmp_path / "smoke")
+    run.log("v", 10.2)
+    run.save()
     assert capsys.readouterr().out == ""  # no banner under the runners
     (a,) = ledger([_claim(notebook="demo_nb", key="v")], results_root=tmp_path)
     assert a.execution == "papermill" and "(interactive)" not in render_markdown([a])
