@@ -19,7 +19,7 @@ MATHJAX_DIR := .cache/mathjax-$(MATHJAX_VERSION)
 export MUJOCO_GL ?= egl
 export PYTHONHASHSEED := 0
 
-.PHONY: help setup test lint pytest notebooks book bench data lock lab clean
+.PHONY: help setup test lint pytest notebooks book bench data lock lab fuzz clean
 
 help:
 	@echo "make book PROFILE=smoke|quick|paper  run every notebook, build book/_build/html"
@@ -29,6 +29,7 @@ help:
 	@echo "make data PROFILE=...                regenerate the large datasets"
 	@echo "make lock                            recompile environment.lock from requirements.in"
 	@echo "make lab [LAB_PORT=8888]             JupyterLab on notebooks/ (FLAIR_PROFILE=smoke for seconds)"
+	@echo "make fuzz                            every reader under hostile input, 400 examples a test"
 
 setup: $(STAMP)
 
@@ -94,6 +95,10 @@ bench: $(STAMP)
 
 data: $(STAMP)
 	$(PY) -m flair_lib data make --profile $(PROFILE)
+
+# the hostile-input suite with many more examples than `make test` runs (tests/test_hostile_input.py)
+fuzz: $(STAMP)
+	HYPOTHESIS_PROFILE=fuzz $(PY) -m pytest -q -p no:cacheprovider tests/test_hostile_input.py
 
 # JupyterLab on notebooks/ (localhost only); the notebooks read FLAIR_PROFILE, e.g. FLAIR_PROFILE=smoke make lab
 LAB_PORT ?= 8888

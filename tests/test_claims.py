@@ -76,7 +76,7 @@ def test_ledger_without_results_says_not_yet_run(tmp_path):
 def test_bad_claims_file(tmp_path):
     p = tmp_path / "c.toml"
     p.write_text('[[claim]]\nid = "a"\nsource = "s"\ntext = "t"\npaper = "big"\nnotebook = "n"\nkey = "k"\ntol = 0.1\n')
-    with pytest.raises(ValueError, match="field 'paper': expected a number"):
+    with pytest.raises(ValueError, match="field 'paper': expected a finite number"):
         load_claims(p)
 
 

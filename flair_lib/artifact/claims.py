@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from flair_lib.artifact.results import get_path, load_results
+from flair_lib.base import safe_read
 
 CLAIMS_FILE = Path(__file__).with_name("claims.toml")
 PROFILE_PREFERENCE = ("paper", "quick", "smoke")
@@ -55,29 +56,49 @@ class Assessment:
     execution: str | None = None  # how the results file was made (results.EXECUTIONS)
 
 
+class ClaimsError(ValueError):
+    """A claims file that does not parse or check; the message names the file, the claim and the field."""
+
+
+_TEXT_FIELDS = ("id", "source", "text", "notebook", "key", "origin")
+
+
 def load_claims(path: Path = CLAIMS_FILE) -> list[Claim]:
-    """Parse and check the claims file; errors name the claim and the field."""
-    with open(path, "rb") as f:
-        doc = tomllib.load(f)
+    """Parse and check the claims file; errors (``ClaimsError``) name the claim and the field."""
+    path = Path(path)
+    data = safe_read.read_capped(path, ClaimsError)
+    try:
+        doc = tomllib.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError) as e:
+        raise ClaimsError(f"{path}: not valid TOML ({type(e).__name__}: {e})") from None
+    table = doc.get("claim", [])
+    if not isinstance(table, list) or not all(isinstance(r, dict) for r in table):
+        raise ClaimsError(f"{path}: field 'claim': expected an array of tables ([[claim]])")
     claims, seen = [], set()
-    for i, raw in enumerate(doc.get("claim", [])):
-        where = f"{path}: claim #{i + 1} ({raw.get('id', '?')})"
+    for i, raw in enumerate(table):
+        where = f"{path}: claim #{i + 1} ({str(raw.get('id', '?'))[:40]})"
         for req in ("id", "source", "text", "paper", "notebook", "key"):
             if req not in raw:
-                raise ValueError(f"{where}: field '{req}' is missing")
+                raise ClaimsError(f"{where}: field '{req}' is missing")
+        for f in _TEXT_FIELDS:
+            if f in raw and not isinstance(raw[f], str):
+                raise ClaimsError(f"{where}: field '{f}': expected a string, found {type(raw[f]).__name__}")
         if raw["id"] in seen:
-            raise ValueError(f"{where}: field 'id' is a duplicate")
+            raise ClaimsError(f"{where}: field 'id' is a duplicate")
         seen.add(raw["id"])
-        if not isinstance(raw["paper"], (int, float)):
-            raise ValueError(f"{where}: field 'paper': expected a number")
+        for f in ("paper", "tol", "abs_tol"):
+            if f in raw and (not isinstance(raw[f], (int, float)) or isinstance(raw[f], bool)
+                             or not math.isfinite(raw[f])):
+                raise ClaimsError(f"{where}: field '{f}': expected a finite number, found {raw[f]!r}"[:300])
         if "tol" not in raw and "abs_tol" not in raw:
-            raise ValueError(f"{where}: expected 'tol' or 'abs_tol'")
+            raise ClaimsError(f"{where}: expected 'tol' or 'abs_tol'")
         d = raw.get("direction")
-        if d is not None and (len(d) != 3 or d[1] not in _OPS):
-            raise ValueError(f"{where}: field 'direction': expected [a, op, b] with op in {sorted(_OPS)}")
+        if d is not None and (not isinstance(d, list) or len(d) != 3 or d[1] not in _OPS
+                              or not all(isinstance(x, (str, int, float)) for x in d)):
+            raise ClaimsError(f"{where}: field 'direction': expected [a, op, b] with op in {sorted(_OPS)}")
         unknown = set(raw) - set(Claim.__dataclass_fields__)
         if unknown:
-            raise ValueError(f"{where}: unknown fields {sorted(unknown)}")
+            raise ClaimsError(f"{where}: unknown fields {sorted(unknown)}")
         claims.append(Claim(**{**raw, "direction": tuple(d) if d else None}))
     return claims
 

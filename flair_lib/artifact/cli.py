@@ -350,8 +350,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from flair_lib.artifact.claims import ClaimsError
+    from flair_lib.artifact.results import ResultsFormatError
+    from flair_lib.data import DataFormatError
+
     args = build_parser().parse_args(argv)
-    return args.fn(args)
+    try:
+        return args.fn(args)
+    except (DataFormatError, ResultsFormatError, ClaimsError) as e:  # a bad file: one line, exit status 1
+        print(f"error: {e}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

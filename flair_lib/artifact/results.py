@@ -18,12 +18,17 @@ from pathlib import Path
 from typing import Any
 
 from flair_lib.artifact.profiles import Profile
+from flair_lib.base import safe_read
 from flair_lib.base.files import to_jsonable, write_json_atomic
 from flair_lib.base.paths import results_dir
 from flair_lib.base.provenance import environment, used_since
 
 FORMAT = "flair-results"
 FORMAT_VERSION = 1
+
+
+class ResultsFormatError(ValueError):
+    """A results file that is not a results document; the message names the file and the field."""
 
 
 def get_path(values: dict, key: str) -> Any:
@@ -164,19 +169,28 @@ class Run:
 def load_results(notebook: str, profile: str, root: Path | None = None) -> dict | None:
     """The results document of ``notebook`` at ``profile``, or ``None`` if it was not run.
 
-    A file that is not a results document raises ``ValueError`` naming the file."""
-    path = (Path(root) if root else results_dir(profile)) / f"{notebook}.json"
-    if not path.exists():
+    A file that is not a results document (or is a link, or too large) raises
+    ``ResultsFormatError`` naming the file and the field."""
+    folder = Path(root) if root else results_dir(profile)
+    path = folder / f"{notebook}.json"
+    if not path.exists() and not path.is_symlink():
         return None
-    try:
-        doc = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{path}: not valid JSON ({e})") from None
+    doc = safe_read.read_json(path, ResultsFormatError, folder=folder)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise ValueError(f"{path}: field 'format': expected {FORMAT!r}")
+        got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise ResultsFormatError(f"{path}: field 'format': expected {FORMAT!r}, found {got!r}"[:300])
     if doc.get("format_version") != FORMAT_VERSION:
         got = doc.get("format_version")
-        raise ValueError(f"{path}: field 'format_version': expected {FORMAT_VERSION}, got {got!r}")
+        raise ResultsFormatError(f"{path}: field 'format_version': expected {FORMAT_VERSION}, found {got!r}"[:300])
+    for field, kind in (("values", dict), ("artefacts", list), ("figures", list), ("settings", dict)):
+        if field in doc and not isinstance(doc[field], kind):
+            raise ResultsFormatError(f"{path}: field '{field}': expected a {kind.__name__}, "
+                                     f"found {type(doc[field]).__name__}")
+    bad = [a for a in doc.get("artefacts", []) if not isinstance(a, dict) or not all(
+        isinstance(a.get(k), str) for k in ("kind", "key"))]
+    if bad:
+        raise ResultsFormatError(f"{path}: field 'artefacts': expected objects with a string kind and key, "
+                                 f"found {repr(bad[0])[:80]}")
     return doc
 
 

@@ -17,8 +17,10 @@ import fcntl
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
+import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
@@ -27,6 +29,7 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
+from flair_lib.base import safe_read
 from flair_lib.base.files import sha256_file, to_jsonable
 from flair_lib.base.paths import cache_dir
 from flair_lib.base.provenance import note_use
@@ -88,7 +91,30 @@ def arrays_sha256(*arrays: Any) -> str:
 
 
 class CorruptEntry(RuntimeError):
-    pass
+    """A cache entry whose files are missing, altered, links, or not what their headers declare."""
+
+
+class CorruptCheckpoint(RuntimeError):
+    """A checkpoint that fails its checksum or cannot be read as tensors and plain containers."""
+
+
+_FILE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}")
+
+
+def quarantine(paths: Iterable[Path], folder: Path, reason: str) -> Path:
+    """Move ``paths`` aside into a new folder under ``folder`` with ``reason.txt``, and warn once."""
+    dest = Path(tempfile.mkdtemp(dir=_mkdir(folder), prefix=time.strftime("%Y%m%dT%H%M%S-")))
+    for p in paths:
+        if p.exists() or p.is_symlink():
+            os.replace(p, dest / p.name)
+    (dest / "reason.txt").write_text(reason + "\n")
+    warnings.warn(f"{reason}; moved aside to {dest}", stacklevel=3)
+    return dest
+
+
+def _mkdir(p: Path) -> Path:
+    p.mkdir(parents=True, exist_ok=True)
+    return p
 
 
 class Entry:
@@ -106,17 +132,27 @@ class Entry:
         return (self.path / "meta.json").exists()
 
     def load(self) -> tuple[dict[str, dict[str, torch.Tensor]], dict]:
-        """``({name: tensors}, meta)``; ``CorruptEntry`` if any file is missing or altered."""
-        try:
-            meta = json.loads((self.path / "meta.json").read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise CorruptEntry(f"{self.path}/meta.json: {e}") from None
+        """``({name: tensors}, meta)``; ``CorruptEntry`` if any file is missing, altered, a link,
+        outside the entry, or declares more than it holds."""
+        if self.path.is_symlink():
+            raise CorruptEntry(f"{self.path}: expected the entry's folder, found a symbolic link")
+        meta = safe_read.read_json(self.path / "meta.json", CorruptEntry, folder=self.path)
+        files = meta.get("files") if isinstance(meta, dict) else None
+        if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
+            safe_read.fail(CorruptEntry, self.path / "meta.json", "files", "an object of name: sha256",
+                           repr(files)[:80])
         out = {}
-        for name, sha in meta.get("files", {}).items():
-            f = self.path / f"{name}.safetensors"
-            if not f.is_file() or sha256_file(f) != sha:
-                raise CorruptEntry(f"{f}: missing or its sha256 does not match meta.json")
-            out[name] = load_file(f)
+        for name, sha in files.items():
+            if not _FILE_NAME.fullmatch(name):
+                safe_read.fail(CorruptEntry, self.path / "meta.json", "files", "plain file names", repr(name)[:80])
+            f = safe_read.regular_file(self.path / f"{name}.safetensors", self.path, CorruptEntry, name)
+            if sha256_file(f) != sha:
+                raise CorruptEntry(f"{f}: field 'files.{name}': its sha256 does not match meta.json")
+            safe_read.check_safetensors(f, CorruptEntry)
+            try:
+                out[name] = load_file(f)
+            except Exception as e:  # safetensors raises its own error types; all mean the same here
+                raise CorruptEntry(f"{f}: not readable as safetensors ({type(e).__name__}: {e})") from None
         return out, meta
 
     def save(self, tensors: dict[str, dict[str, torch.Tensor]], meta: dict) -> None:
@@ -158,8 +194,8 @@ def _load_or_build_locked(entry: Entry, build):
             tensors, meta = entry.load()
             return tensors, meta, False
         except CorruptEntry as e:
-            warnings.warn(f"cache entry is corrupt, rebuilding it: {e}", stacklevel=2)
-            entry.discard()
+            quarantine([entry.path], cache_dir() / "quarantine" / entry.kind,
+                       f"cache entry {entry.kind}/{entry.key} is corrupt, rebuilding it: {e}")
     entry.checkpoint_dir.mkdir(parents=True, exist_ok=True)
     tensors, meta = build(entry.checkpoint_dir)
     entry.save(tensors, meta)
@@ -182,11 +218,32 @@ def save_checkpoint(path: Path, state: dict) -> None:
 
 
 def load_checkpoint(path: Path) -> dict | None:
-    """The checkpoint at ``path``, or ``None`` if there is none or it fails its checksum."""
+    """The checkpoint at ``path``, or ``None`` if there is none. One that fails its checksum, is a
+    link, or cannot be read as tensors and plain containers is quarantined (moved aside into
+    ``quarantine/`` beside it, with its reason) and reported, and the caller starts over."""
+    path = Path(path)
     side = path.with_name(path.name + ".sha256")
-    if not path.exists() or not side.exists():
+    if not (path.exists() or path.is_symlink()) or not (side.exists() or side.is_symlink()):
         return None
-    if sha256_file(path) != side.read_text().strip():
-        warnings.warn(f"{path}: checkpoint fails its checksum; starting over", stacklevel=2)
+    try:
+        return _read_checkpoint(path, side)
+    except CorruptCheckpoint as e:
+        quarantine([path, side], path.parent / "quarantine", f"{e}; starting over")
         return None
-    return torch.load(path, weights_only=True)
+
+
+def _read_checkpoint(path: Path, side: Path) -> dict:
+    want = safe_read.read_capped(side, CorruptCheckpoint, cap=1024, folder=path.parent).decode("ascii", "replace")
+    safe_read.regular_file(path, path.parent, CorruptCheckpoint)
+    if sha256_file(path) != want.strip():
+        raise CorruptCheckpoint(f"{path}: field '<sha256>': expected {want.strip()[:64]!r} (its sidecar), "
+                                "found another checksum")
+    safe_read.check_torch_zip(path, CorruptCheckpoint)
+    try:
+        state = torch.load(path, weights_only=True)
+    except Exception as e:  # torch raises many types for a bad archive or a refused global
+        raise CorruptCheckpoint(f"{path}: not readable as tensors and plain containers ({type(e).__name__}: "
+                                f"{str(e)[:200]})") from None
+    if not isinstance(state, dict):
+        raise CorruptCheckpoint(f"{path}: field '<top level>': expected a dict, found {type(state).__name__}")
+    return state

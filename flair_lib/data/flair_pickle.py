@@ -12,11 +12,14 @@ including object arrays (whose elements would be further pickles).
 from __future__ import annotations
 
 import io
+import math
 import pickle
+import struct
 from pathlib import Path
 
 import numpy as np
 
+from flair_lib.base import safe_read
 from flair_lib.base.files import sha256_file
 from flair_lib.data.domains import get_domain
 from flair_lib.data.format import DataFormatError, DemoSet
@@ -34,42 +37,51 @@ def _safe_dtype(*args):
     return dt
 
 
-def _safe_reconstruct(cls, *args):
-    if cls is not np.ndarray:
-        raise pickle.UnpicklingError(f"array subclass {cls!r} is not allowed")
-    return _np_reconstruct(cls, *args)
+class _NdarrayClass:
+    """What the pickle gets for ``numpy.ndarray``: a token only ``_reconstruct`` accepts, so the
+    pickle cannot call ``ndarray(shape)`` and allocate whatever shape it names."""
 
 
-_ALLOWED = {
-    ("numpy.core.multiarray", "_reconstruct"): _safe_reconstruct,
-    ("numpy._core.multiarray", "_reconstruct"): _safe_reconstruct,
-    ("numpy", "ndarray"): np.ndarray,
-    ("numpy", "dtype"): _safe_dtype,
-}
+class SafeUnpickler(pickle._Unpickler):  # noqa: S301 - find_class below is the safeguard
+    """Unpickler that admits only numpy arrays of numeric dtype, lists, dicts and plain scalars.
 
+    The pure-Python unpickler, not the C one: the C one allocates the length a BINBYTES opcode
+    declares before reading it, the Python one reads what the file holds. The files are small."""
 
-class SafeUnpickler(pickle.Unpickler):  # noqa: S301 - find_class below is the safeguard
-    """Unpickler that admits only numpy arrays of numeric dtype, lists, dicts and plain scalars."""
+    def __init__(self, data: bytes):
+        super().__init__(io.BytesIO(data))
+        self._budget = len(data)  # no array may hold more bytes than the whole file
+
+    def _reconstruct(self, cls, shape, dtype, *rest):
+        if cls is not _NdarrayClass:
+            raise pickle.UnpicklingError(f"array subclass {cls!r} is not allowed")
+        dt = _safe_dtype(dtype)
+        n = math.prod(int(s) for s in (shape if isinstance(shape, tuple) else (shape,)))
+        if n * dt.itemsize > self._budget:
+            raise pickle.UnpicklingError(f"an array of shape {shape} and dtype {dt} is larger than the file")
+        return _np_reconstruct(np.ndarray, shape, dt, *rest)
 
     def find_class(self, module: str, name: str):
-        try:
-            return _ALLOWED[(module, name)]
-        except KeyError:
-            raise pickle.UnpicklingError(
-                f"refusing to load '{module}.{name}': only numpy arrays, lists and dicts are allowed"
-            ) from None
+        if (module, name) in (("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct")):
+            return self._reconstruct
+        if (module, name) == ("numpy", "ndarray"):
+            return _NdarrayClass
+        if (module, name) == ("numpy", "dtype"):
+            return _safe_dtype
+        raise pickle.UnpicklingError(
+            f"refusing to load '{module}.{name}': only numpy arrays, lists and dicts are allowed"
+        )
 
 
 def safe_load_pickle(path: str | Path):
-    """Load ``path`` with ``SafeUnpickler``; any refusal or corruption becomes ``DataFormatError``."""
+    """Load ``path`` with ``SafeUnpickler``; any refusal or corruption becomes ``DataFormatError``.
+    The file must be a regular file (no link) of at most ``safe_read.ARRAY_CAP`` bytes."""
     path = Path(path)
+    data = safe_read.read_capped(path, DataFormatError, cap=safe_read.ARRAY_CAP)
     try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise DataFormatError(f"{path}: cannot read ({e})") from None
-    try:
-        return SafeUnpickler(io.BytesIO(data)).load()
-    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError) as e:
+        return SafeUnpickler(data).load()
+    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError, KeyError,
+            OverflowError, MemoryError, RecursionError, struct.error, UnicodeDecodeError) as e:
         raise DataFormatError(f"{path}: not a plain FLAIR demonstration pickle ({type(e).__name__}: {e})") from None
 
 

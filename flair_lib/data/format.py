@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from flair_lib.base import safe_read
 from flair_lib.base.files import sha256_file
 from flair_lib.data.domains import DOMAINS, get_domain
 
@@ -152,7 +153,7 @@ def _validate_arrays(arrays: dict[str, np.ndarray], domain: str, where: str) -> 
             _fail(where, name, f"the fixed horizon {spec.horizon} of {domain!r} as dimension 1", f"shape {arr.shape}")
     if act.shape[:2] != obs.shape[:2]:
         _fail(where, "actions", f"shape {obs.shape[:2]} + (act_dim,) like observations", f"shape {act.shape}")
-    if idx.ndim != 1 or idx.shape[0] != obs.shape[0] or not np.issubdtype(idx.dtype, np.integer):
+    if idx.ndim != 1 or idx.shape[0] != obs.shape[0] or idx.dtype.kind not in "iu":
         _fail(where, "demo_index", f"integer array of shape ({obs.shape[0]},)", f"{idx.dtype} {idx.shape}")
     if idx.size and (idx.min() < 0 or np.unique(idx).size != idx.max() + 1):
         _fail(where, "demo_index", "values 0..n_demonstrations-1 with every demonstration present",
@@ -162,8 +163,8 @@ def _validate_arrays(arrays: dict[str, np.ndarray], domain: str, where: str) -> 
         if name in arrays and arrays[name].shape != shape:
             _fail(where, name, f"shape {shape}", f"shape {arrays[name].shape}")
     for name, arr in arrays.items():
-        if not np.issubdtype(arr.dtype, np.number):
-            _fail(where, name, "a numeric array", f"dtype {arr.dtype}")
+        if arr.dtype.kind not in "iuf":  # numpy counts timedelta64 as an integer
+            _fail(where, name, "a real numeric array (integer or floating)", f"dtype {arr.dtype}")
         if np.issubdtype(arr.dtype, np.floating) and not np.isfinite(arr).all():
             bad = np.argwhere(~np.isfinite(arr))[0].tolist()
             _fail(where, name, "finite values (no NaN or inf)", f"{arr[tuple(bad)]} at index {bad}")
@@ -241,14 +242,13 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
     """The checked manifest of the dataset folder ``path`` (arrays not read)."""
     path = Path(path)
     mpath = path / MANIFEST
+    if path.is_symlink():
+        raise DataFormatError(f"{path}: expected a dataset folder, found a symbolic link to {os.readlink(path)}")
     if not path.is_dir():
         raise DataFormatError(f"{path}: expected a dataset folder holding {MANIFEST} and {ARRAYS}")
-    if not mpath.is_file():
+    if not mpath.exists() and not mpath.is_symlink():
         raise DataFormatError(f"{mpath}: missing; expected the dataset's JSON manifest")
-    try:
-        man = json.loads(mpath.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise DataFormatError(f"{mpath}: not valid JSON ({e})") from None
+    man = safe_read.read_json(mpath, DataFormatError, folder=path)
     w = str(mpath)
     if not isinstance(man, dict):
         _fail(w, "<top level>", "a JSON object")
@@ -280,18 +280,21 @@ def load_demoset(path: str | Path) -> DemoSet:
     apath = path / man["arrays"]["file"]
     if apath.parent != path:
         _fail(str(path / MANIFEST), "arrays.file", "a file name inside the dataset folder", repr(man["arrays"]["file"]))
-    if not apath.is_file():
+    if not apath.exists() and not apath.is_symlink():
         raise DataFormatError(f"{apath}: missing; expected the arrays named in {path / MANIFEST}")
+    safe_read.regular_file(apath, path, DataFormatError, "arrays.file")
     sha = sha256_file(apath)
     if sha != man["arrays"]["sha256"]:
         raise DataFormatError(
             f"{apath}: field 'arrays.sha256': checksum mismatch, expected {man['arrays']['sha256']}, got {sha} "
             "(the file is corrupted or was changed after the manifest was written)"
         )
+    # sizes and names first: np.load allocates whatever shape a member's header declares
+    safe_read.check_npz(apath, set(_REQUIRED_ARRAYS) | set(_OPTIONAL_ARRAYS), DataFormatError)
     try:
         with np.load(apath, allow_pickle=False) as z:
             arrays = {name: z[name] for name in z.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
+    except safe_read.READ_ERRORS as e:
         raise DataFormatError(f"{apath}: not a readable .npz file ({type(e).__name__}: {e})") from None
     unknown = set(arrays) - set(_REQUIRED_ARRAYS) - set(_OPTIONAL_ARRAYS)
     if unknown:
