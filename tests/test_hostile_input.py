@@ -128,22 +128,14 @@ def _load_dataset_or_fail(folder: Path) -> None:
 
 # -- datasets (manifest.json + arrays.npz) ---------------------------------------------------------
 
-@given(data=st.data())
-def test_dataset_with_mutated_arrays(dataset, data):
-    raw = (dataset / "arrays.npz").read_bytes()
+@given(data=st.data(), target=st.sampled_from(["arrays.npz", "manifest.json"]))
+def test_dataset_with_a_mutated_file(dataset, data, target):
+    raw = (dataset / target).read_bytes()
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(shutil.copytree(dataset, Path(tmp) / "d"))
-        (d / "arrays.npz").write_bytes(data.draw(mutated(raw)))
-        _reseal(d)
-        _load_dataset_or_fail(d)
-
-
-@given(data=st.data())
-def test_dataset_with_mutated_manifest(dataset, data):
-    raw = (dataset / "manifest.json").read_bytes()
-    with tempfile.TemporaryDirectory() as tmp:
-        d = Path(shutil.copytree(dataset, Path(tmp) / "d"))
-        (d / "manifest.json").write_bytes(data.draw(mutated(raw)))
+        (d / target).write_bytes(data.draw(mutated(raw)))
+        if target == "arrays.npz":
+            _reseal(d)  # so the archive's own checks decide, not the checksum
         _load_dataset_or_fail(d)
 
 
