@@ -7,12 +7,12 @@ sha256 of every committed data file, so that a changed or corrupted file is noti
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from flair_lib.artifact.profiles import get_profile
+from flair_lib.base import safe_read
 from flair_lib.base.files import sha256_file, write_json_atomic
 from flair_lib.base.paths import data_dir, repo_root, shared_dir
 from flair_lib.data import DataFormatError, import_flair_pickle, read_manifest, save_demoset
@@ -138,7 +138,13 @@ def check_data_manifest() -> list[str]:
     path = d / "MANIFEST.json"
     if not path.exists():
         return [f"{path}: missing (run `flair data manifest`)"]
-    listed = json.loads(path.read_text()).get("files", {})
+    try:
+        doc = safe_read.read_json(path, DataFormatError, folder=d)
+    except DataFormatError as e:
+        return [str(e)]
+    listed = doc.get("files") if isinstance(doc, dict) else None
+    if not isinstance(listed, dict) or not all(isinstance(v, str) for v in listed.values()):
+        return [f"{path}: field 'files': expected an object of path: sha256"]
     actual = {str(p.relative_to(d)): p for p in _data_files()}
     problems = [f"data/{name}: not in data/MANIFEST.json" for name in sorted(set(actual) - set(listed))]
     problems += [f"data/{name}: listed in data/MANIFEST.json but missing" for name in sorted(set(listed) - set(actual))]
