@@ -112,9 +112,13 @@ def test_results_record_their_artefacts_and_go_stale_when_a_version_is_bumped(tm
     assert len(errors) == 1 and "broken.json" in errors[0]
 
 
-def test_a_result_goes_stale_only_when_a_profile_section_its_notebook_reads_changes(tmp_path):
+def test_a_result_goes_stale_only_when_a_profile_section_its_notebook_reads_changes(tmp_path, monkeypatch):
     import json
     from dataclasses import fields
+
+    from flair_lib.base import provenance
+
+    monkeypatch.setattr(provenance, "_USED", [])  # the artefacts earlier tests used are not this run's
 
     from flair_lib.artifact.inventory import stale_reasons
     from flair_lib.artifact.notebooks import toc_notebooks

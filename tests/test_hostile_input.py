@@ -32,6 +32,7 @@ from hypothesis import strategies as st
 from flair_lib.artifact.claims import ClaimsError, load_claims
 from flair_lib.artifact.cli import main as cli
 from flair_lib.artifact.results import ResultsFormatError, load_results
+from flair_lib.base import provenance
 from flair_lib.base.cache import CorruptEntry, Entry, load_checkpoint, load_or_build, save_checkpoint
 from flair_lib.base.files import sha256_file
 from flair_lib.data import DataFormatError, load_demoset, save_demoset
@@ -252,6 +253,7 @@ def _build(_):
 def test_cache_entry_mutated_is_quarantined_and_rebuilt(data, target, reseal):
     with tempfile.TemporaryDirectory() as tmp, pytest.MonkeyPatch.context() as mp:
         mp.setenv("FLAIR_CACHE", tmp)
+        mp.setattr(provenance, "_USED", [])  # kind 'thing' must not reach later runs' provenance
         entry = Entry("thing", "k1", Path(tmp))
         load_or_build(entry, _build)
         f = entry.path / target
@@ -280,6 +282,7 @@ def test_cache_entry_mutated_is_quarantined_and_rebuilt(data, target, reseal):
 @pytest.mark.parametrize("hostile", ["link", "outside name", "header length"])
 def test_cache_entry_hostile_is_quarantined(hostile, tmp_path, monkeypatch):
     monkeypatch.setenv("FLAIR_CACHE", str(tmp_path))
+    monkeypatch.setattr(provenance, "_USED", [])
     entry = Entry("thing", "k1", tmp_path)
     load_or_build(entry, _build)
     f = entry.path / "policy.safetensors"

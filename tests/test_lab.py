@@ -46,8 +46,8 @@ def _execute(ws, code: str, timeout: float = 300.0) -> tuple[str, str]:
                         "parent_header": {}, "metadata": {}, "channel": "shell",
                         "content": {"code": code, "silent": False, "store_history": False,
                                     "user_expressions": {}, "allow_stdin": False}}))
-    out, deadline = [], time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    out, status, idle, deadline = [], None, False, time.monotonic() + timeout
+    while time.monotonic() < deadline and not (status and idle):  # the reply and the output come on two channels
         m = json.loads(ws.recv())
         if m.get("parent_header", {}).get("msg_id") != msg_id:
             continue
@@ -56,7 +56,11 @@ def _execute(ws, code: str, timeout: float = 300.0) -> tuple[str, str]:
         elif m["msg_type"] == "error":
             out.append("\n".join(m["content"]["traceback"]))
         elif m["msg_type"] == "execute_reply":
-            return m["content"]["status"], "".join(out)
+            status = m["content"]["status"]
+        elif m["msg_type"] == "status" and m["content"]["execution_state"] == "idle":
+            idle = True
+    if status and idle:
+        return status, "".join(out)
     raise TimeoutError(code[:60])
 
 
