@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 from sklearn.metrics import roc_auc_score, roc_curve
 
 from flair_lib.artifact import experiments
@@ -19,6 +18,18 @@ DOMAIN = "inverted_pendulum"
 
 def _auc(y: np.ndarray, score: np.ndarray) -> float:
     return roc_auc_score(y, score) if 0 < y.sum() < len(y) else np.nan
+
+
+def _auc_interval(y: np.ndarray, score: np.ndarray, seed: int, n: int = 1000) -> tuple[float, float]:
+    """95% percentile interval of the AUC over bootstrap resamples drawn *within* each class.
+    By hand because ``scipy.stats.bootstrap`` cannot stratify: with few positives (7 of 40 here)
+    some plain resamples hold none, their AUC is undefined, and the interval came out NaN."""
+    r = np.random.default_rng(seed)
+    pos, neg = np.flatnonzero(y), np.flatnonzero(~y)
+    aucs = [roc_auc_score(np.r_[np.ones(len(pos)), np.zeros(len(neg))],
+                          np.r_[score[r.choice(pos, len(pos))], score[r.choice(neg, len(neg))]]) for _ in range(n)]
+    lo, hi = np.percentile(aucs, [2.5, 97.5])
+    return float(lo), float(hi)
 
 
 def compute(P: Profile) -> Result:
@@ -39,11 +50,9 @@ def compute(P: Profile) -> Result:
     res.tables.update(cases=cases, roc=None, config=cfg)
     if 0 < y.sum() < len(y):
         fpr, tpr, thr = roc_curve(y, score)
-        boot = stats.bootstrap((y, score), _auc, paired=True, vectorized=False, n_resamples=1000, method="percentile",
-                               random_state=int_seed(P.seed, "figure9", "bootstrap"))
         eps = cfg.search.epsilon
         res.log("auc", float(_auc(y, score)))
-        res.log("auc_ci", [float(boot.confidence_interval.low), float(boot.confidence_interval.high)])
+        res.log("auc_ci", list(_auc_interval(y, score, int_seed(P.seed, "figure9", "bootstrap"))))
         res.log("paper_epsilon_operating_point", {"tpr": float((score[y] > eps).mean()),
                                                   "fpr": float((score[~y] > eps).mean())})
         res.log("roc", {"fpr": fpr, "tpr": tpr, "threshold": np.where(np.isfinite(thr), thr, np.nan)})
