@@ -155,7 +155,7 @@ def test_results_say_how_they_were_made_and_the_ledger_marks_interactive_ones(tm
 
     monkeypatch.delenv("FLAIR_EXECUTION", raising=False)
     run = Run("demo_nb", get_profile("smoke"), root=tmp_path / "smoke")
-    assert "profile 'smoke'" in capsys.readouterr().out and "no results at smoke yet" in run.banner()
+    assert "profile 'smoke'" in capsys.readouterr().out and "no readable results at smoke yet" in run.banner()
     run.log("v", 10.2)
     assert json.loads(run.save().read_text())["execution"] == "interactive"
     assert "took" in Run("demo_nb", get_profile("smoke"), root=tmp_path / "smoke").banner()

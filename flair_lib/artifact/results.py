@@ -11,7 +11,6 @@ seed, git commit, package versions and wall time. Writes are atomic (temporary f
 
 from __future__ import annotations
 
-import json
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -75,11 +74,14 @@ class Run:
         notebook took, and how to choose the cheap one."""
         prof, path = self.profile.name, self.path
         try:
-            before = json.loads(path.read_text())
+            before = load_results(self.notebook, prof, root=self.dir)
+        except ResultsFormatError:
+            before = None
+        if before is not None and isinstance(before.get("wall_time_s"), (int, float)):
             how = ", ".join(str(x) for x in (before.get("execution"), before.get("started")) if x)
             took = f"its last run at {prof} took {before['wall_time_s'] / 60:.1f} min ({how})"
-        except (OSError, ValueError, KeyError, TypeError):
-            took = f"it has no results at {prof} yet"
+        else:
+            took = f"it has no readable results at {prof} yet"
         return (f"{self.notebook}: profile {prof!r}; {took}. Cached training is reused, so a re-run after "
                 f"`make book` takes minutes. FLAIR_PROFILE=smoke (e.g. `FLAIR_PROFILE=smoke make lab`) "
                 f"checks the wiring in seconds. Results go to {path} marked 'interactive'.")

@@ -171,9 +171,6 @@ class Entry:
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
 
-    def discard(self) -> None:
-        shutil.rmtree(self.path, ignore_errors=True)
-
 
 def load_or_build(entry: Entry, build: Callable[[Path], tuple[dict, dict]]):
     """The entry's contents, building (and saving) them first if absent or corrupt.
