@@ -22,6 +22,7 @@ parts:
   - caption: FLAIR
     chapters:
       - file: notebooks/table2_mixture_optimisers
+      - file: notebooks/table4_policy_metrics
       - file: notebooks/table6_bcd_ablation
       - file: notebooks/figure9_threshold_roc
   - caption: Table tennis (simulated)

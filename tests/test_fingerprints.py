@@ -55,6 +55,8 @@ FINGERPRINTS = {
         "bb71e739999a565768f99abced8435d6297525bacd16c6f45fae9f5f343dc8a7"),
     "scratch": ("flair_lib.tabletennis.user_study.SCRATCH_VERSION", 1,
         "b0d31a18afa6d88ff5d6073554d27711d4134eb909aef2016afb26f0571c1984"),
+    "baseline": ("flair_lib.flair.baselines.BASELINE_VERSION", 1,
+        "0eb652862f2112f6f433c46a2fa276b126e6df36289f48cbbca4d39d8988d985"),
     "tt_airl": ("flair_lib.tabletennis.robot_airl.TT_AIRL_VERSION", 1,
         "2e17f4b4b9df392465ea10d0cd7b07d6dd3adb0c06eac94bcce3baa1f6990323"),
 }
@@ -182,3 +184,20 @@ def test_participant_policies():
                                                  seed=0)
     obs = np.stack([e["obs"][:10] for e in eps]).reshape(-1, 17)
     check("tt_airl", robot_airl.TT_AIRL_VERSION, cache.arrays_sha256(np.asarray(act(obs), dtype=np.float64)))
+
+
+def test_baselines():
+    from flair_lib.flair import baselines
+
+    ds = _ip_demos()
+    states, actions = ds.transitions([0])
+    a = baselines.train_airl_baseline("inverted_pendulum", states, actions, TINY_AIRL, seed=0, progress=False)
+    m, hist = baselines.train_msrd_baseline("inverted_pendulum", [ds.transitions([i]) for i in range(2)],
+                                            MSRDConfig(iterations=2, episodes_per_iteration=1, fusion_size=20,
+                                                       fusion_steps=10, bcd=False), TINY_AIRL, seed=0, progress=False)
+    tensors = {"airl": {"policy": a.policy.state_dict(), "reward": a.reward_net.state_dict()},
+               "msrd": {"task": m.task.state_dict(), "strategy": m.strategy.state_dict(),
+                        "policies": {str(j): p.state_dict() for j, p in enumerate(m.policies)}},
+               "likelihoods": {"airl": torch.tensor([h["log_likelihood"] for h in a.history]),
+                               "msrd": torch.tensor([h["log_likelihoods"] for h in hist])}}
+    check("baseline", baselines.BASELINE_VERSION, cache.tensors_sha256(tensors))

@@ -48,14 +48,21 @@ def config_from_profile(domain: str, profile: str, bcd: bool = True) -> FlairCon
                        rollouts=lf.rollouts[domain], start_msrd=lf.start_msrd)
 
 
-def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", progress: bool = True) -> Flair:
-    """FLAIR at ``profile`` on a domain's ten demonstrations in the profile's seeded order,
-    checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt`` (``lifelong_key``; a finished run loads at once)."""
+PROFILE = "profile"  # lifelong(max_demos=PROFILE): the profile's Lifelong.max_demos
+
+
+def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", progress: bool = True,
+             max_demos: int | None | str = PROFILE, seed: int | None = None) -> Flair:
+    """FLAIR at ``profile`` on a domain's demonstrations in the seeded order (``seed``: default the
+    profile's; it also seeds every strategy's AIRL), its first ``max_demos`` arrivals (None: all;
+    default the profile's ``Lifelong.max_demos``), checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt``
+    (``lifelong_key``; a finished run loads at once)."""
     p = get_profile(profile)
+    seed = p.seed if seed is None else seed
     ds = load_demos(domain, demos, profile)
-    order = arrival_order(ds.n_demonstrations, p.seed)[:p.lifelong.max_demos]
+    order = arrival_order(ds.n_demonstrations, seed)[:p.lifelong.max_demos if max_demos == PROFILE else max_demos]
     cfg = config_from_profile(domain, profile, bcd)
-    key = lifelong_key(domain, ds, order, cfg, p.seed)
+    key = lifelong_key(domain, ds, order, cfg, seed)
     note_use("lifelong", key)
     ck = cache_dir() / "lifelong" / f"{key}.pt"
-    return run(domain, ds, order, cfg, p.seed, checkpoint=ck, progress=progress)
+    return run(domain, ds, order, cfg, seed, checkpoint=ck, progress=progress)

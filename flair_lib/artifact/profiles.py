@@ -159,6 +159,19 @@ class Lifelong:
 
 
 @dataclass(frozen=True)
+class Comparison:
+    """``table4_policy_metrics`` (and the notebooks that read its runs): FLAIR's lifelong loop, AIRL per
+    demonstration and MSRD with the ground-truth labels on each domain's demonstrations, AIRL and
+    MSRD trained to the episodes FLAIR used (supplementary §3.4). FLAIR's settings are ``Lifelong``'s."""
+
+    demonstrations: int | None = None  # arrivals (None: all ten; the paper's)
+    seeds: int = 3  # whole comparisons on ``seed_domains``: seed 0 is the profile's, the rest derived from it
+    seed_domains: tuple[str, ...] = ("inverted_pendulum",)
+    eval_episodes: int = 10  # rollouts per demonstration and method (return and KL)
+    bootstrap: int = 2000  # resamples of the demonstrations for each cell's interval
+
+
+@dataclass(frozen=True)
 class TableTennis:
     """The simulated table-tennis robot (``flair_lib.tabletennis.environment``)."""
 
@@ -214,6 +227,7 @@ class Profile:
     demos: Demos
     mixture_optimisers: MixtureOptimisers
     lifelong: Lifelong
+    comparison: Comparison = Comparison()
     table_tennis: TableTennis = TableTennis()
     user_study: UserStudy = UserStudy()
 
@@ -237,6 +251,7 @@ NOTEBOOK_SECTIONS: dict[str, tuple[str, ...]] = {
     "table2_mixture_optimisers": _DOMAIN_STUDY,
     "table6_bcd_ablation": _DOMAIN_STUDY,
     "figure9_threshold_roc": _DOMAIN_STUDY,
+    "table4_policy_metrics": (*_DOMAIN_STUDY, "comparison"),
 }
 
 
@@ -281,6 +296,7 @@ PROFILES: dict[str, Profile] = {
                           eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2, max_demos=3,
                           epsilon=_per_domain(-1e9, -1e9, -1e9),  # smoke: always try a new strategy
                           floor_nets=2, check_mixtures=1, check_iterations=1, table6_runs=("ip",)),
+        comparison=Comparison(seeds=2, eval_episodes=2, bootstrap=100),
         table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, demo_replays=2, augment_episodes=2,
                                  dagger_iterations=1, dagger_episodes=1, fit_epochs=100, eval_episodes=1,
                                  strike_launches=2),
@@ -324,6 +340,7 @@ PROFILES: dict[str, Profile] = {
         mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
         lifelong=Lifelong(airl_iterations=_per_domain(600, 1000, 1800), msrd_iterations=_per_domain(400, 100, 100),
                           cap=_per_domain(2000, 900, 900), check_iterations=400),
+        comparison=Comparison(seeds=5),
         table_tennis=TableTennis(vision_launches=100, dagger_iterations=20, dagger_episodes=10, eval_episodes=10,
                                  strike_launches=100),
         user_study=UserStudy(airl_participants=28),

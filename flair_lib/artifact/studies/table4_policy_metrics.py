@@ -1,0 +1,161 @@
+"""``table4_policy_metrics``: FLAIR against AIRL and MSRD on each domain's demonstrations (Tables 4-5).
+
+FLAIR runs its lifelong loop (``experiments.lifelong``); its episodes, counted from its own record,
+are the budget AIRL (per demonstration) and MSRD (all demonstrations, ground-truth labels) are
+trained to (``flair_lib.flair.baselines``). Every method is scored on every demonstration with the
+same rollout seeds (common random numbers): log-likelihood, return, KL and strategy reward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from flair_lib.artifact import experiments
+from flair_lib.artifact.profiles import Profile
+from flair_lib.artifact.studies import Result
+from flair_lib.base.seeding import int_seed
+from flair_lib.flair import baselines, metrics, significance
+
+SHORT = {"inverted_pendulum": "ip", "lunar_lander": "ll", "bipedal_walker": "bw"}
+METHODS = ("airl", "msrd", "flair")
+METRICS = ("log_likelihood", "return", "kl", "strategy_reward")
+HIGHER_IS_BETTER = {"log_likelihood": True, "return": True, "kl": False, "strategy_reward": True}
+
+
+def comparison_seed(P: Profile, k: int) -> int:
+    """Seed of the k-th whole comparison: the profile's for k = 0 (the runs the other notebooks
+    share), derived from it for the others."""
+    return P.seed if k == 0 else int_seed(P.seed, "comparison-seed", k)
+
+
+def flair_episodes(learner) -> int:
+    """Environment episodes FLAIR spent: mixture search, new strategies' AIRL and MSRD."""
+    return int(sum(r["mixture_episodes"] + r["airl_episodes"] + r.get("msrd_episodes", 0) for r in learner.records))
+
+
+def _mean_reward(fn, states: np.ndarray) -> float:
+    return float(np.mean(fn(states[:, :-1])))
+
+
+def comparison(P: Profile, domain: str, seed: int, progress: bool = True) -> dict:
+    """One whole comparison on ``domain``: the FLAIR learner, the AIRL baselines (one per
+    demonstration, in FLAIR's arrival order), the MSRD baseline and its history, and the budget."""
+    profile, C, lr = P.name, P.comparison, P.learning
+    learner = experiments.lifelong(domain, profile, max_demos=C.demonstrations, seed=seed, progress=progress)
+    n, episodes = len(learner.demos), flair_episodes(learner)
+    its = baselines.matched_iterations(episodes, n, lr.episodes)
+    airl_cfg = lr.airl_config(domain, its)  # plain AIRL: no L2 on its reward
+    airl = [baselines.train_airl_baseline(domain, s, a, airl_cfg, seed, progress, label=f"AIRL demo {d}")
+            for (s, a), d in zip(learner.demos, learner.demo_ids, strict=True)]
+    msrd_cfg = replace(experiments.config_from_profile(domain, profile).msrd, iterations=its, bcd=False)
+    msrd, msrd_history = baselines.train_msrd_baseline(domain, learner.demos, msrd_cfg, airl_cfg, seed, progress)
+    return {"learner": learner, "airl": airl, "msrd": msrd, "msrd_history": msrd_history,
+            "budget": {"flair_episodes": episodes, "demonstrations": n, "baseline_iterations": its,
+                       "episodes_per_iteration": lr.episodes, "airl_episodes_each": its * lr.episodes,
+                       "msrd_episodes": its * lr.episodes * n}}
+
+
+def score(domain: str, run: dict, episodes: int, seed: int) -> pd.DataFrame:
+    """Tidy rows ``(demo, position, method, log_likelihood, return, kl, strategy_reward)``: each
+    method's policy for each demonstration. Strategy reward: the per-step mean, over the
+    demonstration, of the reward the method learned for that demonstration's strategy (AIRL: its
+    reward; MSRD: r_S of the demonstration's own strategy; FLAIR: its mixture weights times each
+    strategy's r_S)."""
+    learner, rows = run["learner"], []
+    for pos, ((states, actions), demo) in enumerate(zip(learner.demos, learner.demo_ids, strict=True)):
+        w = learner.weights[pos]
+        s_r = learner.msrd.strategy_rewards(states[:, :-1]).mean(axis=(1, 2))  # (K,)
+        a, m = run["airl"][pos], run["msrd"]
+        methods = {
+            "airl": ([a.policy], np.ones(1), _mean_reward(a.strategy_reward, states)),
+            "msrd": ([m.policies[pos]], np.ones(1), float(m.strategy_rewards(states[:, :-1])[pos].mean())),
+            "flair": (learner.strategies, w, float(np.dot(w, s_r))),
+        }
+        for method, (policies, weights, strategy_reward) in methods.items():
+            ret, kl = metrics.return_and_kl(domain, policies, weights, states, episodes,
+                                            int_seed(seed, "table4-eval", demo))
+            rows.append({"demo": demo, "position": pos, "method": method, "strategy_reward": strategy_reward,
+                         "log_likelihood": metrics.log_likelihood(policies, weights, states, actions),
+                         "return": ret, "kl": kl})
+    return pd.DataFrame(rows)
+
+
+def _interval(x: np.ndarray, resamples: int, seed: int) -> list[float]:
+    """95% percentile bootstrap interval of the mean over demonstrations."""
+    if len(x) < 2 or np.ptp(x) == 0:
+        return [float(np.mean(x))] * 2
+    ci = stats.bootstrap((x,), np.mean, n_resamples=resamples, method="percentile",
+                         rng=np.random.default_rng(seed)).confidence_interval
+    return [float(ci.low), float(ci.high)]
+
+
+def better(metric: str, a: float, b: float) -> bool:
+    """Whether ``a`` is better than ``b`` on ``metric`` (KL: lower)."""
+    return a > b if HIGHER_IS_BETTER[metric] else a < b
+
+
+def compute(P: Profile, domains: list[str] | None = None) -> Result:
+    """Every domain's comparison at the profile's seed (Tables 4 and 5), and ``Comparison.seeds``
+    whole comparisons on ``seed_domains``. Tables: ``runs`` ((domain, k) -> comparison), ``scores``
+    (tidy, every seed), ``table4`` (seed 0 means), ``table5`` (seed 0 tests), ``intervals``,
+    ``seeds`` (per seed means) and ``orderings`` (share of seeds on which FLAIR beats each baseline)."""
+    C, res = P.comparison, Result()
+    domains = list(SHORT) if domains is None else domains
+    unknown = [d for d in domains if d not in SHORT]
+    if unknown:
+        raise ValueError(f"parameter domains: expected some of {list(SHORT)}, got {unknown}")
+    runs, frames = {}, []
+    for domain in domains:
+        for k in range(C.seeds if domain in C.seed_domains else 1):
+            seed = comparison_seed(P, k)
+            run = runs[domain, k] = comparison(P, domain, seed)
+            frames.append(score(domain, run, C.eval_episodes, seed).assign(domain=domain, seed=k))
+            if k == 0:
+                for key, v in run["budget"].items():
+                    res.log(f"{SHORT[domain]}.budget.{key}", v)
+    scores = pd.concat(frames, ignore_index=True)
+    first = scores[scores.seed == 0]
+
+    table4 = first.groupby(["domain", "method"])[list(METRICS)].mean()
+    t5, intervals = [], []
+    for domain in domains:
+        short, mine = SHORT[domain], first[first.domain == domain]
+        for metric in METRICS:
+            for method in METHODS:
+                x = mine.loc[mine.method == method, metric].to_numpy(float)
+                res.log(f"{short}.{method}.{metric}", float(x.mean()))
+                ci = _interval(x, C.bootstrap, int_seed(P.seed, "table4-ci", domain, method, metric))
+                res.log(f"{short}.{method}.{metric}_ci95", ci)
+                intervals.append({"domain": domain, "method": method, "metric": metric, "mean": x.mean(),
+                                  "low": ci[0], "high": ci[1]})
+            st = significance.friedman_nemenyi(mine, metric)
+            for key, v in st.items():
+                res.log(f"stats.{short}.{metric}.{key}", v)
+            t5.append({"domain": domain, "metric": metric, **st})
+    gains = [100 * (table4.loc[(d, "flair"), "return"] - table4.loc[(d, b), "return"])
+             / abs(table4.loc[(d, b), "return"]) for d in domains for b in ("airl", "msrd")]
+    res.log("summary.return_improvement_pct", float(np.mean(gains)))
+
+    per_seed = scores.groupby(["domain", "seed", "method"])[list(METRICS)].mean()
+    orderings = []
+    for domain in domains:
+        seeds = sorted(scores.loc[scores.domain == domain, "seed"].unique())
+        for metric in METRICS:
+            for b in ("airl", "msrd"):
+                wins = [better(metric, per_seed.loc[(domain, k, "flair"), metric], per_seed.loc[(domain, k, b), metric])
+                        for k in seeds]
+                orderings.append({"domain": domain, "metric": metric, "flair better than": b, "seeds": len(seeds),
+                                  "share": float(np.mean(wins))})
+                if len(seeds) > 1:
+                    res.log(f"seeds.{SHORT[domain]}.{metric}.flair_beats_{b}", float(np.mean(wins)))
+        if len(seeds) > 1:
+            res.log(f"seeds.{SHORT[domain]}.count", len(seeds))
+    res.log("scores", scores.to_dict(orient="records"))
+    res.tables.update(runs=runs, scores=scores, table4=table4, table5=pd.DataFrame(t5).set_index(["domain", "metric"]),
+                      intervals=pd.DataFrame(intervals), seeds=per_seed, orderings=pd.DataFrame(orderings))
+    return res
+

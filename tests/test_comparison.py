@@ -1,0 +1,143 @@
+"""The main comparison's pieces: matched budgets, the baselines' training and resumption, Table 5's
+tests and the dependent-correlation test of §3.5.2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from scipy import stats
+
+from flair_lib.base import cache
+from flair_lib.flair import baselines, significance
+from flair_lib.irl.airl import AIRLConfig
+from flair_lib.irl.msrd import MSRDConfig
+from flair_lib.rl import experts, training
+from flair_lib.rl.experts import ExpertConfig
+
+TINY_AIRL = AIRLConfig(iterations=2, episodes_per_iteration=1, fusion_size=20, fusion_steps=10)
+TINY_MSRD = MSRDConfig(iterations=4, episodes_per_iteration=1, fusion_size=20, fusion_steps=10, bcd=False)
+
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
+
+
+@pytest.fixture(scope="module")
+def demos():
+    policy = experts.train_expert("inverted_pendulum", ExpertConfig(iterations=1, episodes_per_iteration=1), seed=0,
+                                  progress=False)[0]
+    ds = experts.expert_demonstrations("inverted_pendulum", policy, 2, 1, seed=0, name="tiny")
+    return [ds.transitions([i]) for i in range(2)]
+
+
+def test_matched_iterations_spend_flairs_episodes():
+    assert baselines.matched_iterations(28_000, 10, 10) == 280  # per demonstration (AIRL) or per strategy (MSRD)
+    assert baselines.matched_iterations(3, 10, 10) == 1  # at least one
+    with pytest.raises(ValueError, match="positive"):
+        baselines.matched_iterations(100, 0, 10)
+
+
+def test_episodes_to_reach_counts_to_the_first_iteration_at_the_target():
+    ll = np.array([-50.0, -30.0, -10.0, -20.0])
+    assert baselines.episodes_to_reach(ll, -15.0, 10) == 30
+    assert baselines.episodes_to_reach(ll, -50.0, 10) == 10
+    assert np.isnan(baselines.episodes_to_reach(ll, 0.0, 10))
+
+
+def test_msrd_baseline_refuses_bcd(demos):
+    with pytest.raises(ValueError, match="bcd"):
+        baselines.MSRDBaseline("inverted_pendulum", demos, MSRDConfig(bcd=True), TINY_AIRL, seed=0)
+
+
+def _weights(m):
+    return cache.tensors_sha256({"task": m.task.state_dict(), "strategy": m.strategy.state_dict(),
+                                 "policies": {str(j): p.state_dict() for j, p in enumerate(m.policies)}})
+
+
+def test_msrd_baseline_resumes_as_if_uninterrupted(demos, tmp_path):
+    straight = baselines.MSRDBaseline("inverted_pendulum", demos, TINY_MSRD, TINY_AIRL, seed=3)
+    h_straight = training.run(straight, 4, progress=False)
+    ck = tmp_path / "ck.pt"
+    first = baselines.MSRDBaseline("inverted_pendulum", demos, TINY_MSRD, TINY_AIRL, seed=3)
+    training.run(first, 2, ck, every=2, progress=False)
+    resumed = baselines.MSRDBaseline("inverted_pendulum", demos, TINY_MSRD, TINY_AIRL, seed=3)
+    h_resumed = training.run(resumed, 4, ck, every=2, progress=False)
+    assert _weights(resumed.msrd) == _weights(straight.msrd)
+    assert [h["log_likelihoods"] for h in h_resumed] == [h["log_likelihoods"] for h in h_straight]
+
+
+def test_baselines_record_the_likelihood_of_their_final_policies(demos):
+    s, a = demos[0]
+    airl = baselines.train_airl_baseline("inverted_pendulum", s, a, TINY_AIRL, seed=0, progress=False)
+    assert len(airl.history) == TINY_AIRL.iterations
+    assert airl.history[-1]["log_likelihood"] == pytest.approx(baselines.demo_log_likelihood(airl.policy, s, a))
+    m, hist = baselines.train_msrd_baseline("inverted_pendulum", demos, TINY_MSRD, TINY_AIRL, seed=0, progress=False)
+    final = [baselines.demo_log_likelihood(p, s_, a_) for p, (s_, a_) in zip(m.policies, demos, strict=True)]
+    assert hist[-1]["log_likelihoods"] == pytest.approx(final)
+    again, _ = baselines.train_msrd_baseline("inverted_pendulum", demos, TINY_MSRD, TINY_AIRL, seed=0, progress=False)
+    assert _weights(again) == _weights(m)  # from the cache, the same weights
+    assert not torch.equal(m.policies[0].mean_net[0].weight, m.policies[1].mean_net[0].weight)
+
+
+def _tidy(values: np.ndarray) -> pd.DataFrame:
+    n, k = values.shape
+    methods = ["airl", "msrd", "flair"][:k]
+    return pd.DataFrame({"demo": np.repeat(np.arange(n), k), "method": methods * n, "v": values.reshape(-1)})
+
+
+def test_friedman_and_nemenyi_match_their_definitions():
+    r = np.random.default_rng(1)
+    values = r.normal(size=(10, 3)) + np.array([0.0, 0.3, 1.0])
+    st = significance.friedman_nemenyi(_tidy(values), "v")
+    assert st["friedman_Q"] == pytest.approx(stats.friedmanchisquare(*values.T).statistic)
+    ranks = stats.rankdata(values, axis=1).mean(axis=0)
+    q = abs(ranks[2] - ranks[0]) / np.sqrt(3 * 4 / (12 * 10))
+    assert st["nemenyi_airl_q"] == pytest.approx(q)
+    assert st["nemenyi_airl_p"] == pytest.approx(stats.studentized_range.sf(q, 3, np.inf), rel=1e-6)
+
+
+def test_friedman_at_its_maximum_when_one_method_always_wins():
+    values = np.tile([1.0, 2.0, 3.0], (10, 1)) + np.linspace(0, 5, 10)[:, None]
+    st = significance.friedman_nemenyi(_tidy(values), "v")
+    assert st["friedman_Q"] == pytest.approx(20.0)  # the largest Q of 10 blocks and 3 methods
+    assert st["nemenyi_airl_q"] == pytest.approx(2 / np.sqrt(0.1))
+    assert st["nemenyi_airl_p"] < 0.001 and st["kendall_W"] == pytest.approx(1.0)
+
+
+def test_friedman_needs_complete_blocks():
+    df = _tidy(np.ones((4, 3))).iloc[:-1]
+    with pytest.raises(ValueError, match="complete block"):
+        significance.friedman_nemenyi(df, "v")
+
+
+def _three(r, n, rho_12):
+    """y and two predictors with equal correlation 0.5 with y and ``rho_12`` with each other."""
+    cov = np.array([[1, 0.5, 0.5], [0.5, 1, rho_12], [0.5, rho_12, 1]])
+    x = r.multivariate_normal(np.zeros(3), cov, size=n)
+    c = np.corrcoef(x.T)
+    return c[0, 1], c[0, 2], c[1, 2]
+
+
+def test_steiger_holds_its_level_where_fishers_independent_test_does_not():
+    r = np.random.default_rng(0)
+    n, trials = 200, 600
+    steiger = fisher = 0
+    for _ in range(trials):
+        r1, r2, r12 = _three(r, n, 0.9)
+        steiger += significance.steiger_z(r1, r2, r12, n)[1] < 0.05
+        fisher += significance.fisher_z(r1, r2, n, n)[1] < 0.05
+    assert 0.025 < steiger / trials < 0.08  # about the nominal 5% under the null
+    assert fisher / trials < 0.01  # the independent test ignores the shared variable: far too conservative here
+
+
+def test_steiger_detects_a_difference_fishers_test_misses():
+    r = np.random.default_rng(2)
+    cov = np.array([[1, 0.6, 0.5], [0.6, 1, 0.9], [0.5, 0.9, 1]])
+    x = r.multivariate_normal(np.zeros(3), cov, size=400)
+    c = np.corrcoef(x.T)
+    assert significance.steiger_z(c[0, 1], c[0, 2], c[1, 2], 400)[1] < 0.01
+    assert significance.fisher_z(c[0, 1], c[0, 2], 400, 400)[1] > significance.steiger_z(c[0, 1], c[0, 2], c[1, 2],
+                                                                                          400)[1]
