@@ -23,6 +23,8 @@ parts:
     chapters:
       - file: notebooks/table2_mixture_optimisers
       - file: notebooks/table4_policy_metrics
+      - file: notebooks/task_reward_correlation
+      - file: notebooks/episodes_to_likelihood
       - file: notebooks/table6_bcd_ablation
       - file: notebooks/figure9_threshold_roc
   - caption: Table tennis (simulated)

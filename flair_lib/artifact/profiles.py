@@ -252,6 +252,8 @@ NOTEBOOK_SECTIONS: dict[str, tuple[str, ...]] = {
     "table6_bcd_ablation": _DOMAIN_STUDY,
     "figure9_threshold_roc": _DOMAIN_STUDY,
     "table4_policy_metrics": (*_DOMAIN_STUDY, "comparison"),
+    "task_reward_correlation": (*_DOMAIN_STUDY, "comparison"),
+    "episodes_to_likelihood": (*_DOMAIN_STUDY, "comparison"),
 }
 
 

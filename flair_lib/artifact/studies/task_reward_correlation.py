@@ -1,0 +1,82 @@
+"""``task_reward_correlation``: learned task rewards against true returns (supplementary §3.5.2,
+Figures 2 and 6).
+
+On each domain's test set (trajectories from failing to solving, ``demonstrations``), Pearson's r
+between each method's learned task reward summed over a trajectory and the trajectory's return:
+FLAIR's and MSRD's task reward r_T (the comparison runs of ``table4_policy_metrics``), and, for AIRL,
+AIRL Batch (one AIRL on all demonstrations pooled, as the authors' correlation script uses) trained
+to FLAIR's episode budget. Beside them the floor (untrained reward nets on the same set), Fisher's
+z as the paper computes it and Steiger's z for correlations that share the true returns.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from flair_lib.artifact import demo_sets
+from flair_lib.artifact.profiles import Profile
+from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import table4_policy_metrics as table4
+from flair_lib.base.seeding import int_seed
+from flair_lib.flair import baselines, metrics, significance
+
+METHODS = ("airl", "msrd", "flair")
+
+
+def airl_batch(P: Profile, domain: str, run: dict, progress: bool = True) -> baselines.AIRLBaseline:
+    """AIRL on all of the run's demonstrations pooled, for FLAIR's episodes in total."""
+    states = np.concatenate([s for s, _ in run["learner"].demos])
+    actions = np.concatenate([a for _, a in run["learner"].demos])
+    e = P.learning.episodes
+    cfg = P.learning.airl_config(domain, baselines.matched_iterations(run["budget"]["flair_episodes"], 1, e))
+    return baselines.train_airl_baseline(domain, states, actions, cfg, P.seed, progress, label="AIRL batch")
+
+
+def learned_returns(P: Profile, domain: str, test) -> dict[str, np.ndarray]:
+    """Each method's learned task reward summed over every test trajectory, ``method -> (N,)``."""
+    run = table4.comparison(P, domain, P.seed)
+    obs = test.observations
+    return {"airl": airl_batch(P, domain, run).strategy_reward(obs).sum(axis=1),
+            "msrd": run["msrd"].rewards(obs).sum(axis=1),
+            "flair": run["learner"].msrd.rewards(obs).sum(axis=1)}
+
+
+def compute(P: Profile, domains: list[str] | None = None) -> Result:
+    """Per domain: r of each method, the untrained floor, Fisher's and Steiger's z of FLAIR against
+    each baseline. Tables: ``points`` (per test trajectory: return and every method's learned sum),
+    ``correlations`` and ``tests``."""
+    res, profile = Result(), P.name
+    domains = list(table4.SHORT) if domains is None else domains
+    points, corr, tests = {}, [], []
+    for domain in domains:
+        short = table4.SHORT[domain]
+        test = demo_sets.load(domain, "test_set", profile)
+        ret = np.asarray(test.returns, dtype=np.float64)
+        learned = learned_returns(P, domain, test)
+        points[domain] = pd.DataFrame({"return": ret, **learned})
+        floor = metrics.untrained_reward_correlations(test, P.lifelong.floor_nets, int_seed(P.seed, "floor", short))
+        res.log(f"{short}.floor_mean_abs", float(np.abs(floor).mean()))
+        res.log(f"{short}.trajectories", len(ret))
+        r = {m: float(stats.pearsonr(learned[m], ret).statistic) if np.ptp(learned[m]) > 0 else float("nan")
+             for m in METHODS}
+        for m in METHODS:
+            res.log(f"{short}.{m}.r", r[m])
+            corr.append({"domain": domain, "method": m, "r": r[m], "floor mean |r|": float(np.abs(floor).mean()),
+                         "trajectories": len(ret)})
+        n = len(ret)
+        for b in ("airl", "msrd"):
+            z, p = significance.fisher_z(r["flair"], r[b], n, n)
+            r12 = float(stats.pearsonr(learned["flair"], learned[b]).statistic)
+            zs, ps = significance.steiger_z(r["flair"], r[b], r12, n)
+            res.log(f"{short}.z_flair_vs_{b}", z)
+            res.log(f"{short}.p_flair_vs_{b}", p)
+            res.log(f"{short}.steiger_z_flair_vs_{b}", zs)
+            res.log(f"{short}.steiger_p_flair_vs_{b}", ps)
+            tests.append({"domain": domain, "against": b, "r FLAIR": r["flair"], "r baseline": r[b],
+                          "r between the learned sums": r12, "Fisher z": z, "Fisher p": p, "Steiger z": zs,
+                          "Steiger p": ps})
+    res.tables.update(points=points, correlations=pd.DataFrame(corr).set_index(["domain", "method"]),
+                      tests=pd.DataFrame(tests).set_index(["domain", "against"]))
+    return res
