@@ -113,31 +113,41 @@ def test_friedman_needs_complete_blocks():
         significance.friedman_nemenyi(df, "v")
 
 
-def _three(r, n, rho_12):
-    """y and two predictors with equal correlation 0.5 with y and ``rho_12`` with each other."""
-    cov = np.array([[1, 0.5, 0.5], [0.5, 1, rho_12], [0.5, rho_12, 1]])
-    x = r.multivariate_normal(np.zeros(3), cov, size=n)
-    c = np.corrcoef(x.T)
-    return c[0, 1], c[0, 2], c[1, 2]
-
-
 def test_steiger_holds_its_level_where_fishers_independent_test_does_not():
-    r = np.random.default_rng(0)
-    n, trials = 200, 600
-    steiger = fisher = 0
-    for _ in range(trials):
-        r1, r2, r12 = _three(r, n, 0.9)
-        steiger += significance.steiger_z(r1, r2, r12, n)[1] < 0.05
-        fisher += significance.fisher_z(r1, r2, n, n)[1] < 0.05
-    assert 0.025 < steiger / trials < 0.08  # about the nominal 5% under the null
-    assert fisher / trials < 0.01  # the independent test ignores the shared variable: far too conservative here
+    null = significance.steiger_rejection_rate(200, 0.5, 0.5, 0.9, trials=600, seed=0)
+    assert 0.025 < null["steiger"] < 0.08  # about the nominal 5% under equal correlations
+    assert null["fisher"] < 0.01  # the independent test ignores the shared variable: far too conservative here
 
 
-def test_steiger_detects_a_difference_fishers_test_misses():
-    r = np.random.default_rng(2)
-    cov = np.array([[1, 0.6, 0.5], [0.6, 1, 0.9], [0.5, 0.9, 1]])
-    x = r.multivariate_normal(np.zeros(3), cov, size=400)
-    c = np.corrcoef(x.T)
-    assert significance.steiger_z(c[0, 1], c[0, 2], c[1, 2], 400)[1] < 0.01
-    assert significance.fisher_z(c[0, 1], c[0, 2], 400, 400)[1] > significance.steiger_z(c[0, 1], c[0, 2], c[1, 2],
-                                                                                          400)[1]
+def test_steigers_power_rises_with_the_difference():
+    power = [significance.steiger_rejection_rate(200, 0.5 + d, 0.5, 0.9, trials=300, seed=1)["steiger"]
+             for d in (0.0, 0.03, 0.08)]
+    assert power[0] < power[1] < power[2] and power[2] > 0.8
+
+
+def test_steiger_formula_on_one_worked_case():
+    # r_y1 .6, r_y2 .5, r_12 .9, n 400: z = (atanh .6 - atanh .5) sqrt(397) / sqrt(2 - 2 s)
+    rbar = 0.55
+    psi = 0.9 * (1 - 2 * rbar**2) - 0.5 * rbar**2 * (1 - 2 * rbar**2 - 0.81)
+    s = psi / (1 - rbar**2) ** 2
+    expected = (np.arctanh(0.6) - np.arctanh(0.5)) * np.sqrt(397) / np.sqrt(2 - 2 * s)
+    z, p = significance.steiger_z(0.6, 0.5, 0.9, 400)
+    assert z == pytest.approx(expected) and p == pytest.approx(2 * stats.norm.sf(expected))
+
+
+
+def test_tasks_on_two_processes_make_what_one_makes(tmp_path, monkeypatch):
+    from parallel_tasks import square
+
+    from flair_lib.artifact import parallel
+
+    tasks = {f"square {x}": {"x": x, "out": str(tmp_path / f"{x}.txt")} for x in range(4)}
+    monkeypatch.setenv(parallel.VARIABLE, "2")
+    parallel.run_tasks(square, tasks)
+    assert [(tmp_path / f"{x}.txt").read_text() for x in range(4)] == ["0", "1", "4", "9"]
+    with pytest.raises(ValueError, match="expected >= 0") as e:
+        parallel.run_tasks(square, {"bad": {"x": -1, "out": str(tmp_path / "bad.txt")}, **tasks})
+    assert any("in task bad" in n for n in e.value.__notes__)
+    monkeypatch.setenv(parallel.VARIABLE, "zero")
+    with pytest.raises(ValueError, match="FLAIR_TASK_WORKERS"):
+        parallel.task_workers()

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from flair_lib.artifact.profiles import get_profile
+from flair_lib.base.cache import load_checkpoint
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import note_use
 from flair_lib.data import load_demoset
@@ -51,18 +52,30 @@ def config_from_profile(domain: str, profile: str, bcd: bool = True) -> FlairCon
 PROFILE = "profile"  # lifelong(max_demos=PROFILE): the profile's Lifelong.max_demos
 
 
-def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", progress: bool = True,
-             max_demos: int | None | str = PROFILE, seed: int | None = None) -> Flair:
-    """FLAIR at ``profile`` on a domain's demonstrations in the seeded order (``seed``: default the
-    profile's; it also seeds every strategy's AIRL), its first ``max_demos`` arrivals (None: all;
-    default the profile's ``Lifelong.max_demos``), checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt``
-    (``lifelong_key``; a finished run loads at once)."""
+def _lifelong_run(domain: str, profile: str, bcd: bool, demos: str, max_demos: int | None | str, seed: int | None):
     p = get_profile(profile)
     seed = p.seed if seed is None else seed
     ds = load_demos(domain, demos, profile)
     order = arrival_order(ds.n_demonstrations, seed)[:p.lifelong.max_demos if max_demos == PROFILE else max_demos]
     cfg = config_from_profile(domain, profile, bcd)
     key = lifelong_key(domain, ds, order, cfg, seed)
+    return ds, order, cfg, seed, key, cache_dir() / "lifelong" / f"{key}.pt"
+
+
+def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", progress: bool = True,
+             max_demos: int | None | str = PROFILE, seed: int | None = None) -> Flair:
+    """FLAIR at ``profile`` on a domain's demonstrations in the seeded order (``seed``: default the
+    profile's; it also seeds every strategy's AIRL), its first ``max_demos`` arrivals (None: all;
+    default the profile's ``Lifelong.max_demos``), checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt``
+    (``lifelong_key``; a finished run loads at once)."""
+    ds, order, cfg, seed, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed)
     note_use("lifelong", key)
-    ck = cache_dir() / "lifelong" / f"{key}.pt"
     return run(domain, ds, order, cfg, seed, checkpoint=ck, progress=progress)
+
+
+def lifelong_finished(domain: str, profile: str, bcd: bool = True, demos: str = "diayn",
+                      max_demos: int | None | str = PROFILE, seed: int | None = None) -> bool:
+    """Whether ``lifelong`` with these arguments would only load (its checkpoint holds every arrival)."""
+    _, order, _, _, _, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed)
+    state = load_checkpoint(ck)
+    return state is not None and len(state["learner"]["records"]) == len(order)

@@ -164,11 +164,16 @@ class Comparison:
     demonstration and MSRD with the ground-truth labels on each domain's demonstrations, AIRL and
     MSRD trained to the episodes FLAIR used (supplementary §3.4). FLAIR's settings are ``Lifelong``'s."""
 
+    domains: tuple[str, ...] = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
     demonstrations: int | None = None  # arrivals (None: all ten; the paper's)
     seeds: int = 3  # whole comparisons on ``seed_domains``: seed 0 is the profile's, the rest derived from it
     seed_domains: tuple[str, ...] = ("inverted_pendulum",)
     eval_episodes: int = 10  # rollouts per demonstration and method (return and KL)
     bootstrap: int = 2000  # resamples of the demonstrations for each cell's interval
+    steiger_trials: int = 2000  # simulated samples per condition of the Steiger's-test check
+    # independent trainings side by side on the machine's cores (flair_lib.artifact.parallel); smoke's take
+    # seconds, less than starting the processes that would run them
+    parallel: bool = True
 
 
 @dataclass(frozen=True)
@@ -298,7 +303,9 @@ PROFILES: dict[str, Profile] = {
                           eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2, max_demos=3,
                           epsilon=_per_domain(-1e9, -1e9, -1e9),  # smoke: always try a new strategy
                           floor_nets=2, check_mixtures=1, check_iterations=1, table6_runs=("ip",)),
-        comparison=Comparison(seeds=2, eval_episodes=2, bootstrap=100),
+        # the wiring of every domain is the same; one keeps make test short
+        comparison=Comparison(domains=("inverted_pendulum",), seeds=2, eval_episodes=2, bootstrap=100,
+                              steiger_trials=40, parallel=False),
         table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, demo_replays=2, augment_episodes=2,
                                  dagger_iterations=1, dagger_episodes=1, fit_epochs=100, eval_episodes=1,
                                  strike_launches=2),

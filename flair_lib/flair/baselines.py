@@ -86,12 +86,17 @@ class AIRLBaseline:
             return self.reward_net(s.reshape(-1, s.shape[-1])).reshape(s.shape[:-1]).numpy()
 
 
+def airl_baseline_key(domain: str, states: np.ndarray, actions: np.ndarray, cfg: AIRLConfig, seed: int) -> str:
+    """The cache key of an AIRL baseline (kind ``baseline``), computed without training it."""
+    return cache.artefact_key("baseline", BASELINE_VERSION, {"method": "airl", "domain": get_domain(domain),
+                                                             "config": cfg, "seed": seed},
+                              [cache.arrays_sha256(states, actions)])
+
+
 def train_airl_baseline(domain: str, states: np.ndarray, actions: np.ndarray, cfg: AIRLConfig, seed: int,
                         progress: bool = True, label: str = "AIRL baseline") -> AIRLBaseline:
     """AIRL on one demonstration for ``cfg.iterations`` (cached; resumes from its checkpoint)."""
-    key = cache.artefact_key("baseline", BASELINE_VERSION, {"method": "airl", "domain": get_domain(domain),
-                                                            "config": cfg, "seed": seed},
-                             [cache.arrays_sha256(states, actions)])
+    key = airl_baseline_key(domain, states, actions, cfg, seed)
     model = AIRL(domain, states, actions, cfg, seed)
 
     def build(work):
@@ -146,14 +151,20 @@ class MSRDBaseline:
         self.msrd.set_demonstrations(self.demos, np.eye(n), list(range(n)))
 
 
+def msrd_baseline_key(domain: str, demos: list[tuple[np.ndarray, np.ndarray]], cfg: MSRDConfig, policy: AIRLConfig,
+                      seed: int) -> str:
+    """The cache key of an MSRD baseline (kind ``baseline``), computed without training it."""
+    return cache.artefact_key("baseline", BASELINE_VERSION,
+                              {"method": "msrd", "domain": get_domain(domain), "config": cfg,
+                               "policy": {"hidden": policy.policy_hidden, "init_log_std": policy.init_log_std},
+                               "seed": seed},
+                              [cache.arrays_sha256(*[x for pair in demos for x in pair])])
+
+
 def train_msrd_baseline(domain: str, demos: list[tuple[np.ndarray, np.ndarray]], cfg: MSRDConfig,
                         policy: AIRLConfig, seed: int, progress: bool = True) -> tuple[MSRD, list[dict]]:
     """``(msrd, history)``: the MSRD baseline trained for ``cfg.iterations`` (cached; resumes)."""
-    key = cache.artefact_key("baseline", BASELINE_VERSION,
-                             {"method": "msrd", "domain": get_domain(domain), "config": cfg,
-                              "policy": {"hidden": policy.policy_hidden, "init_log_std": policy.init_log_std},
-                              "seed": seed},
-                             [cache.arrays_sha256(*[x for pair in demos for x in pair])])
+    key = msrd_baseline_key(domain, demos, cfg, policy, seed)
     trainer = MSRDBaseline(domain, demos, cfg, policy, seed)
 
     def build(work):

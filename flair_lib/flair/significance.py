@@ -1,9 +1,10 @@
 """The statistics of the main comparison (supplementary §3.5.1-3.5.2): tidy frames in, tidy out.
 
 - Table 5: per metric, Shapiro-Wilk per method and Levene across methods (the assumptions the paper
-  found violated), a Friedman test over the methods with demonstrations as blocks (pingouin, with
-  Kendall's W), then Nemenyi post-hoc tests of FLAIR against each baseline (p from
-  scikit-posthocs). The paper's q is the studentized range statistic of the mean-rank difference,
+  found violated), a Friedman test over the methods with demonstrations as blocks (scipy; Kendall's
+  W = Q / (n (k - 1)) as its effect size), then Nemenyi post-hoc tests of FLAIR against each baseline
+  (p from scikit-posthocs) with the matched-pairs rank-biserial correlation (pingouin) beside them.
+  The paper's q is the studentized range statistic of the mean-rank difference,
   ``|R_i - R_j| / sqrt(k (k + 1) / (12 n))`` (its values exceed the other common scaling's maximum).
 - §3.5.2: correlations of several learned rewards with the *same* true returns on the *same* test
   trajectories. The paper compares them with Fisher's r-to-z test for independent samples; Steiger's
@@ -33,14 +34,14 @@ def _check(df: pd.DataFrame, dv: str, within: str, subject: str) -> pd.DataFrame
 def friedman_nemenyi(df: pd.DataFrame, dv: str, reference: str = "flair", within: str = "method",
                      subject: str = "demo") -> dict:
     """Table 5 for one metric. ``{"friedman_Q", "friedman_p", "kendall_W", "blocks", "shapiro_min_p",
-    "levene_p", "nemenyi_<m>_q", "nemenyi_<m>_p", "mean_rank_<m>"}`` for each method m other than
-    ``reference``. Ranks: higher values rank higher (flip the sign of a lower-is-better metric to
-    compare directions; the tests themselves are symmetric)."""
+    "levene_p", "nemenyi_<m>_q", "nemenyi_<m>_p", "rank_biserial_<m>", "mean_rank_<m>"}`` for each
+    method m other than ``reference`` (rank-biserial > 0: ``reference`` higher). Higher values rank
+    higher (the tests are symmetric; read a lower-is-better metric's ranks the other way)."""
     wide = _check(df, dv, within, subject)
     k, n = wide.shape[1], wide.shape[0]
-    fr = pg.friedman(df, dv=dv, within=within, subject=subject)
-    out = {"friedman_Q": float(fr["Q"].iloc[0]), "friedman_p": float(fr["p_unc"].iloc[0]),
-           "kendall_W": float(fr["W"].iloc[0]), "blocks": int(n)}
+    fr = stats.friedmanchisquare(*(wide[m] for m in wide.columns))
+    out = {"friedman_Q": float(fr.statistic), "friedman_p": float(fr.pvalue),
+           "kendall_W": float(fr.statistic / (n * (k - 1))), "blocks": int(n)}
     out["shapiro_min_p"] = float(min(stats.shapiro(wide[m]).pvalue for m in wide.columns)) if n >= 3 else np.nan
     out["levene_p"] = float(stats.levene(*(wide[m] for m in wide.columns)).pvalue)
     p = sp.posthoc_nemenyi_friedman(wide.to_numpy())
@@ -52,6 +53,9 @@ def friedman_nemenyi(df: pd.DataFrame, dv: str, reference: str = "flair", within
         if m != reference:
             out[f"nemenyi_{m}_q"] = float(abs(ranks[reference] - ranks[m]) / scale)
             out[f"nemenyi_{m}_p"] = float(p.loc[reference, m])
+            diff = wide[reference] - wide[m]
+            out[f"rank_biserial_{m}"] = (float(pg.wilcoxon(wide[reference], wide[m])["RBC"].iloc[0])
+                                         if (diff != 0).any() else 0.0)
     return out
 
 
@@ -64,10 +68,31 @@ def fisher_z(r1: float, r2: float, n1: int, n2: int) -> tuple[float, float]:
 
 def steiger_z(r_y1: float, r_y2: float, r_12: float, n: int) -> tuple[float, float]:
     """Steiger's (1980) Z for dependent correlations with a variable in common: r(y, x1) against
-    r(y, x2) on the same n cases, with r(x1, x2) = ``r_12`` (his pooled-r form, Z2*):
-    ``(z, two-sided p)``."""
+    r(y, x2) on the same n cases, with r(x1, x2) = ``r_12``: ``(z, two-sided p)``.
+
+    Source: J. H. Steiger, "Tests for comparing elements of a correlation matrix", Psychological
+    Bulletin 87(2), 245-251 (1980), equations 14-15 with the pooled r-bar of his Z2* (the form R's
+    cocor calls ``steiger1980``): z = (z_y1 - z_y2) sqrt(n - 3) / sqrt(2 - 2 s), with Fisher's z_y
+    = atanh(r_y), r-bar = (r_y1 + r_y2) / 2, psi = r_12 (1 - 2 r-bar^2) - r-bar^2 (1 - 2 r-bar^2 -
+    r_12^2) / 2 and s = psi / (1 - r-bar^2)^2."""
     rbar = (r_y1 + r_y2) / 2
     psi = r_12 * (1 - 2 * rbar**2) - 0.5 * rbar**2 * (1 - 2 * rbar**2 - r_12**2)
     s = psi / (1 - rbar**2) ** 2
     z = (np.arctanh(r_y1) - np.arctanh(r_y2)) * np.sqrt(n - 3) / np.sqrt(2 - 2 * s)
     return float(z), float(2 * stats.norm.sf(abs(z)))
+
+
+def steiger_rejection_rate(n: int, rho_y1: float, rho_y2: float, rho_12: float, trials: int, seed: int,
+                           alpha: float = 0.05) -> dict:
+    """Monte-Carlo check of ``steiger_z`` (and, beside it, ``fisher_z``): the share of ``trials``
+    samples of n cases from a trivariate normal with these correlations (y, x1, x2) in which each
+    test rejects at ``alpha``. Equal ``rho_y1`` and ``rho_y2``: the type-I rate; else the power."""
+    cov = np.array([[1.0, rho_y1, rho_y2], [rho_y1, 1.0, rho_12], [rho_y2, rho_12, 1.0]])
+    r = np.random.default_rng(seed)
+    steiger = fisher = 0
+    for _ in range(trials):
+        c = np.corrcoef(r.multivariate_normal(np.zeros(3), cov, size=n).T)
+        steiger += steiger_z(c[0, 1], c[0, 2], c[1, 2], n)[1] < alpha
+        fisher += fisher_z(c[0, 1], c[0, 2], n, n)[1] < alpha
+    return {"n": n, "rho_y1": rho_y1, "rho_y2": rho_y2, "rho_12": rho_12, "trials": trials,
+            "steiger": steiger / trials, "fisher": fisher / trials}

@@ -51,7 +51,7 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
     budget: a lower bound). ``summary.fewer_episodes_pct``: FLAIR's mean against the baselines'
     censored means, averaged over them and over the Figure 7 domains that ran."""
     res = Result()
-    domains = list(table4.SHORT) if domains is None else domains
+    domains = list(P.comparison.domains) if domains is None else domains
     frames, fewer = {}, []
     for domain in domains:
         short, df = table4.SHORT[domain], episodes_per_demo(P, domain)

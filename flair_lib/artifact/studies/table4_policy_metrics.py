@@ -14,11 +14,14 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from flair_lib.artifact import experiments
-from flair_lib.artifact.profiles import Profile
+from flair_lib.artifact import experiments, parallel
+from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import Result
+from flair_lib.base.cache import Entry
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair import baselines, metrics, significance
+from flair_lib.irl.airl import AIRLConfig
+from flair_lib.irl.msrd import MSRDConfig
 
 SHORT = {"inverted_pendulum": "ip", "lunar_lander": "ll", "bipedal_walker": "bw"}
 METHODS = ("airl", "msrd", "flair")
@@ -32,6 +35,11 @@ def comparison_seed(P: Profile, k: int) -> int:
     return P.seed if k == 0 else int_seed(P.seed, "comparison-seed", k)
 
 
+def seeds_of(P: Profile, domain: str) -> int:
+    """Whole comparisons on ``domain``: ``Comparison.seeds`` on its ``seed_domains``, else one."""
+    return P.comparison.seeds if domain in P.comparison.seed_domains else 1
+
+
 def flair_episodes(learner) -> int:
     """Environment episodes FLAIR spent: mixture search, new strategies' AIRL and MSRD."""
     return int(sum(r["mixture_episodes"] + r["airl_episodes"] + r.get("msrd_episodes", 0) for r in learner.records))
@@ -41,22 +49,90 @@ def _mean_reward(fn, states: np.ndarray) -> float:
     return float(np.mean(fn(states[:, :-1])))
 
 
+def _learner(P: Profile, domain: str, seed: int, progress: bool = True):
+    return experiments.lifelong(domain, P.name, max_demos=P.comparison.demonstrations, seed=seed, progress=progress)
+
+
+def _settings(P: Profile, domain: str, learner) -> tuple[dict, AIRLConfig, MSRDConfig]:
+    """The budget and the baselines' settings: FLAIR's episodes spread over the demonstrations."""
+    lr, n, episodes = P.learning, len(learner.demos), flair_episodes(learner)
+    its = baselines.matched_iterations(episodes, n, lr.episodes)
+    airl = lr.airl_config(domain, its)  # plain AIRL: no L2 on its reward
+    msrd = replace(experiments.config_from_profile(domain, P.name).msrd, iterations=its, bcd=False)
+    budget = {"flair_episodes": episodes, "demonstrations": n, "baseline_iterations": its,
+              "episodes_per_iteration": lr.episodes, "airl_episodes_each": its * lr.episodes,
+              "msrd_episodes": its * lr.episodes * n}
+    return budget, airl, msrd
+
+
+def _airl_inputs(P: Profile, domain: str, learner, budget: dict, airl_cfg: AIRLConfig, which: str):
+    """The demonstration trajectories and settings of an AIRL baseline: ``airl_<position>`` or
+    ``airl_batch`` (all demonstrations pooled, for FLAIR's episodes in total)."""
+    if which == "airl_batch":
+        its = baselines.matched_iterations(budget["flair_episodes"], 1, P.learning.episodes)
+        return (np.concatenate([s for s, _ in learner.demos]), np.concatenate([a for _, a in learner.demos]),
+                replace(airl_cfg, iterations=its), "AIRL batch")
+    pos = int(which.removeprefix("airl_"))
+    return (*learner.demos[pos], airl_cfg, f"AIRL demo {learner.demo_ids[pos]}")
+
+
+def train(P: Profile, domain: str, seed: int, which: str, progress: bool = True):
+    """One of a comparison's trainings: ``"lifelong"`` (FLAIR), ``"msrd"``, ``"airl_batch"`` (one
+    AIRL on all demonstrations, for FLAIR's episodes in total; ``task_reward_correlation``) or
+    ``"airl_<position>"`` (the AIRL baseline of FLAIR's position-th arrival). Cached: a repeated call
+    loads."""
+    learner = _learner(P, domain, seed, progress)
+    if which == "lifelong":
+        return learner
+    budget, airl_cfg, msrd_cfg = _settings(P, domain, learner)
+    if which == "msrd":
+        return baselines.train_msrd_baseline(domain, learner.demos, msrd_cfg, airl_cfg, seed, progress)
+    states, actions, cfg, label = _airl_inputs(P, domain, learner, budget, airl_cfg, which)
+    return baselines.train_airl_baseline(domain, states, actions, cfg, seed, progress, label=label)
+
+
+def _cached(P: Profile, domain: str, seed: int, which: str, learner) -> bool:
+    budget, airl_cfg, msrd_cfg = _settings(P, domain, learner)
+    if which == "msrd":
+        key = baselines.msrd_baseline_key(domain, learner.demos, msrd_cfg, airl_cfg, seed)
+    else:
+        states, actions, cfg, _ = _airl_inputs(P, domain, learner, budget, airl_cfg, which)
+        key = baselines.airl_baseline_key(domain, states, actions, cfg, seed)
+    return Entry("baseline", key).exists()
+
+
+def _train_task(profile: str, domain: str, seed: int, which: str) -> None:
+    train(get_profile(profile), domain, seed, which, progress=False)
+
+
+def prepare(P: Profile, domains: list[str], batch: bool = False) -> None:
+    """Every training of the comparisons on ``domains`` (every seed) that is not cached yet, side by
+    side (``Comparison.parallel``): FLAIR's runs first (the baselines' budgets are counted from
+    them), then all baselines."""
+    runs = [(d, comparison_seed(P, k)) for d in domains for k in range(seeds_of(P, d))]
+    lifelong = {f"FLAIR {d} seed {s}": {"profile": P.name, "domain": d, "seed": s, "which": "lifelong"}
+                for d, s in runs
+                if not experiments.lifelong_finished(d, P.name, max_demos=P.comparison.demonstrations, seed=s)}
+    run_tasks = parallel.run_tasks if P.comparison.parallel else parallel.run_serially
+    run_tasks(_train_task, lifelong, "FLAIR runs")
+    tasks = {}
+    for d, s in runs:
+        learner = _learner(P, d, s, progress=False)
+        whiches = [f"airl_{i}" for i in range(len(learner.demos))] + ["msrd"]
+        whiches += ["airl_batch"] if batch and s == P.seed else []
+        tasks.update({f"{w} {d} seed {s}": {"profile": P.name, "domain": d, "seed": s, "which": w} for w in whiches
+                      if not _cached(P, d, s, w, learner)})
+    run_tasks(_train_task, tasks, "baselines")
+
+
 def comparison(P: Profile, domain: str, seed: int, progress: bool = True) -> dict:
     """One whole comparison on ``domain``: the FLAIR learner, the AIRL baselines (one per
     demonstration, in FLAIR's arrival order), the MSRD baseline and its history, and the budget."""
-    profile, C, lr = P.name, P.comparison, P.learning
-    learner = experiments.lifelong(domain, profile, max_demos=C.demonstrations, seed=seed, progress=progress)
-    n, episodes = len(learner.demos), flair_episodes(learner)
-    its = baselines.matched_iterations(episodes, n, lr.episodes)
-    airl_cfg = lr.airl_config(domain, its)  # plain AIRL: no L2 on its reward
-    airl = [baselines.train_airl_baseline(domain, s, a, airl_cfg, seed, progress, label=f"AIRL demo {d}")
-            for (s, a), d in zip(learner.demos, learner.demo_ids, strict=True)]
-    msrd_cfg = replace(experiments.config_from_profile(domain, profile).msrd, iterations=its, bcd=False)
-    msrd, msrd_history = baselines.train_msrd_baseline(domain, learner.demos, msrd_cfg, airl_cfg, seed, progress)
-    return {"learner": learner, "airl": airl, "msrd": msrd, "msrd_history": msrd_history,
-            "budget": {"flair_episodes": episodes, "demonstrations": n, "baseline_iterations": its,
-                       "episodes_per_iteration": lr.episodes, "airl_episodes_each": its * lr.episodes,
-                       "msrd_episodes": its * lr.episodes * n}}
+    learner = train(P, domain, seed, "lifelong", progress)
+    budget, _, _ = _settings(P, domain, learner)
+    airl = [train(P, domain, seed, f"airl_{i}", progress) for i in range(len(learner.demos))]
+    msrd, msrd_history = train(P, domain, seed, "msrd", progress)
+    return {"learner": learner, "airl": airl, "msrd": msrd, "msrd_history": msrd_history, "budget": budget}
 
 
 def score(domain: str, run: dict, episodes: int, seed: int) -> pd.DataFrame:
@@ -104,13 +180,14 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
     (tidy, every seed), ``table4`` (seed 0 means), ``table5`` (seed 0 tests), ``intervals``,
     ``seeds`` (per seed means) and ``orderings`` (share of seeds on which FLAIR beats each baseline)."""
     C, res = P.comparison, Result()
-    domains = list(SHORT) if domains is None else domains
+    domains = list(P.comparison.domains) if domains is None else domains
     unknown = [d for d in domains if d not in SHORT]
     if unknown:
         raise ValueError(f"parameter domains: expected some of {list(SHORT)}, got {unknown}")
+    prepare(P, domains)
     runs, frames = {}, []
     for domain in domains:
-        for k in range(C.seeds if domain in C.seed_domains else 1):
+        for k in range(seeds_of(P, domain)):
             seed = comparison_seed(P, k)
             run = runs[domain, k] = comparison(P, domain, seed)
             frames.append(score(domain, run, C.eval_episodes, seed).assign(domain=domain, seed=k))

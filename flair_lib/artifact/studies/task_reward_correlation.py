@@ -20,27 +20,34 @@ from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import Result
 from flair_lib.artifact.studies import table4_policy_metrics as table4
 from flair_lib.base.seeding import int_seed
-from flair_lib.flair import baselines, metrics, significance
+from flair_lib.flair import metrics, significance
 
 METHODS = ("airl", "msrd", "flair")
-
-
-def airl_batch(P: Profile, domain: str, run: dict, progress: bool = True) -> baselines.AIRLBaseline:
-    """AIRL on all of the run's demonstrations pooled, for FLAIR's episodes in total."""
-    states = np.concatenate([s for s, _ in run["learner"].demos])
-    actions = np.concatenate([a for _, a in run["learner"].demos])
-    e = P.learning.episodes
-    cfg = P.learning.airl_config(domain, baselines.matched_iterations(run["budget"]["flair_episodes"], 1, e))
-    return baselines.train_airl_baseline(domain, states, actions, cfg, P.seed, progress, label="AIRL batch")
 
 
 def learned_returns(P: Profile, domain: str, test) -> dict[str, np.ndarray]:
     """Each method's learned task reward summed over every test trajectory, ``method -> (N,)``."""
     run = table4.comparison(P, domain, P.seed)
     obs = test.observations
-    return {"airl": airl_batch(P, domain, run).strategy_reward(obs).sum(axis=1),
+    return {"airl": table4.train(P, domain, P.seed, "airl_batch").strategy_reward(obs).sum(axis=1),
             "msrd": run["msrd"].rewards(obs).sum(axis=1),
             "flair": run["learner"].msrd.rewards(obs).sum(axis=1)}
+
+
+# the check of Steiger's test: n cases, rho(y, x2) and rho(x1, x2) fixed, rho(y, x1) = rho_y + difference
+CHECK_N, CHECK_RHO_Y, CHECK_RHO_12 = 200, 0.5, (0.5, 0.9)
+CHECK_DIFFERENCES = (0.0, 0.02, 0.05, 0.1, 0.15)
+
+
+def steiger_check(P: Profile) -> pd.DataFrame:
+    """Rejection rates of Steiger's and Fisher's tests at alpha 0.05 on simulated trivariate normal
+    samples: the type-I rate at difference 0, the power above it."""
+    rows = [significance.steiger_rejection_rate(CHECK_N, CHECK_RHO_Y + d, CHECK_RHO_Y, r12, P.comparison.steiger_trials,
+                                                int_seed(P.seed, "steiger-check", i, j))
+            for i, r12 in enumerate(CHECK_RHO_12) for j, d in enumerate(CHECK_DIFFERENCES)]
+    df = pd.DataFrame(rows)
+    df["difference"] = df["rho_y1"] - df["rho_y2"]
+    return df
 
 
 def compute(P: Profile, domains: list[str] | None = None) -> Result:
@@ -48,7 +55,8 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
     each baseline. Tables: ``points`` (per test trajectory: return and every method's learned sum),
     ``correlations`` and ``tests``."""
     res, profile = Result(), P.name
-    domains = list(table4.SHORT) if domains is None else domains
+    domains = list(P.comparison.domains) if domains is None else domains
+    table4.prepare(P, domains, batch=True)  # every training, on the machine's cores
     points, corr, tests = {}, [], []
     for domain in domains:
         short = table4.SHORT[domain]
@@ -77,6 +85,15 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
             tests.append({"domain": domain, "against": b, "r FLAIR": r["flair"], "r baseline": r[b],
                           "r between the learned sums": r12, "Fisher z": z, "Fisher p": p, "Steiger z": zs,
                           "Steiger p": ps})
-    res.tables.update(points=points, correlations=pd.DataFrame(corr).set_index(["domain", "method"]),
+    check = steiger_check(P)
+    for r12, g in check.groupby("rho_12"):
+        null = g[g["difference"].abs() < 1e-12].iloc[0]
+        res.log(f"steiger_check.rho_12_{round(r12 * 100)}.type_one_rate", float(null["steiger"]))
+        res.log(f"steiger_check.rho_12_{round(r12 * 100)}.fisher_type_one_rate", float(null["fisher"]))
+        res.log(f"steiger_check.rho_12_{round(r12 * 100)}.power", g["steiger"].round(4).tolist())
+    res.log("steiger_check.differences", list(CHECK_DIFFERENCES))
+    res.log("steiger_check.trials", P.comparison.steiger_trials)
+    res.tables.update(steiger_check=check, points=points,
+                      correlations=pd.DataFrame(corr).set_index(["domain", "method"]),
                       tests=pd.DataFrame(tests).set_index(["domain", "against"]))
     return res

@@ -1,0 +1,75 @@
+"""Independent trainings side by side on the machine's cores.
+
+A task is a call whose product is a cache artefact (an AIRL baseline, a lifelong run): workers
+build and write it, the parent then loads it from the cache as if it had built it itself. Nothing
+random depends on which worker runs what or in which order (every stream is named by the task's
+own seed and inputs), so any number of workers gives the same artefacts. ``FLAIR_TASK_WORKERS``
+sets the number of processes (default: one per core; 1 runs the tasks here, in order).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+from tqdm.auto import tqdm
+
+VARIABLE = "FLAIR_TASK_WORKERS"
+
+
+def task_workers() -> int:
+    """Processes for independent tasks: ``FLAIR_TASK_WORKERS``, else the machine's cores."""
+    raw = os.environ.get(VARIABLE)
+    if raw is None:
+        return os.cpu_count() or 1
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"environment variable {VARIABLE}={raw!r}: expected a positive integer")
+    return n
+
+
+def _init_worker() -> None:
+    import signal
+
+    from flair_lib.sim import rollout
+
+    rollout.DEFAULT_WORKERS = 1  # one core per task: a task's rollouts stay in its own process
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; it shuts the pool down
+
+
+def run_serially(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "tasks") -> None:
+    """``run_tasks`` in this process, in order."""
+    for name, kw in tqdm(tasks.items(), desc=desc, disable=len(tasks) < 2):
+        try:
+            fn(**kw)
+        except Exception as e:
+            e.add_note(f"in task {name}")
+            raise
+
+
+def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "tasks") -> None:
+    """Call ``fn(**kwargs)`` for every ``name -> kwargs`` of ``tasks`` (``fn`` importable, its
+    arguments picklable), on ``task_workers()`` processes; the first task that fails stops the
+    rest, and its error (of its own type) carries a note naming it."""
+    workers = min(task_workers(), len(tasks))
+    if workers <= 1:
+        run_serially(fn, tasks, desc)
+        return
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
+        futures = {pool.submit(fn, **kw): name for name, kw in tasks.items()}
+        try:
+            for fut in tqdm(as_completed(futures), total=len(futures), desc=f"{desc} ({workers} processes)"):
+                try:
+                    fut.result()
+                except Exception as e:
+                    e.add_note(f"in task {futures[fut]}")
+                    raise
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
