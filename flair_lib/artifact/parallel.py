@@ -16,21 +16,14 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from tqdm.auto import tqdm
 
+from flair_lib.base.seeding import positive_int_from_env
+
 VARIABLE = "FLAIR_TASK_WORKERS"
 
 
 def task_workers() -> int:
     """Processes for independent tasks: ``FLAIR_TASK_WORKERS``, else the machine's cores."""
-    raw = os.environ.get(VARIABLE)
-    if raw is None:
-        return os.cpu_count() or 1
-    try:
-        n = int(raw)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise ValueError(f"environment variable {VARIABLE}={raw!r}: expected a positive integer")
-    return n
+    return positive_int_from_env(VARIABLE, os.cpu_count() or 1)
 
 
 def _init_worker() -> None:

@@ -48,13 +48,21 @@ def torch_threads() -> int:
     a machine's core count would otherwise change the numbers. One, because the networks are small
     (2 x 32 and 2 x 64) and a second thread barely speeds them up, while it halves how many jobs fit
     side by side on two cores."""
-    raw = os.environ.get(THREADS_VARIABLE, "1")
+    return positive_int_from_env(THREADS_VARIABLE, 1)
+
+
+def positive_int_from_env(name: str, default: int) -> int:
+    """The positive integer in environment variable ``name`` (``default`` when unset); anything else
+    is an error naming the variable."""
+    raw = os.environ.get(name)
+    if raw is None:
+        return default
     try:
         n = int(raw)
     except ValueError:
         n = 0
     if n < 1:
-        raise ValueError(f"environment variable {THREADS_VARIABLE}: expected a positive integer, got {raw!r}")
+        raise ValueError(f"environment variable {name}: expected a positive integer, got {raw!r}")
     return n
 
 
