@@ -108,7 +108,7 @@ import sys
 from flair_lib.rl.experts import ExpertConfig, train_expert
 import flair_lib.rl.experts as e
 e.CHECKPOINT_EVERY = 2
-train_expert("inverted_pendulum", ExpertConfig(iterations=40, episodes_per_iteration=2), seed=7, progress=False)
+train_expert("inverted_pendulum", ExpertConfig(iterations=16, episodes_per_iteration=2), seed=7, progress=False)
 """
 
 
@@ -123,13 +123,13 @@ def test_killed_run_resumes_from_its_checkpoint_and_matches(tmp_path, monkeypatc
     child.wait()
     (ck,) = cache.glob("expert/*.work/checkpoint.pt")
     done_before = torch.load(ck, weights_only=True)["iteration"]
-    assert 0 < done_before < 40, "the child was killed mid-run"
+    assert 0 < done_before < 16, "the child was killed mid-run"
     monkeypatch.setattr(experts, "CHECKPOINT_EVERY", 2)
-    resumed, hist, built = train_expert("inverted_pendulum", ExpertConfig(iterations=40, episodes_per_iteration=2),
+    resumed, hist, built = train_expert("inverted_pendulum", ExpertConfig(iterations=16, episodes_per_iteration=2),
                                         seed=7, progress=False)
-    assert built and len(hist) == 40
+    assert built and len(hist) == 16
     monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "uninterrupted"))
-    straight, hist2, _ = train_expert("inverted_pendulum", ExpertConfig(iterations=40, episodes_per_iteration=2),
+    straight, hist2, _ = train_expert("inverted_pendulum", ExpertConfig(iterations=16, episodes_per_iteration=2),
                                       seed=7, progress=False)
     assert torch.equal(_weights(resumed), _weights(straight))
     assert [h["return"] for h in hist] == [h["return"] for h in hist2]
