@@ -120,8 +120,8 @@ class InfoGAIL:
         cfg, k, n = self.cfg, self.cfg.codes, self.cfg.episodes_per_iteration
         r = rng(self.seed, "infogail", i)
         codes = r.integers(0, k, size=n)
-        traj = rollout(self.domain, LatentPolicy(self.policy, codes, k), n, seed_sequence(self.seed, "infogail-roll", i),
-                       horizon=cfg.horizon)
+        traj = rollout(self.domain, LatentPolicy(self.policy, codes, k), n,
+                       seed_sequence(self.seed, "infogail-roll", i), horizon=cfg.horizon)
         obs, act = traj.observations, traj.actions  # (n, H, d), (n, H, a)
         h = act.shape[1]
         pairs = torch.as_tensor(np.concatenate([obs, act], -1).reshape(n * h, -1), dtype=torch.float32)
