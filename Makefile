@@ -66,8 +66,10 @@ lint: $(STAMP)
 	$(VENV)/bin/lint-imports --no-cache
 	$(PY) -m flair_lib notebooks check
 
+# unit tests on every core (pytest-xdist)
+PYTEST_WORKERS ?= auto
 pytest: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(PYTEST_WORKERS)
 
 # Offline MathJax for the book, from the npm registry, checked against its published integrity.
 $(MATHJAX_DIR)/es5/tex-mml-chtml.js:
@@ -78,16 +80,18 @@ notebooks: $(STAMP)
 	$(PY) -m flair_lib data make --profile $(PROFILE)
 	$(PY) -m flair_lib notebooks run --profile $(PROFILE)
 
+# lanes of notebooks side by side (flair_lib/artifact/lanes.py); 1: one after another, each on both cores
+NOTEBOOK_JOBS ?= 1
 book: $(STAMP) $(MATHJAX_DIR)/es5/tex-mml-chtml.js
 	$(PY) -m flair_lib data make --profile $(PROFILE)
-	$(PY) -m flair_lib notebooks run --profile $(PROFILE)
+	$(PY) -m flair_lib notebooks run --profile $(PROFILE) --jobs $(NOTEBOOK_JOBS)
 	$(PY) -m flair_lib book build --profile $(PROFILE) --mathjax $(MATHJAX_DIR)
 	@echo ">> book: book/_build/html/index.html"
 
 test: lint pytest
-	$(MAKE) book PROFILE=smoke
+	$(MAKE) book PROFILE=smoke NOTEBOOK_JOBS=2
 	$(PY) -m flair_lib book check
-	$(PY) -m flair_lib run --all --profile smoke --compare
+	$(PY) -m flair_lib run --all --profile smoke --compare --jobs 2
 	$(PY) -m flair_lib results check
 
 bench: $(STAMP)

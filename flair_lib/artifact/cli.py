@@ -6,13 +6,14 @@
     flair lifelong --domain D [--profile P] [--no-bcd] [--demos diayn|reference]
                                                   FLAIR's lifelong loop on D's demonstrations
     flair data manifest [--check]                 sha256 sums of the committed files under data/
-    flair notebooks run --profile P [--only N] [--set NAME=JSON]
+    flair notebooks run --profile P [--only N] [--set NAME=JSON] [--jobs 2]
                                                   execute the book's notebooks with papermill
     flair notebooks check                         committed notebooks are clean and listed
     flair book build --profile P --mathjax DIR    build the HTML book from the executed notebooks
     flair book check [--html DIR]                 every page in headless Chromium, network off
     flair claims [--json]                         the claims ledger in the terminal
-    flair run NOTEBOOK [--profile P] [--compare]  a table's results from its library function, no notebook
+    flair run NOTEBOOK... [--profile P] [--compare] [--jobs 2]
+                                                  a table's results from its library function, no notebook
     flair results check                           every results file parses; list the stale ones
     flair results verify NOTEBOOK [--profile P]   re-run a notebook, compare value by value with results/
     flair cache keys [--profile P] [--json]       every artefact of a profile, its key and whether it is made
@@ -103,8 +104,15 @@ def _parameters(items: list[str]) -> dict:
 
 
 def _cmd_notebooks_run(args) -> int:
-    from flair_lib.artifact.notebooks import run_notebooks
+    from flair_lib.artifact.notebooks import run_notebooks, toc_notebooks
 
+    if args.jobs > 1:
+        from flair_lib.artifact import lanes
+
+        names = [n for n in toc_notebooks() if not args.only or n in args.only]
+        sets = [x for v in args.set for x in ("--set", v)]
+        return lanes.run_lanes(lambda lane: [sys.executable, "-m", "flair_lib", "notebooks", "run", "--profile",
+                                             args.profile, "--only", *lane, *sets], names, args.jobs)
     run_notebooks(args.profile, only=args.only, parameters=_parameters(args.set))
     return 0
 
@@ -117,10 +125,16 @@ def _cmd_run(args) -> int:
     from flair_lib.artifact.results import Run, diff_values, load_results
     from flair_lib.artifact.studies import STUDIES, study
 
-    names = list(STUDIES) if args.all else [args.notebook] if args.notebook else []
+    names = list(STUDIES) if args.all else list(args.notebook)
     if not names:
         raise SystemExit("error: name a notebook, or --all")
     params, P, failed = _parameters(args.set), get_profile(args.profile), 0
+    if args.jobs > 1:
+        from flair_lib.artifact import lanes
+
+        extra = [x for v in args.set for x in ("--set", v)] + (["--compare"] if args.compare else [])
+        return lanes.run_lanes(lambda lane: [sys.executable, "-m", "flair_lib", "run", *lane, "--profile",
+                                             args.profile, *extra], names, args.jobs)
     for name in names:
         mod = study(name)
         accepted = list(inspect.signature(mod.compute).parameters)[1:]
@@ -293,6 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="*", default=None)
     p.add_argument("--set", action="append", default=[], metavar="NAME=JSON",
                    help="another papermill parameter, e.g. domains='[\"inverted_pendulum\"]' (repeatable)")
+    p.add_argument("--jobs", type=int, default=1, help="lanes of notebooks side by side (flair_lib/artifact/lanes.py)")
     p.set_defaults(fn=_cmd_notebooks_run)
     p = nbs.add_parser("check", help="committed notebooks have no outputs and a parameters cell")
     p.set_defaults(fn=_cmd_notebooks_check)
@@ -319,12 +334,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ours (DIAYN) or, on lunar_lander, the original authors' demonstrations")
     p.set_defaults(fn=_cmd_lifelong)
     p = sub.add_parser("run", help="regenerate a table or figure's results without its notebook")
-    p.add_argument("notebook", nargs="?")
+    p.add_argument("notebook", nargs="*", help="one or more notebooks")
     p.add_argument("--all", action="store_true", help="every notebook that has a library function")
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
     p.add_argument("--set", action="append", default=[], metavar="NAME=JSON", help="a parameter of the study")
     p.add_argument("--compare", action="store_true",
                    help="write nothing; compare the values with the notebook's results/<profile>/<notebook>.json")
+    p.add_argument("--jobs", type=int, default=1, help="lanes of notebooks side by side (flair_lib/artifact/lanes.py)")
     p.set_defaults(fn=_cmd_run)
     res = sub.add_parser("results", help="the results files").add_subparsers(dest="action", required=True)
     p = res.add_parser("check", help="every results file parses (exit 1 if not); list the stale ones")

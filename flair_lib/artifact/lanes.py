@@ -1,0 +1,38 @@
+"""Notebooks in two lanes of processes, one per core (``--jobs 2``; ``make test`` at smoke).
+
+A lane is one ``flair`` command over some notebooks, run in book order; the lanes run at once. The
+notebooks that share FLAIR's lifelong runs stay in one lane: cache entries are locked (a second
+process waits and loads), but a lifelong run's checkpoint is not. Every lane process gets one
+rollout worker and one torch thread, so that two lanes do not fight over two cores.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from collections.abc import Callable, Sequence
+
+# the notebooks on FLAIR's lifelong runs, and the user study to even the lanes: at smoke on
+# 2026-12-18, run one after another, these took 420 s and the others 309 s
+FIRST_LANE = ("table2_mixture_optimisers", "table4_policy_metrics", "task_reward_correlation", "episodes_to_likelihood",
+              "infogail_comparison", "table6_bcd_ablation", "figure9_threshold_roc", "table1_user_study")
+
+
+def split(names: Sequence[str], jobs: int) -> list[list[str]]:
+    """``names`` in lanes, each in the given order: one lane for ``jobs`` 1, else ``FIRST_LANE``'s and
+    the rest (empty lanes dropped)."""
+    if jobs < 1:
+        raise ValueError(f"jobs: expected a positive number, got {jobs}")
+    if jobs == 1:
+        return [list(names)]
+    lanes = [[n for n in names if n in FIRST_LANE], [n for n in names if n not in FIRST_LANE]]
+    return [lane for lane in lanes if lane]
+
+
+def run_lanes(argv_of: Callable[[list[str]], list[str]], names: Sequence[str], jobs: int) -> int:
+    """Run ``argv_of(lane)`` for every lane of ``split(names, jobs)`` as processes side by side; after all
+    have finished, the first non-zero exit status (0 when every lane succeeded)."""
+    env = {**os.environ, "FLAIR_WORKERS": "1", "FLAIR_TORCH_THREADS": "1"}
+    procs = [subprocess.Popen(argv_of(lane), env=env) for lane in split(names, jobs)]
+    codes = [p.wait() for p in procs]
+    return next((c for c in codes if c), 0)
