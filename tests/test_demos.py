@@ -65,6 +65,35 @@ def test_recorded_sets_have_the_contracted_shapes():
     assert te.strategy_labels == ["skill 0, iteration 1", "skill 1, iteration 1"]
 
 
+def test_failing_trajectories_are_re_rolled_from_their_own_skill():
+    t = _trainer()
+    with torch.no_grad():  # two skills whose actions tell them apart
+        t.policies[0].mean_net[4].bias.fill_(-0.6)
+        t.policies[1].mean_net[4].bias.fill_(0.6)
+    sk = diayn.Skills("inverted_pendulum", t.policies, t.policies, [], "test")
+    plain = diayn.record_demonstrations(sk, trajectories=4, seed=0, name="d", horizon=50)
+    bar = float(np.median(plain.returns))
+    ds = diayn.record_demonstrations(sk, trajectories=4, seed=0, name="d", horizon=50,
+                                     succeeded=lambda r: r >= bar, retry_rounds=30)
+    kept = plain.returns >= bar
+    # passing trajectories stay where they were; failing ones are replaced by passing ones
+    np.testing.assert_array_equal(ds.observations[kept], plain.observations[kept])
+    replaced = ds.provenance["replaced_failures"]
+    assert replaced > 0 and replaced + ds.provenance["failing_after_retries"] == int((~kept).sum())
+    assert (ds.returns[~kept] >= bar).sum() == replaced
+    np.testing.assert_array_equal(ds.demo_index, plain.demo_index)
+    # each replacement comes from the failing trajectory's skill: its actions are that policy's
+    obs, act = torch.as_tensor(ds.observations).float(), torch.as_tensor(ds.actions).float()
+    with torch.no_grad():
+        lp = torch.stack([p.log_prob(obs, act).sum(-1) for p in sk.policies])  # (skills, N)
+    swapped = np.flatnonzero(~kept & (ds.returns >= bar))
+    assert (lp[:, swapped].argmax(0).numpy() == ds.demo_index[swapped]).all()
+    # without a failure the arrays are the plain recording's
+    same = diayn.record_demonstrations(sk, trajectories=4, seed=0, name="d", horizon=50,
+                                       succeeded=lambda r: np.ones_like(r, bool), retry_rounds=30)
+    np.testing.assert_array_equal(same.observations, plain.observations)
+
+
 def test_the_test_set_starts_from_the_untrained_policy_of_a_run_from_scratch():
     """The test set needs failures (the quick IP set once ran from -1.7 to -1.6 between its 5th and
     95th percentiles): half its policies learn the task from scratch, the untrained one first."""

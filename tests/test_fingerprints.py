@@ -39,8 +39,8 @@ FINGERPRINTS = {
         "fe5c53ff0a00e111bab72f7f9625869465838378e9a59b2152baeb74ccbf49bd"),
     "skills": ("flair_lib.demos.diayn.SKILLS_VERSION", 1,
         "e4f3f62bff33383ef4fa47c2b45783508f491ed3e7eeffe94d6816b65987665e"),
-    "set-diayn": ("flair_lib.demos.diayn.SET_VERSIONS['diayn']", 2,
-        "9d0b7cb48fc76de34b43f6cbc9dbb1219242befb0429527dae872f3684921e9a"),
+    "set-diayn": ("flair_lib.demos.diayn.SET_VERSIONS['diayn']", 3,
+        "eead4681df2dba9ba3cb3be3f7796fec28597295663ec055b2a648c4691553d7"),
     "set-test_set": ("flair_lib.demos.diayn.SET_VERSIONS['test_set']", 2,
         "32a27dbc2d30c8beacef7845680c45c7c290e16b705e4449205541e969254a2a"),
     "set-scalability": ("flair_lib.demos.diayn.SET_VERSIONS['scalability']", 2,
@@ -57,6 +57,8 @@ FINGERPRINTS = {
         "b0d31a18afa6d88ff5d6073554d27711d4134eb909aef2016afb26f0571c1984"),
     "baseline": ("flair_lib.flair.baselines.BASELINE_VERSION", 1,
         "0eb652862f2112f6f433c46a2fa276b126e6df36289f48cbbca4d39d8988d985"),
+    "infogail": ("flair_lib.irl.infogail.INFOGAIL_VERSION", 1,
+        "494f186e50bdb590fd68dfce4637e3cd23a8c7ed6d9fd83fe1a7dbeb85dfeb25"),
     "tt_airl": ("flair_lib.tabletennis.robot_airl.TT_AIRL_VERSION", 1,
         "2e17f4b4b9df392465ea10d0cd7b07d6dd3adb0c06eac94bcce3baa1f6990323"),
 }
@@ -107,7 +109,8 @@ def test_skills_and_the_sets_recorded_from_them():
     tensors = {"skills": {str(k): p.state_dict() for k, p in enumerate(sk.policies)},
                "snapshots": {str(j): p.state_dict() for j, p in enumerate(sk.snapshots)}}
     check("skills", diayn.SKILLS_VERSION, cache.tensors_sha256(tensors))
-    sets = {"diayn": diayn.record_demonstrations(sk, 2, seed=0, name="d", horizon=50),
+    sets = {"diayn": diayn.record_demonstrations(sk, 2, seed=0, name="d", horizon=50, retry_rounds=2,
+                                                     succeeded=lambda r: r >= r.mean()),
             "test_set": diayn.record_test_set(sk, 1, seed=0, name="t", horizon=50),
             "scalability": diayn.record_scalability_set(sk, 2, 2, 1, seed=0, name="s", horizon=50)}
     for which, ds in sets.items():
@@ -201,3 +204,16 @@ def test_baselines():
                "likelihoods": {"airl": torch.tensor([h["log_likelihood"] for h in a.history]),
                                "msrd": torch.tensor([h["log_likelihoods"] for h in hist])}}
     check("baseline", baselines.BASELINE_VERSION, cache.tensors_sha256(tensors))
+
+
+def test_infogail():
+    from flair_lib.irl import infogail
+
+    ds = _ip_demos()
+    cfg = infogail.InfoGAILConfig(codes=2, iterations=2, episodes_per_iteration=2, disc_updates=2, posterior_updates=2,
+                                  horizon=30)
+    model, hist = infogail.train_infogail("inverted_pendulum", [ds.transitions([i]) for i in range(2)], cfg, seed=0,
+                                          progress=False)
+    tensors = {"policy": model.policy.state_dict(), "posterior": model.posterior.state_dict(),
+               "returns": torch.tensor([h["return"] for h in hist])}
+    check("infogail", infogail.INFOGAIL_VERSION, cache.tensors_sha256(tensors))

@@ -16,6 +16,7 @@ from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.data import DataFormatError
 from flair_lib.demos import diayn
 from flair_lib.flair import baselines
+from flair_lib.irl import infogail
 from flair_lib.irl import train as airl_train
 from flair_lib.rl import experts
 from flair_lib.rl.experts import expert_key
@@ -29,7 +30,8 @@ def current_version(kind: str) -> int:
     versions = {"expert": experts.EXPERT_VERSION, "airl": airl_train.AIRL_VERSION, "skills": diayn.SKILLS_VERSION,
                 "lifelong": flair.LIFELONG_VERSION, "strike": strike_policies.STRIKE_VERSION,
                 "scratch": user_study.SCRATCH_VERSION, "tt_airl": robot_airl.TT_AIRL_VERSION,
-                "baseline": baselines.BASELINE_VERSION, **{f"set-{w}": v for w, v in diayn.SET_VERSIONS.items()}}
+                "baseline": baselines.BASELINE_VERSION, "infogail": infogail.INFOGAIL_VERSION,
+                **{f"set-{w}": v for w, v in diayn.SET_VERSIONS.items()}}
     if kind not in versions:
         raise KeyError(f"unknown artefact kind {kind!r}; expected one of {sorted(versions)}")
     return versions[kind]
@@ -118,7 +120,8 @@ def artefacts(profile: str) -> list[dict]:
                                                       replays=t.demo_replays)))
     waits = {"scratch": ("per participant", "the participants' demonstrations"),
              "tt_airl": ("per participant", "the participants' demonstrations"),
-             "baseline": ("AIRL / MSRD at FLAIR's budget", "FLAIR's runs (their episode count)")}
+             "baseline": ("AIRL / MSRD at FLAIR's budget", "FLAIR's runs (their episode count)"),
+             "infogail": ("InfoGAIL at FLAIR's budget", "FLAIR's runs (their episode count)")}
     for kind, (name, what) in waits.items():
         n = len([d for d in (cache_dir() / kind).glob("*") if (d / "meta.json").exists()])
         rows.append(_row(kind, name, None, f"waits for {what} ({n} entries of this kind cached)",

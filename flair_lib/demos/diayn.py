@@ -22,7 +22,7 @@ snapshots of a run learning the task from scratch, half snapshots of the skills 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -36,13 +36,14 @@ from flair_lib.data.domains import get_domain
 from flair_lib.rl import training
 from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy, mlp
 from flair_lib.rl.trpo import TRPO, TRPOConfig, fit_value
-from flair_lib.sim.rollout import rollout
+from flair_lib.sim.rollout import Trajectories, rollout
 
 # Bump when the same config, seed and inputs would make other skills or other recorded arrays;
 # tests/test_fingerprints.py fails until the right one is bumped.
 SKILLS_VERSION = 1
-# test_set 2: from scratch too; diayn and scalability 2: skills selected over 20 rollouts, most-passing fallback
-SET_VERSIONS = {"diayn": 2, "test_set": 2, "scalability": 2}
+# test_set 2: from scratch too; diayn and scalability 2: skills selected over 20 rollouts, most-passing fallback;
+# diayn 3: failing trajectories re-rolled
+SET_VERSIONS = {"diayn": 3, "test_set": 2, "scalability": 2}
 
 
 @dataclass(frozen=True)
@@ -162,6 +163,8 @@ class Skills:
     # per skill, the index into ``snapshots`` that ``policies`` holds (-1: the final policy); see
     # ``flair_lib.demos.selection.select_successful``
     selected: list[int] | None = None
+    # (random, expert) returns of the expert the skills started from: the 0 and 1 of normalised returns
+    reference_returns: tuple[float, float] | None = None
 
 
 def skills_key(domain: str, cfg: SkillConfig, seed: int, init_key: str | None) -> str:
@@ -212,17 +215,44 @@ def _demoset(name: str, domain: str, traj_list, index, provenance: dict, **extra
 
 
 def record_demonstrations(skills: Skills, trajectories: int, seed: int, name: str,
-                          deterministic: bool = False, horizon: int | None = None) -> DemoSet:
+                          deterministic: bool = False, horizon: int | None = None,
+                          succeeded: Callable[[np.ndarray], np.ndarray] | None = None,
+                          retry_rounds: int = 0) -> DemoSet:
     """One demonstration per skill, ``trajectories`` fixed-horizon trajectories each.
 
     Recorded with sampled actions: AIRL trained on a stochastic expert demonstration matched it
-    more closely (KL 12.5) than AIRL trained on a mean-action one (33.7), Inverted Pendulum, quick."""
+    more closely (KL 12.5) than AIRL trained on a mean-action one (33.7), Inverted Pendulum, quick.
+
+    A demonstration is its demonstrator's successful attempts: with ``succeeded`` (returns ``(n,)`` ->
+    bool ``(n,)``), each failing trajectory is replaced by a fresh episode of the same skill, all
+    failures of a round in one engine call, each round from its own stream, for at most
+    ``retry_rounds`` rounds; trajectories that still fail stay (provenance counts them). A set with no
+    failure is the same arrays as without retries."""
     k = len(skills.policies)
     traj = rollout(skills.domain, MixturePolicy.for_candidates(skills.policies, np.eye(k), repeats=trajectories),
                    k * trajectories, seed_sequence(seed, "demos", name), deterministic=deterministic, horizon=horizon)
+    retried, still_failing = 0, 0
+    if succeeded is not None:
+        fields = [traj.states.copy(), traj.actions.copy(), traj.rewards.copy(), traj.env_terminated.copy()]
+        for attempt in range(1, retry_rounds + 1):
+            bad = np.flatnonzero(~np.asarray(succeeded(fields[2].sum(axis=1)), bool))
+            if not bad.size:
+                break
+            owner = bad // trajectories  # the skill of each failing trajectory
+            again = rollout(skills.domain, MixturePolicy.for_candidates(skills.policies, np.eye(k)[owner]),
+                            bad.size, seed_sequence(seed, "demos", name, "retry", attempt),
+                            deterministic=deterministic, horizon=horizon)
+            ok = np.asarray(succeeded(again.returns), bool)
+            for f, new in zip(fields, (again.states, again.actions, again.rewards, again.env_terminated), strict=True):
+                f[bad[ok]] = new[ok]
+            retried += int(ok.sum())
+        still_failing = int((~np.asarray(succeeded(fields[2].sum(axis=1)), bool)).sum())
+        traj = Trajectories(traj.domain, *fields)
     return _demoset(name, skills.domain, [traj], np.repeat(np.arange(k), trajectories),
                     {"source": "flair_lib.demos.diayn.record_demonstrations (DIAYN + environment reward skills)",
-                     "skills_cache_key": skills.key, "seed": seed, "deterministic": deterministic},
+                     "skills_cache_key": skills.key, "seed": seed, "deterministic": deterministic,
+                     "retry_rounds": retry_rounds, "replaced_failures": retried,
+                     "failing_after_retries": still_failing},
                     strategy_labels=[f"skill {j}" for j in range(k)])
 
 

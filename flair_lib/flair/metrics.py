@@ -39,8 +39,14 @@ def return_and_kl(domain: str, policies: Sequence[GaussianMLPPolicy], weights: n
                   episodes: int, seed: int) -> tuple[float, float]:
     """Mean environment return of ``episodes`` rollouts of the mixture and ``kl_knn`` of the
     demonstration's visited states (``states`` (N, H + 1, d)) against the rollouts'."""
-    traj = rollout(domain, MixturePolicy(policies, np.asarray(weights, dtype=np.float64)), episodes,
-                   seed_sequence(seed, "metrics-rollout"))
+    return policy_return_and_kl(domain, MixturePolicy(policies, np.asarray(weights, dtype=np.float64)), states,
+                                episodes, seed)
+
+
+def policy_return_and_kl(domain: str, policy, states: np.ndarray, episodes: int, seed: int) -> tuple[float, float]:
+    """``return_and_kl`` of any policy the rollout engine takes (``act``/``select``), from the same
+    rollout stream: the same seed gives every method the same episode starts."""
+    traj = rollout(domain, policy, episodes, seed_sequence(seed, "metrics-rollout"))
     demo = states[:, :-1].reshape(-1, states.shape[-1])
     return float(traj.returns.mean()), kl_knn(demo, traj.state_samples())
 

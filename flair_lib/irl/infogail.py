@@ -22,15 +22,24 @@ gives it: ``argmax_c sum_t log Q(c | s_t, a_t)`` (``assign``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
+from flair_lib.base import cache
 from flair_lib.base.seeding import rng, seed_sequence, torch_generator
-from flair_lib.rl.policies import GaussianMLPPolicy, mlp
+from flair_lib.data.domains import get_domain
+from flair_lib.rl import training
+from flair_lib.rl.policies import GaussianMLPPolicy, mixture_log_likelihood, mlp
 from flair_lib.rl.trpo import TRPO, TRPOConfig
 from flair_lib.sim.rollout import rollout
+
+# Bump when the same config, seed and demonstrations would train another model; tests/test_fingerprints.py
+# fails until it is bumped.
+INFOGAIL_VERSION = 1
+CHECKPOINT_EVERY = 10
 
 
 @dataclass(frozen=True)
@@ -101,6 +110,18 @@ class InfoGAIL:
         lq = self.log_posterior(states[:, :actions.shape[1]], actions)
         return int(lq.reshape(-1, self.cfg.codes).sum(0).argmax())
 
+    def log_likelihood(self, states: np.ndarray, actions: np.ndarray, code: int) -> float:
+        """Table 4's log-likelihood of a demonstration (``states`` (N, H + 1, d), ``actions`` (N, H, a))
+        under the generator with ``code``, summed over its steps."""
+        obs = states[:, :actions.shape[1]]
+        coded = with_code(obs, np.full(len(obs), code), self.cfg.codes)
+        return mixture_log_likelihood([self.policy], np.ones(1), coded.reshape(-1, coded.shape[-1]),
+                                      actions.reshape(-1, actions.shape[-1]))
+
+    def acting(self, code: int, episodes: int) -> LatentPolicy:
+        """The generator with ``code`` for ``episodes`` environment copies (for ``rollout``)."""
+        return LatentPolicy(self.policy, np.full(episodes, code), self.cfg.codes)
+
     def _steps(self, pairs: torch.Tensor, labels: torch.Tensor, net: nn.Module, opt, loss_fn, updates: int,
                batch: int, r: np.random.Generator, expert: bool) -> float:
         loss = torch.tensor(0.0)
@@ -155,3 +176,26 @@ class InfoGAIL:
         self.disc_opt.load_state_dict(st["disc_opt"])
         self.posterior.load_state_dict(st["posterior"])
         self.posterior_opt.load_state_dict(st["posterior_opt"])
+
+
+def infogail_key(domain: str, demos: list[tuple[np.ndarray, np.ndarray]], cfg: InfoGAILConfig, seed: int) -> str:
+    """The cache key of an InfoGAIL model (kind ``infogail``), computed without training it."""
+    return cache.artefact_key("infogail", INFOGAIL_VERSION, {"domain": get_domain(domain), "config": cfg, "seed": seed},
+                              [cache.arrays_sha256(*(x for pair in demos for x in pair))])
+
+
+def train_infogail(domain: str, demos: list[tuple[np.ndarray, np.ndarray]], cfg: InfoGAILConfig, seed: int,
+                   progress: bool = True) -> tuple[InfoGAIL, list[dict[str, float]]]:
+    """``(model, history)``: InfoGAIL on ``demos`` for ``cfg.iterations`` (cached; resumes from its
+    checkpoint). The cached model is what scoring needs: the generator and the posterior."""
+    model = InfoGAIL(domain, demos, cfg, seed)
+
+    def build(work: Path):
+        hist = training.run(model, cfg.iterations, work / "checkpoint.pt", every=CHECKPOINT_EVERY,
+                            desc=f"InfoGAIL {domain}", show=("return", "posterior_accuracy"), progress=progress)
+        return {"policy": model.policy.state_dict(), "posterior": model.posterior.state_dict()}, {"history": hist}
+
+    tensors, meta, _ = cache.load_or_build(cache.Entry("infogail", infogail_key(domain, demos, cfg, seed)), build)
+    model.policy.load_state_dict(tensors["policy"])
+    model.posterior.load_state_dict(tensors["posterior"])
+    return model, meta["history"]
