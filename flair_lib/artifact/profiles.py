@@ -315,6 +315,7 @@ PROFILES: dict[str, Profile] = {
                                  dagger_iterations=1, dagger_episodes=1, fit_epochs=100, eval_episodes=1,
                                  strike_launches=2),
         user_study=UserStudy(participants=4, mixtures=3, demos_per_participant=2, mixture_rollouts=1, repeats=1,
+                             scratch_augment=1, scratch_dagger_iterations=1, scratch_dagger_episodes=1,
                              validation_studies=40, airl_participants=1, airl_episodes=2,
                              airl_episodes_per_iteration=1),
     ),

@@ -156,7 +156,8 @@ class IK:
             p, r = self.frame(q)
             mujoco.mj_comPos(self.model, self.data)
             mujoco.mj_jacSite(self.model, self.data, jp, jr, self.site)
-            e_rot = 0.5 * sum(np.cross(r[:, i], r_des[:, i]) for i in range(3))
+            c = np.cross(r.T, r_des.T)  # the three columns' cross products in one call (np.cross is slow on 3-vectors)
+            e_rot = 0.5 * (c[0] + c[1] + c[2])
             e = np.concatenate([pos - p, e_rot])
             score = np.linalg.norm(e[:3]) + 0.1 * np.linalg.norm(e[3:])
             if score < best[0]:
