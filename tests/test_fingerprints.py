@@ -39,8 +39,8 @@ FINGERPRINTS = {
         "fe5c53ff0a00e111bab72f7f9625869465838378e9a59b2152baeb74ccbf49bd"),
     "skills": ("flair_lib.demos.diayn.SKILLS_VERSION", 1,
         "e4f3f62bff33383ef4fa47c2b45783508f491ed3e7eeffe94d6816b65987665e"),
-    "set-diayn": ("flair_lib.demos.diayn.SET_VERSIONS['diayn']", 3,
-        "eead4681df2dba9ba3cb3be3f7796fec28597295663ec055b2a648c4691553d7"),
+    "set-diayn": ("flair_lib.demos.diayn.SET_VERSIONS['diayn']", 2,
+        "9d0b7cb48fc76de34b43f6cbc9dbb1219242befb0429527dae872f3684921e9a"),
     "set-test_set": ("flair_lib.demos.diayn.SET_VERSIONS['test_set']", 2,
         "32a27dbc2d30c8beacef7845680c45c7c290e16b705e4449205541e969254a2a"),
     "set-scalability": ("flair_lib.demos.diayn.SET_VERSIONS['scalability']", 2,
@@ -109,8 +109,7 @@ def test_skills_and_the_sets_recorded_from_them():
     tensors = {"skills": {str(k): p.state_dict() for k, p in enumerate(sk.policies)},
                "snapshots": {str(j): p.state_dict() for j, p in enumerate(sk.snapshots)}}
     check("skills", diayn.SKILLS_VERSION, cache.tensors_sha256(tensors))
-    sets = {"diayn": diayn.record_demonstrations(sk, 2, seed=0, name="d", horizon=50, retry_rounds=2,
-                                                     succeeded=lambda r: r >= r.mean()),
+    sets = {"diayn": diayn.record_demonstrations(sk, 2, seed=0, name="d", horizon=50),
             "test_set": diayn.record_test_set(sk, 1, seed=0, name="t", horizon=50),
             "scalability": diayn.record_scalability_set(sk, 2, 2, 1, seed=0, name="s", horizon=50)}
     for which, ds in sets.items():

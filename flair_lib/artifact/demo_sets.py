@@ -24,7 +24,7 @@ from flair_lib.base.provenance import note_use
 from flair_lib.data import DataFormatError, DemoSet, load_demoset, save_demoset
 from flair_lib.demos import diayn as demos_mod
 from flair_lib.demos.selection import select_successful
-from flair_lib.rl.experts import ExpertConfig, expert_key, expert_snapshots, normalised, reference_returns, train_expert
+from flair_lib.rl.experts import ExpertConfig, expert_key, expert_snapshots, reference_returns, train_expert
 from flair_lib.rl.trpo import TRPOConfig
 
 COMMITTED_PROFILE = "quick"  # the profile whose demonstrations are committed under data/demos/
@@ -82,7 +82,7 @@ def set_key(domain: str, which: str, profile: str) -> str:
     selected, and the key of those skills."""
     p = get_profile(profile)
     d = p.demos
-    recorded = {"diayn": {"trajectories": d.trajectories, "retry_rounds": d.retry_rounds},
+    recorded = {"diayn": {"trajectories": d.trajectories},
                 "test_set": {"trajectories_per_policy": d.test_trajectories},
                 "scalability": {"base": d.scalability_base, "mixtures": d.scalability_mixtures,
                                 "trajectories": d.scalability_trajectories}}[which]
@@ -117,7 +117,6 @@ def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills
                                 init_key=expert_key(domain, expert_config(domain, profile), p.seed))
     chosen = select_successful(sk, rnd, exp_ret, p.demos.success_threshold[domain], p.demos.selection_episodes, p.seed)
     sk.selected = chosen
-    sk.reference_returns = (rnd, exp_ret)
     sk.policies = [sk.snapshots[j] if j >= 0 else sk.policies[k] for k, j in enumerate(chosen)]
     return sk
 
@@ -126,10 +125,7 @@ def _record(sk: demos_mod.Skills, which: str, domain: str, profile: str) -> Demo
     p, d = get_profile(profile), get_profile(profile).demos
     name = f"{domain}_{which}"
     if which == "diayn":
-        rnd, exp_ret = sk.reference_returns
-        thr = d.success_threshold[domain]
-        ds = demos_mod.record_demonstrations(sk, d.trajectories, p.seed, name, retry_rounds=d.retry_rounds,
-                                             succeeded=lambda r: normalised(r, rnd, exp_ret) >= thr)
+        ds = demos_mod.record_demonstrations(sk, d.trajectories, p.seed, name)
     elif which == "test_set":
         scratch, its = expert_snapshots(domain, scratch_config(domain, profile), p.seed)
         ds = demos_mod.record_test_set(sk, d.test_trajectories, p.seed, name, scratch, its)

@@ -41,9 +41,8 @@ from flair_lib.sim.rollout import Trajectories, rollout
 # Bump when the same config, seed and inputs would make other skills or other recorded arrays;
 # tests/test_fingerprints.py fails until the right one is bumped.
 SKILLS_VERSION = 1
-# test_set 2: from scratch too; diayn and scalability 2: skills selected over 20 rollouts, most-passing fallback;
-# diayn 3: failing trajectories re-rolled
-SET_VERSIONS = {"diayn": 3, "test_set": 2, "scalability": 2}
+# test_set 2: from scratch too; diayn and scalability 2: skills selected over 20 rollouts, most-passing fallback
+SET_VERSIONS = {"diayn": 2, "test_set": 2, "scalability": 2}
 
 
 @dataclass(frozen=True)
@@ -163,8 +162,6 @@ class Skills:
     # per skill, the index into ``snapshots`` that ``policies`` holds (-1: the final policy); see
     # ``flair_lib.demos.selection.select_successful``
     selected: list[int] | None = None
-    # (random, expert) returns of the expert the skills started from: the 0 and 1 of normalised returns
-    reference_returns: tuple[float, float] | None = None
 
 
 def skills_key(domain: str, cfg: SkillConfig, seed: int, init_key: str | None) -> str:
@@ -248,11 +245,11 @@ def record_demonstrations(skills: Skills, trajectories: int, seed: int, name: st
             retried += int(ok.sum())
         still_failing = int((~np.asarray(succeeded(fields[2].sum(axis=1)), bool)).sum())
         traj = Trajectories(traj.domain, *fields)
-    return _demoset(name, skills.domain, [traj], np.repeat(np.arange(k), trajectories),
-                    {"source": "flair_lib.demos.diayn.record_demonstrations (DIAYN + environment reward skills)",
-                     "skills_cache_key": skills.key, "seed": seed, "deterministic": deterministic,
-                     "retry_rounds": retry_rounds, "replaced_failures": retried,
-                     "failing_after_retries": still_failing},
+    provenance = {"source": "flair_lib.demos.diayn.record_demonstrations (DIAYN + environment reward skills)",
+                  "skills_cache_key": skills.key, "seed": seed, "deterministic": deterministic}
+    if succeeded is not None:
+        provenance.update(retry_rounds=retry_rounds, replaced_failures=retried, failing_after_retries=still_failing)
+    return _demoset(name, skills.domain, [traj], np.repeat(np.arange(k), trajectories), provenance,
                     strategy_labels=[f"skill {j}" for j in range(k)])
 
 
