@@ -19,11 +19,12 @@ MATHJAX_DIR := .cache/mathjax-$(MATHJAX_VERSION)
 export MUJOCO_GL ?= egl
 export PYTHONHASHSEED := 0
 
-.PHONY: help setup test lint pytest notebooks book bench data lock lab fuzz clean
+.PHONY: help setup test verify lint pytest notebooks book bench data lock lab fuzz clean
 
 help:
 	@echo "make book PROFILE=smoke|quick|paper  run every notebook, build book/_build/html"
 	@echo "make test                            lint + unit tests + every notebook at smoke + book"
+	@echo "make verify                          after make test: flair run --compare of every study at smoke"
 	@echo "make setup                           build .venv from environment.lock"
 	@echo "make bench                           speed benchmarks -> results/bench.json"
 	@echo "make data PROFILE=...                regenerate the large datasets"
@@ -91,8 +92,12 @@ book: $(STAMP) $(MATHJAX_DIR)/es5/tex-mml-chtml.js
 test: lint pytest
 	$(MAKE) book PROFILE=smoke NOTEBOOK_JOBS=2
 	$(PY) -m flair_lib book check
-	$(PY) -m flair_lib run --all --profile smoke --compare --jobs 2
 	$(PY) -m flair_lib results check
+
+# every study again through `flair run`, compared value by value with the smoke notebooks' results
+# (after `make test`; about 2.5 min: out of `make test` to keep it under 20 min)
+verify: $(STAMP)
+	$(PY) -m flair_lib run --all --profile smoke --compare --jobs 2
 
 bench: $(STAMP)
 	$(PY) -m flair_lib bench --out results/bench.json

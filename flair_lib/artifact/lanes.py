@@ -12,10 +12,10 @@ import os
 import subprocess
 from collections.abc import Callable, Sequence
 
-# the notebooks on FLAIR's lifelong runs, and the user study to even the lanes: at smoke on
-# 2026-12-18, run one after another, these took 420 s and the others 309 s
-FIRST_LANE = ("table2_mixture_optimisers", "table4_policy_metrics", "task_reward_correlation", "episodes_to_likelihood",
-              "infogail_comparison", "table6_bcd_ablation", "figure9_threshold_roc", "table1_user_study")
+# the notebooks on FLAIR's lifelong runs, and the user study to even the lanes (measured at smoke in
+# lanes on 2026-12-18: table1_user_study the longest notebook, table_tennis_strikes next, in the other lane)
+FIRST_LANE = ("table4_policy_metrics", "task_reward_correlation", "episodes_to_likelihood", "infogail_comparison",
+              "table6_bcd_ablation", "figure9_threshold_roc", "table1_user_study")
 
 
 def split(names: Sequence[str], jobs: int) -> list[list[str]]:
