@@ -307,7 +307,7 @@ PROFILES: dict[str, Profile] = {
         # the wiring of every domain is the same; one keeps make test short
         comparison=Comparison(domains=("inverted_pendulum",), seeds=2, eval_episodes=2, bootstrap=100,
                               steiger_trials=40, parallel=False),
-        table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, demo_replays=2, augment_episodes=2,
+        table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, demo_replays=1, augment_episodes=2,
                                  dagger_iterations=1, dagger_episodes=1, fit_epochs=100, eval_episodes=1,
                                  strike_launches=2),
         user_study=UserStudy(participants=4, mixtures=3, demos_per_participant=2, mixture_rollouts=1, repeats=1,
