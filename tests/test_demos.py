@@ -1,5 +1,7 @@
 """DIAYN skills and the demonstration sets made from them (tiny budgets)."""
 
+import shutil
+
 import numpy as np
 import pytest
 import torch
@@ -182,3 +184,29 @@ def test_selection_keeps_the_last_fully_passing_snapshot_else_the_most_passing_c
     assert selection.select_successful(fake, 0.0, 1.0, 0.9, 4, seed=0) == [-1, 3]
     passes.update({3: 2, 5: 2})  # ties go to the latest candidate: the final policy
     assert selection.select_successful(fake, 0.0, 1.0, 0.9, 4, seed=0) == [-1, -1]
+
+
+def test_the_profiles_selection_is_made_once_and_a_choice_that_does_not_fit_is_refused(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from flair_lib.artifact import demo_sets
+    from flair_lib.base.cache import CorruptEntry
+
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path))
+    fake = SimpleNamespace(domain="inverted_pendulum", snapshots=["s0", "s1"], policies=["f0", "f1"])
+    calls = []
+    choice = [1, -1]
+
+    def fake_select(sk, rnd, exp_ret, threshold, episodes, seed):
+        calls.append((rnd, exp_ret, threshold, episodes, seed))
+        return choice
+
+    monkeypatch.setattr(demo_sets, "select_successful", fake_select)
+    assert demo_sets._selected(fake, "inverted_pendulum", "smoke", -10.0, -1.0) == [1, -1]
+    assert demo_sets._selected(fake, "inverted_pendulum", "smoke", -10.0, -1.0) == [1, -1]
+    assert len(calls) == 1  # the second call loaded the cached choice
+    (entry,) = (tmp_path / "selection").glob("*/meta.json")
+    shutil.rmtree(entry.parent)
+    choice = [2, -1]  # snapshot 2 of a skill with two snapshots: not a choice these skills allow
+    with pytest.raises(CorruptEntry, match="field 'chosen'"):
+        demo_sets._selected(fake, "inverted_pendulum", "smoke", -10.0, -1.0)

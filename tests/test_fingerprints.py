@@ -19,7 +19,7 @@ import torch
 
 from flair_lib import flair
 from flair_lib.base import cache
-from flair_lib.demos import diayn
+from flair_lib.demos import diayn, selection
 from flair_lib.flair.mixture import SearchConfig
 from flair_lib.irl import train as airl_train
 from flair_lib.irl.airl import AIRLConfig
@@ -39,12 +39,14 @@ FINGERPRINTS = {
         "fe5c53ff0a00e111bab72f7f9625869465838378e9a59b2152baeb74ccbf49bd"),
     "skills": ("flair_lib.demos.diayn.SKILLS_VERSION", 1,
         "e4f3f62bff33383ef4fa47c2b45783508f491ed3e7eeffe94d6816b65987665e"),
-    "set-diayn": ("flair_lib.demos.diayn.SET_VERSIONS['diayn']", 2,
-        "9d0b7cb48fc76de34b43f6cbc9dbb1219242befb0429527dae872f3684921e9a"),
+    "set-diayn": ("flair_lib.demos.diayn.SET_VERSIONS['diayn']", 3,
+        "eead4681df2dba9ba3cb3be3f7796fec28597295663ec055b2a648c4691553d7"),
     "set-test_set": ("flair_lib.demos.diayn.SET_VERSIONS['test_set']", 2,
         "32a27dbc2d30c8beacef7845680c45c7c290e16b705e4449205541e969254a2a"),
     "set-scalability": ("flair_lib.demos.diayn.SET_VERSIONS['scalability']", 2,
         "29d3c9482f4d3c9309ca6fe8dd01e0dc30577a81d2f39ae4e6f65e9f40ff0263"),
+    "selection": ("flair_lib.demos.selection.SELECTION_VERSION", 1,
+        "0e76ee08235c9003f904cae51e1f133c9cda2b19ad067ac47324294417858b23"),
     "airl": ("flair_lib.irl.train.AIRL_VERSION", 2,
         "d52f87bcf8cfd946c1b55a9128c7f1575fb480e374e8f60c5416043dcee8e8f3"),
     "msrd": ("flair_lib.irl.msrd.MSRD_VERSION", 2,
@@ -109,11 +111,15 @@ def test_skills_and_the_sets_recorded_from_them():
     tensors = {"skills": {str(k): p.state_dict() for k, p in enumerate(sk.policies)},
                "snapshots": {str(j): p.state_dict() for j, p in enumerate(sk.snapshots)}}
     check("skills", diayn.SKILLS_VERSION, cache.tensors_sha256(tensors))
-    sets = {"diayn": diayn.record_demonstrations(sk, 2, seed=0, name="d", horizon=50),
+    sets = {"diayn": diayn.record_demonstrations(sk, 2, seed=0, name="d", horizon=50,
+                                                 succeeded=lambda r: r >= r.mean(), retry_rounds=2),
             "test_set": diayn.record_test_set(sk, 1, seed=0, name="t", horizon=50),
             "scalability": diayn.record_scalability_set(sk, 2, 2, 1, seed=0, name="s", horizon=50)}
     for which, ds in sets.items():
         check(f"set-{which}", diayn.SET_VERSIONS[which], _set_digest(ds))
+    rnd, exp_ret = experts.reference_returns("inverted_pendulum", _ip_expert(), 2, 0)
+    chosen = selection.select_successful(sk, rnd, exp_ret, 0.5, 2, seed=0)
+    check("selection", selection.SELECTION_VERSION, cache.arrays_sha256(np.array(chosen)))
 
 
 def _ip_demos():

@@ -17,14 +17,17 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import torch
+
 from flair_lib.artifact.profiles import get_profile
-from flair_lib.base.cache import artefact_key
+from flair_lib.base.cache import CorruptEntry, Entry, artefact_key, load_or_build
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import note_use
 from flair_lib.data import DataFormatError, DemoSet, load_demoset, save_demoset
 from flair_lib.demos import diayn as demos_mod
-from flair_lib.demos.selection import select_successful
-from flair_lib.rl.experts import ExpertConfig, expert_key, expert_snapshots, reference_returns, train_expert
+from flair_lib.demos.selection import SELECTION_VERSION, select_successful
+from flair_lib.rl.experts import (ExpertConfig, expert_key, expert_snapshots, normalised, reference_returns,
+                                  train_expert)
 from flair_lib.rl.trpo import TRPOConfig
 
 COMMITTED_PROFILE = "quick"  # the profile whose demonstrations are committed under data/demos/
@@ -82,7 +85,7 @@ def set_key(domain: str, which: str, profile: str) -> str:
     selected, and the key of those skills."""
     p = get_profile(profile)
     d = p.demos
-    recorded = {"diayn": {"trajectories": d.trajectories},
+    recorded = {"diayn": {"trajectories": d.trajectories, "retry_rounds": d.retry_rounds},
                 "test_set": {"trajectories_per_policy": d.test_trajectories},
                 "scalability": {"base": d.scalability_base, "mixtures": d.scalability_mixtures,
                                 "trajectories": d.scalability_trajectories}}[which]
@@ -94,6 +97,36 @@ def set_key(domain: str, which: str, profile: str) -> str:
     return artefact_key(f"set-{which}", demos_mod.SET_VERSIONS[which],
                         {"domain": domain, "name": f"{domain}_{which}", "seed": p.seed, "recorded": recorded,
                          "selection": selection}, inputs)
+
+
+def selection_key(domain: str, profile: str) -> str:
+    """The key of the snapshots ``skills`` chooses: the skills, the expert whose returns are the 1 of
+    the normalised return, and the rule (threshold, rollouts, seed)."""
+    p = get_profile(profile)
+    d = p.demos
+    return artefact_key("selection", SELECTION_VERSION,
+                        {"domain": domain, "seed": p.seed, "threshold": d.success_threshold[domain],
+                         "episodes": d.selection_episodes, "eval_episodes": p.learning.eval_episodes},
+                        [skills_key(domain, profile), expert_key(domain, expert_config(domain, profile), p.seed)])
+
+
+def _selected(sk: demos_mod.Skills, domain: str, profile: str, rnd: float, exp_ret: float) -> list[int]:
+    """``select_successful`` of the profile, cached: on Bipedal Walker at quick its 2,200 rollouts take
+    over 15 minutes, and every notebook that loads the skills needs the choice."""
+    p = get_profile(profile)
+    d = p.demos
+    entry = Entry("selection", selection_key(domain, profile))
+
+    def build(_):
+        chosen = select_successful(sk, rnd, exp_ret, d.success_threshold[domain], d.selection_episodes, p.seed)
+        return {"selection": {"chosen": torch.tensor(chosen, dtype=torch.int64)}}, {"domain": domain}
+
+    tensors, _, _ = load_or_build(entry, build)
+    chosen = [int(j) for j in tensors["selection"]["chosen"]]
+    if len(chosen) != len(sk.policies) or not all(-1 <= j < len(sk.snapshots) for j in chosen):
+        raise CorruptEntry(f"{entry.path}: field 'chosen': expected {len(sk.policies)} snapshot indices in "
+                           f"-1 .. {len(sk.snapshots) - 1}, got {chosen}")
+    return chosen
 
 
 def expert_and_reference_returns(domain: str, profile: str, progress: bool = True):
@@ -115,8 +148,8 @@ def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills
     expert, rnd, exp_ret = expert_and_reference_returns(domain, profile, progress)
     sk = demos_mod.train_skills(domain, skill_config(domain, profile), p.seed, init=expert, progress=progress,
                                 init_key=expert_key(domain, expert_config(domain, profile), p.seed))
-    chosen = select_successful(sk, rnd, exp_ret, p.demos.success_threshold[domain], p.demos.selection_episodes, p.seed)
-    sk.selected = chosen
+    chosen = _selected(sk, domain, profile, rnd, exp_ret)
+    sk.selected, sk.reference = chosen, (rnd, exp_ret)
     sk.policies = [sk.snapshots[j] if j >= 0 else sk.policies[k] for k, j in enumerate(chosen)]
     return sk
 
@@ -125,7 +158,10 @@ def _record(sk: demos_mod.Skills, which: str, domain: str, profile: str) -> Demo
     p, d = get_profile(profile), get_profile(profile).demos
     name = f"{domain}_{which}"
     if which == "diayn":
-        ds = demos_mod.record_demonstrations(sk, d.trajectories, p.seed, name)
+        rnd, exp_ret = sk.reference
+        thr = d.success_threshold[domain]
+        ds = demos_mod.record_demonstrations(sk, d.trajectories, p.seed, name, retry_rounds=d.retry_rounds,
+                                             succeeded=lambda r: normalised(r, rnd, exp_ret) >= thr)
     elif which == "test_set":
         scratch, its = expert_snapshots(domain, scratch_config(domain, profile), p.seed)
         ds = demos_mod.record_test_set(sk, d.test_trajectories, p.seed, name, scratch, its)

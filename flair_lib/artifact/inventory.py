@@ -15,6 +15,7 @@ from flair_lib.base.cache import Entry
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.data import DataFormatError
 from flair_lib.demos import diayn
+from flair_lib.demos.selection import SELECTION_VERSION
 from flair_lib.flair import baselines
 from flair_lib.irl import infogail
 from flair_lib.irl import train as airl_train
@@ -31,6 +32,7 @@ def current_version(kind: str) -> int:
                 "lifelong": flair.LIFELONG_VERSION, "strike": strike_policies.STRIKE_VERSION,
                 "scratch": user_study.SCRATCH_VERSION, "tt_airl": robot_airl.TT_AIRL_VERSION,
                 "baseline": baselines.BASELINE_VERSION, "infogail": infogail.INFOGAIL_VERSION,
+                "selection": SELECTION_VERSION,
                 **{f"set-{w}": v for w, v in diayn.SET_VERSIONS.items()}}
     if kind not in versions:
         raise KeyError(f"unknown artefact kind {kind!r}; expected one of {sorted(versions)}")
@@ -105,6 +107,7 @@ def artefacts(profile: str) -> list[dict]:
     for domain in demo_sets.CONTROL_DOMAINS:
         rows.append(_entry("expert", domain, expert_key(domain, demo_sets.expert_config(domain, profile), p.seed)))
         rows.append(_entry("skills", domain, demo_sets.skills_key(domain, profile)))
+        rows.append(_entry("selection", domain, demo_sets.selection_key(domain, profile)))
         for which in demo_sets.SETS:
             path = demo_sets.set_path(domain, which, profile)
             state = "missing" if not path.exists() else "stale" if demo_sets.is_stale(domain, which, profile) \

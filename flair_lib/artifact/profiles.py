@@ -107,6 +107,9 @@ class Demos:
     # book/settings.md)
     success_threshold: dict | None = None
     selection_episodes: int = 20  # 5 let through LL skills that fly off in one episode of 30
+    # a recorded trajectory below ``success_threshold`` is re-rolled from its own skill, at most this many
+    # rounds: a demonstration is its demonstrator's successful attempts (book/settings.md)
+    retry_rounds: int = 20
 
     def __post_init__(self):
         object.__setattr__(self, "success_threshold", self.success_threshold or _per_domain(0.99, 0.9, 0.99))
@@ -297,7 +300,8 @@ PROFILES: dict[str, Profile] = {
                           demos=2, trajectories_per_demo=1, eval_episodes=2, fusion_size=100, seeds=2),
         demos=Demos(skill_iterations=_per_domain(2, 2, 2), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
                     skills=3, episodes_per_skill=1, trajectories=1, snapshot_every=1, test_trajectories=1,
-                    scalability_base=2, scalability_mixtures=3, scalability_trajectories=1, selection_episodes=2),
+                    scalability_base=2, scalability_mixtures=3, scalability_trajectories=1, selection_episodes=2,
+                    retry_rounds=2),
         mixture_optimisers=MixtureOptimisers(cap=6, seeds=1, batch=3, mixtures=1, novel=1, bootstrap=100),
         lifelong=Lifelong(airl_iterations=_per_domain(2, 2, 2), msrd_iterations=_per_domain(1, 1, 1),
                           cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3),

@@ -42,7 +42,7 @@ from flair_lib.sim.rollout import Trajectories, rollout
 # tests/test_fingerprints.py fails until the right one is bumped.
 SKILLS_VERSION = 1
 # test_set 2: from scratch too; diayn and scalability 2: skills selected over 20 rollouts, most-passing fallback
-SET_VERSIONS = {"diayn": 2, "test_set": 2, "scalability": 2}
+SET_VERSIONS = {"diayn": 3, "test_set": 2, "scalability": 2}
 
 
 @dataclass(frozen=True)
@@ -162,6 +162,8 @@ class Skills:
     # per skill, the index into ``snapshots`` that ``policies`` holds (-1: the final policy); see
     # ``flair_lib.demos.selection.select_successful``
     selected: list[int] | None = None
+    # (random, expert) mean returns: the 0 and 1 of the normalised return selection and re-rolls judge by
+    reference: tuple[float, float] | None = None
 
 
 def skills_key(domain: str, cfg: SkillConfig, seed: int, init_key: str | None) -> str:

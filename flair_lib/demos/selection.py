@@ -14,6 +14,8 @@ from flair_lib.sim.rollout import rollout
 # candidates per rollout call: each policy's tensors reach the workers as file descriptors, and 1,010
 # at once exhausted the open files. The first chunk keeps the stream's name, so old sets are made alike.
 SELECTION_CHUNK = 256
+# the version of what ``select_successful`` chooses (its cache entries: kind "selection")
+SELECTION_VERSION = 1
 
 
 def select_successful(sk: Skills, random: float, expert: float, threshold: float, episodes: int,
