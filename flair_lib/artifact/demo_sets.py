@@ -26,8 +26,7 @@ from flair_lib.base.provenance import note_use
 from flair_lib.data import DataFormatError, DemoSet, load_demoset, save_demoset
 from flair_lib.demos import diayn as demos_mod
 from flair_lib.demos.selection import SELECTION_VERSION, select_successful
-from flair_lib.rl.experts import (ExpertConfig, expert_key, expert_snapshots, normalised, reference_returns,
-                                  train_expert)
+from flair_lib.rl.experts import ExpertConfig, expert_key, expert_snapshots, normalised, reference_returns, train_expert
 from flair_lib.rl.trpo import TRPOConfig
 
 COMMITTED_PROFILE = "quick"  # the profile whose demonstrations are committed under data/demos/
