@@ -26,6 +26,7 @@ parts:
       - file: notebooks/task_reward_correlation
       - file: notebooks/episodes_to_likelihood
       - file: notebooks/infogail_comparison
+      - file: notebooks/figure8_scalability
       - file: notebooks/table6_bcd_ablation
       - file: notebooks/figure9_threshold_roc
   - caption: Table tennis (simulated)

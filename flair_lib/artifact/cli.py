@@ -330,8 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--domain", required=True, choices=["inverted_pendulum", "lunar_lander", "bipedal_walker"])
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
     p.add_argument("--no-bcd", action="store_true", help="the ablation: MSRD without Between-Class Discrimination")
-    p.add_argument("--demos", default="diayn", choices=["diayn", "reference"],
-                   help="ours (DIAYN) or, on lunar_lander, the original authors' demonstrations")
+    p.add_argument("--demos", default="diayn", choices=["diayn", "scalability", "reference"],
+                   help="ours (DIAYN), the scalability set (Figure 8) or, on lunar_lander, the original authors'")
     p.set_defaults(fn=_cmd_lifelong)
     p = sub.add_parser("run", help="regenerate a table or figure's results without its notebook")
     p.add_argument("notebook", nargs="*", help="one or more notebooks")

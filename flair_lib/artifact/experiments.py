@@ -19,21 +19,24 @@ from flair_lib.irl.msrd import MSRDConfig
 
 
 def load_demos(domain: str, demos: str, profile: str, make: bool = False):
-    """The ten demonstrations FLAIR learns from: ``diayn`` (ours, at ``profile``; recorded first only
-    when ``make``) or ``reference`` (the original authors' Lunar Lander strategies,
-    ``data/reference``)."""
+    """The demonstrations FLAIR learns from: ``diayn`` (our ten, at ``profile``; recorded first only
+    when ``make``), ``scalability`` (base skills and mixtures of them with their true weights,
+    Figure 8) or ``reference`` (the original authors' Lunar Lander strategies, ``data/reference``)."""
     from flair_lib.artifact import demo_sets
 
     if demos == "diayn":
         return demo_sets.load(domain, "diayn", profile, make=make)
+    if demos == "scalability":
+        return demo_sets.load(domain, "scalability", profile, make=make)
     if demos == "reference" and domain == "lunar_lander":
         return load_demoset(repo_root() / "data" / "reference" / "lunar_lander_flair_original")
-    raise ValueError(f"demos: expected 'diayn' or, for lunar_lander only, 'reference'; got {demos!r} for {domain}")
+    raise ValueError(f"demos: expected 'diayn', 'scalability' or, for lunar_lander only, 'reference'; got {demos!r} "
+                     f"for {domain}")
 
 
 def run_tag(domain: str, bcd: bool = True, demos: str = "diayn") -> str:
     """The name of a lifelong run: its checkpoint and its results file ``lifelong_<tag>.json``."""
-    return f"{domain}{'_reference' if demos == 'reference' else ''}{'' if bcd else '_no_bcd'}"
+    return f"{domain}{'' if demos == 'diayn' else '_' + demos}{'' if bcd else '_no_bcd'}"
 
 
 def config_from_profile(domain: str, profile: str, bcd: bool = True) -> FlairConfig:
@@ -49,14 +52,16 @@ def config_from_profile(domain: str, profile: str, bcd: bool = True) -> FlairCon
                        rollouts=lf.rollouts[domain], start_msrd=lf.start_msrd)
 
 
-PROFILE = "profile"  # lifelong(max_demos=PROFILE): the profile's Lifelong.max_demos
+PROFILE = "profile"  # lifelong(max_demos=PROFILE): the profile's Lifelong.max_demos (Scalability's for that set)
 
 
 def _lifelong_run(domain: str, profile: str, bcd: bool, demos: str, max_demos: int | None | str, seed: int | None):
     p = get_profile(profile)
     seed = p.seed if seed is None else seed
     ds = load_demos(domain, demos, profile)
-    order = arrival_order(ds.n_demonstrations, seed)[:p.lifelong.max_demos if max_demos == PROFILE else max_demos]
+    if max_demos == PROFILE:
+        max_demos = p.scalability.max_demos if demos == "scalability" else p.lifelong.max_demos
+    order = arrival_order(ds.n_demonstrations, seed)[:max_demos]
     cfg = config_from_profile(domain, profile, bcd)
     key = lifelong_key(domain, ds, order, cfg, seed)
     return ds, order, cfg, seed, key, cache_dir() / "lifelong" / f"{key}.pt"

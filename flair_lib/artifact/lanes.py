@@ -12,10 +12,10 @@ import os
 import subprocess
 from collections.abc import Callable, Sequence
 
-# the notebooks on FLAIR's lifelong runs, and the user study to even the lanes (measured at smoke in
-# lanes on 2026-12-18: table1_user_study the longest notebook, table_tennis_strikes next, in the other lane)
+# the notebooks on FLAIR's lifelong runs (the comparison runs of table4 are cached for those after it);
+# the user study, the longest notebook at smoke, goes to the other lane
 FIRST_LANE = ("table4_policy_metrics", "task_reward_correlation", "episodes_to_likelihood", "infogail_comparison",
-              "table6_bcd_ablation", "figure9_threshold_roc", "table1_user_study")
+              "figure8_scalability", "table6_bcd_ablation", "figure9_threshold_roc")
 
 
 def split(names: Sequence[str], jobs: int) -> list[list[str]]:

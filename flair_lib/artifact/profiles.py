@@ -180,6 +180,18 @@ class Comparison:
 
 
 @dataclass(frozen=True)
+class Scalability:
+    """``figure8_scalability``: FLAIR's loop over each domain's scalability set (``Demos.scalability_*``:
+    base skills, then mixtures of them with known weights), with ``Lifelong``'s settings."""
+
+    domains: tuple[str, ...] = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
+    max_demos: int | None = None  # arrivals (None: the whole set; the paper's 100)
+    # a demonstration counts as explainable by the strategies known when it arrives if some convex
+    # combination of their true weights lies within this L1 distance of its own (then "mixture" is right)
+    representable_l1: float = 0.1
+
+
+@dataclass(frozen=True)
 class TableTennis:
     """The simulated table-tennis robot (``flair_lib.tabletennis.environment``)."""
 
@@ -236,6 +248,7 @@ class Profile:
     mixture_optimisers: MixtureOptimisers
     lifelong: Lifelong
     comparison: Comparison = Comparison()
+    scalability: Scalability = Scalability()
     table_tennis: TableTennis = TableTennis()
     user_study: UserStudy = UserStudy()
 
@@ -263,6 +276,7 @@ NOTEBOOK_SECTIONS: dict[str, tuple[str, ...]] = {
     "task_reward_correlation": (*_DOMAIN_STUDY, "comparison"),
     "episodes_to_likelihood": (*_DOMAIN_STUDY, "comparison"),
     "infogail_comparison": (*_DOMAIN_STUDY, "comparison"),
+    "figure8_scalability": (*_DOMAIN_STUDY, "comparison", "scalability"),
 }
 
 

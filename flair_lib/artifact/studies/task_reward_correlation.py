@@ -25,13 +25,17 @@ from flair_lib.flair import metrics, significance
 METHODS = ("airl", "msrd", "flair")
 
 
+def task_rewards(P: Profile, domain: str) -> dict:
+    """Each method's learned task reward, ``method -> fn((N, H, d) observations) -> (N, H)``: AIRL
+    Batch's reward, MSRD's and FLAIR's r_T (the comparison runs at the profile's seed)."""
+    run = table4.comparison(P, domain, P.seed)
+    return {"airl": table4.train(P, domain, P.seed, "airl_batch").strategy_reward, "msrd": run["msrd"].rewards,
+            "flair": run["learner"].msrd.rewards}
+
+
 def learned_returns(P: Profile, domain: str, test) -> dict[str, np.ndarray]:
     """Each method's learned task reward summed over every test trajectory, ``method -> (N,)``."""
-    run = table4.comparison(P, domain, P.seed)
-    obs = test.observations
-    return {"airl": table4.train(P, domain, P.seed, "airl_batch").strategy_reward(obs).sum(axis=1),
-            "msrd": run["msrd"].rewards(obs).sum(axis=1),
-            "flair": run["learner"].msrd.rewards(obs).sum(axis=1)}
+    return {m: fn(test.observations).sum(axis=1) for m, fn in task_rewards(P, domain).items()}
 
 
 # the check of Steiger's test: n cases, rho(y, x2) and rho(x1, x2) fixed, rho(y, x1) = rho_y + difference
