@@ -41,7 +41,8 @@ from flair_lib.sim.rollout import Trajectories, rollout
 # Bump when the same config, seed and inputs would make other skills or other recorded arrays;
 # tests/test_fingerprints.py fails until the right one is bumped.
 SKILLS_VERSION = 1
-# test_set 2: from scratch too; diayn and scalability 2: skills selected over 20 rollouts, most-passing fallback
+# test_set 2: from scratch too; diayn and scalability 2: skills selected over 20 rollouts, most-passing fallback;
+# diayn 3: failing trajectories re-rolled
 SET_VERSIONS = {"diayn": 3, "test_set": 2, "scalability": 2}
 
 

@@ -59,11 +59,11 @@ def decisions(learner, truth: np.ndarray, tol: float) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def reference(P: Profile, domain: str) -> dict:
-    """Table 4's ten-demonstration means per method and metric, and each method's task-reward r."""
+def reference(P: Profile, domain: str, test) -> dict:
+    """Table 4's ten-demonstration means per method and metric, and each method's task-reward r on
+    the test set ``test``."""
     run = table4.comparison(P, domain, P.seed)
     means = table4.score(domain, run, P.comparison.eval_episodes, P.seed).groupby("method")[list(METRICS)].mean()
-    test = demo_sets.load(domain, "test_set", P.name)
     r = {m: metrics.task_reward_correlation(fn, test.observations, test.returns)
          for m, fn in trc.task_rewards(P, domain).items()}
     return {m: {**{k: float(means.loc[m, k]) for k in METRICS}, "task_reward_correlation": r[m]}
@@ -111,7 +111,7 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
         res.log(f"{short}.decisions.mixture_when_new_was_right",
                 int(((rows.decision == "mixture") & (rows["right decision"] == "new strategy")).sum()))
         res.log(f"{short}.wall_s", float(sum(r["wall_s"] for r in learner.records)))
-        refs[domain] = ref = reference(P, domain)
+        refs[domain] = ref = reference(P, domain, test)
         for m, vals in ref.items():
             for k, v in vals.items():
                 res.log(f"{short}.ten_demos.{m}.{k}", v)
