@@ -9,7 +9,7 @@ results, claims ledger, notebooks, book, CLI). Each imports only from those belo
 
 __version__ = "0.1.0"
 
-from flair_lib.base.seeding import pin_torch_threads
+from flair_lib.base.seeding import pin_threads
 
-# Before any torch work: the thread count is part of what a seed means (see base.seeding.torch_threads).
-pin_torch_threads()
+# Before any torch or BLAS work: the thread count is part of what a seed means (base.seeding.torch_threads).
+pin_threads()

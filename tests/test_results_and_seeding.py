@@ -49,21 +49,30 @@ def test_streams_are_reproducible_and_independent():
     assert torch.equal(x, torch.randn(3, generator=torch_generator(1, "policy")))
 
 
-def test_torch_runs_at_the_pinned_thread_count_and_the_cache_key_records_it(monkeypatch):
+def test_torch_and_blas_run_at_the_pinned_thread_count_and_the_cache_key_records_it(monkeypatch):
+    import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, after flair_lib pinned the count)
+    import sklearn.gaussian_process  # noqa: F401  (and scikit-learn's OpenMP)
     import torch
+    from threadpoolctl import threadpool_info
 
     from flair_lib.base import cache
-    from flair_lib.base.seeding import THREADS_VARIABLE, pin_torch_threads, torch_threads
+    from flair_lib.base.seeding import THREADS_VARIABLE, pin_threads, torch_threads
+
+    def blas_threads():
+        return {p["num_threads"] for p in threadpool_info()}
 
     assert torch.get_num_threads() == torch_threads()  # import flair_lib pinned it
+    assert blas_threads() == {torch_threads()}  # numpy's and scipy's BLAS too
     key = cache.artefact_key("k", 1, {"a": 1})
     before = torch.get_num_threads()
     try:
         monkeypatch.setenv(THREADS_VARIABLE, str(before + 1))
-        assert pin_torch_threads() == before + 1 == torch.get_num_threads()
+        assert pin_threads() == before + 1 == torch.get_num_threads()
+        assert blas_threads() == {before + 1}
         assert cache.artefact_key("k", 1, {"a": 1}) != key  # other threads, other weights: other entry
     finally:
-        torch.set_num_threads(before)
+        monkeypatch.delenv(THREADS_VARIABLE, raising=False)
+        pin_threads()
     assert cache.artefact_key("k", 1, {"a": 1}) == key
     for bad in ("0", "two", ""):
         monkeypatch.setenv(THREADS_VARIABLE, bad)

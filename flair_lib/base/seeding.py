@@ -66,13 +66,25 @@ def positive_int_from_env(name: str, default: int) -> int:
     return n
 
 
-def pin_torch_threads() -> int:
-    """Set torch's intra-op thread count to ``torch_threads()`` and return it (``import flair_lib`` does)."""
-    import torch
+def pin_threads() -> int:
+    """Set torch's intra-op thread count, and the BLAS and OpenMP threads numpy, scipy and
+    scikit-learn compute with, to ``torch_threads()``; return it (``import flair_lib`` does).
 
+    BLAS too, for the same two reasons: OpenBLAS starts a thread per core, so beside a second job on two
+    cores its threads wait on each other (Table 2's Bayesian optimisation, its GP fits BLAS solves: 30
+    suggestions at 270 points took 118.6 s at two threads beside another job, 20.9 s at one); and a
+    thread count can change the order of its sums. The environment variables reach the runtimes that
+    load later (scipy's OpenBLAS, scikit-learn's OpenMP) and worker processes; threadpoolctl those
+    already loaded (numpy's)."""
     n = torch_threads()
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(n)
+    import torch
+    from threadpoolctl import threadpool_limits
+
     if torch.get_num_threads() != n:
         torch.set_num_threads(n)
+    threadpool_limits(limits=n)
     return n
 
 
