@@ -9,8 +9,9 @@ PYTHON_BOOT ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-# Folder holding the CPU wheel of torch 2.13.0. `pip download` finds it where pip is configured
-# to look (on our machines, a local wheel folder); elsewhere drop the wheel into this folder.
+# Folder holding the CPU wheel of torch 2.13.0: scripts/fetch_torch.py looks here, then where pip is
+# configured to look (on our machines, a local wheel folder), then in PyTorch's CPU wheel index, and
+# keeps only a wheel with the lock's sha256.
 TORCH_WHEEL_DIR ?= .cache/wheels
 TORCH_WHEEL := torch==2.13.0+cpu
 MATHJAX_VERSION := 3.2.2
@@ -40,14 +41,7 @@ $(STAMP): environment.lock bootstrap.lock pyproject.toml
 	rm -rf $(VENV)
 	$(PYTHON_BOOT) -m venv $(VENV)
 	$(PY) -m pip install -q --disable-pip-version-check --require-hashes -r bootstrap.lock
-	@if ! ls $(TORCH_WHEEL_DIR)/torch-2.13.0+cpu-*.whl >/dev/null 2>&1; then \
-	  mkdir -p $(TORCH_WHEEL_DIR); \
-	  $(PY) -m pip download -q --disable-pip-version-check --no-deps --only-binary=:all: \
-	    "$(TORCH_WHEEL)" -d $(TORCH_WHEEL_DIR) || { \
-	    echo "error: no CPU wheel of torch 2.13.0 found. Put torch-2.13.0+cpu-cp311-*.whl into" \
-	         "$(TORCH_WHEEL_DIR)/ (or set TORCH_WHEEL_DIR) and run make setup again; see README."; \
-	    exit 1; }; \
-	fi
+	$(PY) scripts/fetch_torch.py --lock environment.lock --dir $(TORCH_WHEEL_DIR) --requirement "$(TORCH_WHEEL)"
 	# bytecode compiled once here: where PYTHONDONTWRITEBYTECODE is set, every process (each test worker,
 	# kernel and lane) would otherwise compile every import again (measured: 16.5 s -> 4.9 s a process)
 	$(VENV)/bin/uv pip sync --python $(PY) --require-hashes --compile-bytecode --find-links $(TORCH_WHEEL_DIR) \
