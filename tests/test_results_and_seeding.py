@@ -87,6 +87,19 @@ def test_results_record_the_thread_count(tmp_path):
     assert json.loads(path.read_text())["environment"]["torch_threads"] == torch.get_num_threads()
 
 
+def test_results_record_the_commit_the_run_started_from(tmp_path, monkeypatch):
+    from flair_lib.artifact import results
+
+    monkeypatch.setattr(results, "environment", lambda: {"git": {"commit": "a" * 40, "dirty": False}})
+    monkeypatch.setattr(results, "git_commit", lambda: {"commit": "a" * 40, "dirty": False})
+    run = Run("nb", get_profile("smoke"), root=tmp_path)
+    assert json.loads(run.save().read_text())["environment"]["git"] == {"commit": "a" * 40, "dirty": False}
+    # a commit made while the kernel ran the code of the start: recorded beside it, not instead
+    monkeypatch.setattr(results, "git_commit", lambda: {"commit": "b" * 40, "dirty": False})
+    git = json.loads(run.save().read_text())["environment"]["git"]
+    assert git == {"commit": "a" * 40, "dirty": False, "at_save": {"commit": "b" * 40, "dirty": False}}
+
+
 def test_the_repository_root_does_not_depend_on_the_working_directory(tmp_path, monkeypatch):
     from flair_lib.base.paths import data_dir, repo_root
 

@@ -20,7 +20,7 @@ from flair_lib.artifact.profiles import Profile
 from flair_lib.base import safe_read
 from flair_lib.base.files import to_jsonable, write_json_atomic
 from flair_lib.base.paths import results_dir
-from flair_lib.base.provenance import environment, used_since
+from flair_lib.base.provenance import environment, git_commit, used_since
 
 FORMAT = "flair-results"
 FORMAT_VERSION = 1
@@ -65,6 +65,7 @@ class Run:
         self._t0 = time.perf_counter()
         self._uses = 0  # a notebook is one kernel: every artefact the process used counts
         self.started = datetime.now(UTC).isoformat(timespec="seconds")
+        self.environment = environment()  # the code's commit when the run starts, not when it saves
         self.execution = execution or execution_mode()
         if self.execution == "interactive":
             print(self.banner())
@@ -148,6 +149,14 @@ class Run:
 
         return [{"kind": k, "key": key, "version": current_version(k)} for k, key in used]
 
+    def _environment(self) -> dict:
+        """The environment at the start; a commit (or uncommitted change) made while the run went on is
+        recorded beside it, since the kernel had already imported the code of the start."""
+        env, now = dict(self.environment), git_commit()
+        if now != env["git"]:
+            env["git"] = {**env["git"], "at_save": now}
+        return env
+
     def save(self) -> Path:
         doc = {
             "format": FORMAT,
@@ -159,7 +168,7 @@ class Run:
             "settings": self.profile.to_dict(),
             "started": self.started,
             "wall_time_s": round(time.perf_counter() - self._t0, 3),
-            "environment": environment(),
+            "environment": self._environment(),
             "artefacts": self.artefacts(),
             "figures": self.figures,
             "values": self.values,
