@@ -190,3 +190,28 @@ def test_fusion_buffer_is_a_bounded_ring():
 
 def test_entry_paths_are_under_the_configured_cache():
     assert str(Entry("expert", "k").path).startswith(os.environ["FLAIR_CACHE"])
+
+
+def test_airl_learning_curves_declares_its_trainings_once(monkeypatch):
+    """``prepare`` runs every training of the study that is not cached, and then none: what ``compute``
+    asks for afterwards loads (the study's Single at the profile's seed here)."""
+    from flair_lib.artifact import parallel
+    from flair_lib.artifact.profiles import get_profile
+    from flair_lib.artifact.studies import airl_learning_curves as study
+
+    P, declared, run_serially = get_profile("smoke"), [], parallel.run_serially
+
+    def serially(fn, tasks, desc="tasks"):
+        declared.append(sorted(tasks))
+        run_serially(fn, tasks, desc)
+
+    monkeypatch.setattr(study.parallel, "run_tasks", serially)
+    monkeypatch.setattr(study.parallel, "run_serially", serially)
+    study.prepare(P, ["inverted_pendulum"])
+    assert len(declared[0]) == 2 * P.learning.seeds + 1 and "second expert" in declared[0]
+    study.prepare(P, ["inverted_pendulum"])
+    assert declared[1] == []
+    states, actions = study._expert_demos(P, "inverted_pendulum").transitions([0])
+    _, _, built = train_airl("inverted_pendulum", states, actions, P.learning.airl_config("inverted_pendulum"),
+                             seed=P.seed, progress=False)
+    assert not built

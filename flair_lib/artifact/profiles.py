@@ -174,8 +174,8 @@ class Comparison:
     eval_episodes: int = 10  # rollouts per demonstration and method (return and KL)
     bootstrap: int = 2000  # resamples of the demonstrations for each cell's interval
     steiger_trials: int = 2000  # simulated samples per condition of the Steiger's-test check
-    # independent trainings side by side on the machine's cores (flair_lib.artifact.parallel); smoke's take
-    # seconds, less than starting the processes that would run them
+    # independent trainings side by side on the machine's cores (flair_lib.artifact.parallel), here and in
+    # airl_learning_curves; smoke's take seconds, less than starting the processes that would run them
     parallel: bool = True
 
 

@@ -7,16 +7,17 @@ import numpy as np
 import pandas as pd
 import torch
 
-from flair_lib.artifact import demo_sets
-from flair_lib.artifact.profiles import Profile
+from flair_lib.artifact import demo_sets, parallel
+from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import Result
+from flair_lib.base.cache import Entry
 from flair_lib.base.seeding import int_seed, seed_sequence
 from flair_lib.data.domains import DOMAINS
 from flair_lib.flair.divergence import kl_knn
 from flair_lib.flair.metrics import policy_kl, task_reward_correlation, untrained_reward_correlations
 from flair_lib.irl.airl import expert_transitions
-from flair_lib.irl.train import train_airl
-from flair_lib.rl.experts import expert_demonstrations, normalised, reference_returns, train_expert
+from flair_lib.irl.train import airl_key, train_airl
+from flair_lib.rl.experts import expert_demonstrations, expert_key, normalised, reference_returns, train_expert
 from flair_lib.rl.policies import UniformRandomPolicy
 from flair_lib.sim.envs import make_base
 from flair_lib.sim.rollout import rollout
@@ -43,6 +44,49 @@ def expert_saturation(model, states, actions) -> tuple[float, float]:
     return float(logp.median()), float((logit > np.log(999)).float().mean())
 
 
+def _which(P: Profile, variant: str) -> list[int]:
+    """The expert demonstrations AIRL ``variant`` learns from: Single the first, Batch all."""
+    return [0] if variant == "single" else list(range(P.learning.demos))
+
+
+def _expert_demos(P: Profile, domain: str):
+    expert, _, _ = train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed, progress=False)
+    return expert_demonstrations(domain, expert, P.learning.demos, P.learning.trajectories_per_demo, P.seed,
+                                 f"{domain}_expert")
+
+
+def _train_task(profile: str, domain: str, variant: str, k: int) -> None:
+    """One training of the study (cached): AIRL ``variant`` at seed + ``k``, or the second expert."""
+    P = get_profile(profile)
+    if variant == "second expert":
+        train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed + 1, progress=False)
+        return
+    states, actions = _expert_demos(P, domain).transitions(_which(P, variant))
+    train_airl(domain, states, actions, P.learning.airl_config(domain), seed=P.seed + k, progress=False,
+               label=f"AIRL {variant}, seed + {k}")
+
+
+def prepare(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> None:
+    """Every AIRL training of the study, and the second expert, that is not cached yet, side by side
+    (``Comparison.parallel``; each in its own process, longest domains first); ``compute`` then loads
+    them. The first experts come from ``make data``'s cache (the demonstrations start from them)."""
+    tasks = {}
+    for domain in sorted(domains, key=BACKBONE_DOMAINS.index, reverse=True):
+        demos = _expert_demos(P, domain)
+        for variant in ("batch", "single"):
+            states, actions = demos.transitions(_which(P, variant))
+            for k in range(P.learning.seeds if domain == "inverted_pendulum" else 1):
+                key = airl_key(domain, states, actions, P.learning.airl_config(domain), P.seed + k)
+                if not Entry("airl", key).exists():
+                    tasks[f"AIRL {variant} {domain} seed + {k}"] = {"profile": P.name, "domain": domain,
+                                                                    "variant": variant, "k": k}
+    ip = "inverted_pendulum"
+    if not Entry("expert", expert_key(ip, demo_sets.expert_config(ip, P.name), P.seed + 1)).exists():
+        tasks["second expert"] = {"profile": P.name, "domain": ip, "variant": "second expert", "k": 1}
+    run = parallel.run_tasks if P.comparison.parallel else parallel.run_serially
+    run(_train_task, tasks, "AIRL trainings")
+
+
 def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
     """Per domain the expert, AIRL Single (demonstration 0) and Batch (all), their returns, KLs and
     last-iteration statistics; on Inverted Pendulum the KL yardstick (which policies count as close
@@ -52,13 +96,14 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
     if "inverted_pendulum" not in domains or not set(domains) <= set(BACKBONE_DOMAINS):
         raise ValueError(f"parameter domains: expected a subset of {BACKBONE_DOMAINS} holding 'inverted_pendulum', "
                          f"got {domains!r}")
+    prepare(P, domains)
     L, res = P.learning, Result()
     res.log("domains", list(domains))
     curves, rows, models, demosets, experts = {}, [], {}, {}, {}
     for domain in domains:
         expert, expert_hist, _ = train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed)
         rnd, exp_ret = reference_returns(domain, expert, L.eval_episodes, P.seed)
-        demos = expert_demonstrations(domain, expert, L.demos, L.trajectories_per_demo, P.seed, f"{domain}_expert")
+        demos = _expert_demos(P, domain)
         acfg = L.airl_config(domain)
         test = demo_sets.load(domain, "test_set", P.name)
         floor = untrained_reward_correlations(test, P.lifelong.floor_nets, int_seed(P.seed, "floor", domain))
@@ -66,8 +111,8 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
         res.log(f"{domain}.task_reward_floor.mean_abs", float(np.abs(floor).mean()))
         curves[domain] = {"expert": expert_hist}
         demosets[domain], experts[domain] = demos, expert
-        for variant, which in (("single", [0]), ("batch", list(range(L.demos)))):
-            states, actions = demos.transitions(which)
+        for variant in ("single", "batch"):
+            states, actions = demos.transitions(_which(P, variant))
             model, hist, _ = train_airl(domain, states, actions, acfg, seed=P.seed, label=f"AIRL {variant}")
             ret = float(rollout(domain, model.policy, L.eval_episodes,
                                 seed_sequence(P.seed, "eval-airl", domain, variant)).returns.mean())
@@ -149,8 +194,8 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
     test_ip = demo_sets.load(domain, "test_set", P.name)
     rnd, exp_ret = table.loc[(domain, "single"), "random return"], table.loc[(domain, "single"), "expert return"]
     sweep = []
-    for variant, which in (("single", [0]), ("batch", list(range(L.demos)))):
-        states_v, actions_v = demosets[domain].transitions(which)
+    for variant in ("single", "batch"):
+        states_v, actions_v = demosets[domain].transitions(_which(P, variant))
         for k in range(L.seeds):
             model, hist, _ = train_airl(domain, states_v, actions_v, acfg, seed=P.seed + k,
                                         label=f"AIRL {variant}, seed + {k}")
