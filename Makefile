@@ -20,12 +20,14 @@ MATHJAX_DIR := .cache/mathjax-$(MATHJAX_VERSION)
 export MUJOCO_GL ?= egl
 export PYTHONHASHSEED := 0
 
-.PHONY: help setup test verify lint pytest notebooks book bench data lock lab fuzz clean
+.PHONY: help setup test verify reproduce lint pytest notebooks book bench data lock lab fuzz clean
 
 help:
-	@echo "make book PROFILE=smoke|quick|paper  run every notebook, build book/_build/html"
+	@echo "make book PROFILE=smoke|quick|paper  build book/_build/html, running the notebooks without current"
+	@echo "                                     committed results (REUSE=0: run all)"
 	@echo "make test                            lint + unit tests + every notebook at smoke + book"
 	@echo "make verify                          after make test: flair run --compare of every study at smoke"
+	@echo "make reproduce PROFILE=quick         everything again from an empty cache, compared with results/"
 	@echo "make setup                           build .venv from environment.lock"
 	@echo "make bench                           speed benchmarks -> results/bench.json"
 	@echo "make data PROFILE=...                regenerate the large datasets"
@@ -79,20 +81,29 @@ notebooks: $(STAMP)
 	$(PY) -m flair_lib notebooks run --profile $(PROFILE)
 
 # lanes of notebooks side by side (flair_lib/artifact/lanes.py); 1: one after another, each on both cores
-NOTEBOOK_JOBS ?= 1
+NOTEBOOK_JOBS ?= 2
+REUSE ?= 1
+# REUSE=1: a notebook whose executed copy is kept beside its current results (results/<profile>/, committed
+# for quick and paper) is taken as it is; only the others run, after their data (flair_lib/artifact/committed.py)
 book: $(STAMP) $(MATHJAX_DIR)/es5/tex-mml-chtml.js
-	$(PY) -m flair_lib data make --profile $(PROFILE)
-	$(PY) -m flair_lib notebooks run --profile $(PROFILE) --jobs $(NOTEBOOK_JOBS)
+	$(PY) -m flair_lib notebooks run --profile $(PROFILE) --jobs $(NOTEBOOK_JOBS) --make-data \
+	  $(if $(filter 1,$(REUSE)),--reuse,)
 	$(PY) -m flair_lib book build --profile $(PROFILE) --mathjax $(MATHJAX_DIR)
 	@echo ">> book: book/_build/html/index.html"
 
 test: lint pytest
-	$(MAKE) book PROFILE=smoke NOTEBOOK_JOBS=2
+	$(MAKE) book PROFILE=smoke NOTEBOOK_JOBS=2 REUSE=0
 	$(PY) -m flair_lib book check
 	$(PY) -m flair_lib results check
 
 # every study again through `flair run`, compared value by value with the smoke notebooks' results
 # (after `make test`; about 2.5 min: out of `make test` to keep it under 20 min)
+# Every artefact trained again in an emptied cache of its own (.cache/reproduce-<profile>, not the one in
+# use), every notebook with committed results re-run, each value compared with the committed one
+reproduce: $(STAMP)
+	$(PY) -m flair_lib results verify --all --profile $(PROFILE) --empty-cache .cache/reproduce-$(PROFILE) \
+	  --jobs $(NOTEBOOK_JOBS)
+
 verify: $(STAMP)
 	$(PY) -m flair_lib run --all --profile smoke --compare --jobs 2
 

@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from flair_lib.artifact import committed
 from flair_lib.artifact.claims import ledger, render_markdown
 from flair_lib.artifact.notebooks import executed_dir, toc_notebooks
 from flair_lib.base.paths import repo_root, results_dir
@@ -102,11 +103,17 @@ def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
     if missing:
         raise SystemExit(f"error: notebooks not executed at profile {profile!r}: {missing}; "
                          f"run `make notebooks PROFILE={profile}` first")
+    # the front page, before its table of contents: which results were computed for this build, which came
+    # committed
+    intro, toc = st / "intro.md", "```{tableofcontents}"
+    table = committed.origins_markdown(committed.origins(toc_notebooks(root), executed_dir(profile, root)))
+    text = intro.read_text()
+    intro.write_text(text.replace(toc, table + "\n" + toc, 1) if toc in text else text + table)
     # Results of every profile that has them: the ledger may cite any of them.
     res = results_dir()
     if res.exists():
         shutil.copytree(res, st / "_extra" / "results", dirs_exist_ok=True,
-                        ignore=shutil.ignore_patterns("*.tmp", ".*"))
+                        ignore=shutil.ignore_patterns("*.tmp", ".*", "*.ipynb"))
     assessments = ledger(results_root=res)
     verdict_figure(assessments, st / "claims_verdicts.png")
     (st / "claims.md").write_text(render_markdown(assessments, figure="claims_verdicts.png"))

@@ -6,7 +6,7 @@
     flair lifelong --domain D [--profile P] [--no-bcd] [--demos diayn|reference]
                                                   FLAIR's lifelong loop on D's demonstrations
     flair data manifest [--check]                 sha256 sums of the committed files under data/
-    flair notebooks run --profile P [--only N] [--set NAME=JSON] [--jobs 2]
+    flair notebooks run --profile P [--only N] [--set NAME=JSON] [--jobs 2] [--reuse] [--make-data]
                                                   execute the book's notebooks with papermill
     flair notebooks check                         committed notebooks are clean and listed
     flair book build --profile P --mathjax DIR    build the HTML book from the executed notebooks
@@ -15,7 +15,8 @@
     flair run NOTEBOOK... [--profile P] [--compare] [--jobs 2]
                                                   a table's results from its library function, no notebook
     flair results check                           every results file parses; list the stale ones
-    flair results verify NOTEBOOK [--profile P]   re-run a notebook, compare value by value with results/
+    flair results verify NOTEBOOK...|--all [--profile P] [--empty-cache DIR] [--jobs 2]
+                                                  re-run notebooks, compare value by value with results/
     flair cache keys [--profile P] [--json]       every artefact of a profile, its key and whether it is made
 """
 
@@ -104,16 +105,24 @@ def _parameters(items: list[str]) -> dict:
 
 
 def _cmd_notebooks_run(args) -> int:
-    from flair_lib.artifact.notebooks import run_notebooks, toc_notebooks
+    from flair_lib.artifact.notebooks import reuse_committed, run_notebooks, toc_notebooks
 
+    names = [n for n in toc_notebooks() if not args.only or n in args.only]
+    if args.reuse:
+        names = reuse_committed(args.profile, names)
+        if not names:
+            return 0
+    if args.make_data:
+        from flair_lib.artifact.registry import make_data
+
+        make_data(args.profile)
     if args.jobs > 1:
         from flair_lib.artifact import lanes
 
-        names = [n for n in toc_notebooks() if not args.only or n in args.only]
         sets = [x for v in args.set for x in ("--set", v)]
         return lanes.run_lanes(lambda lane: [sys.executable, "-m", "flair_lib", "notebooks", "run", "--profile",
                                              args.profile, "--only", *lane, *sets], names, args.jobs)
-    run_notebooks(args.profile, only=args.only, parameters=_parameters(args.set))
+    run_notebooks(args.profile, only=names if (args.only or args.reuse) else None, parameters=_parameters(args.set))
     return 0
 
 
@@ -254,13 +263,18 @@ def _cmd_results_check(args) -> int:
 
 
 def _cmd_results_verify(args) -> int:
-    from flair_lib.artifact.notebooks import verify
+    from flair_lib.artifact.notebooks import toc_notebooks, verify
+    from flair_lib.base.paths import results_dir
 
-    diffs = verify(args.notebook, args.profile)
-    for d in diffs:
-        print(f"differs: {d['key']}: committed {d['old']!r}, now {d['new']!r}")
-    print(f"{args.notebook} at {args.profile}: {len(diffs)} values differ from the committed results")
-    return 1 if diffs else 0
+    if args.all == bool(args.notebook):
+        raise SystemExit("error: name the notebooks to verify, or --all (every notebook with committed results)")
+    names = args.notebook or [n for n in toc_notebooks() if (results_dir(args.profile) / f"{n}.json").exists()]
+    diffs = verify(names, args.profile, empty_cache=args.empty_cache, jobs=args.jobs)
+    for name, ds in diffs.items():
+        for d in ds:
+            print(f"differs: {name}: {d['key']}: committed {d['old']!r}, now {d['new']!r}")
+        print(f"{name} at {args.profile}: {len(ds)} values differ from the committed results (timings left out)")
+    return 1 if any(diffs.values()) else 0
 
 
 def _cmd_bench(args) -> int:
@@ -308,6 +322,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="NAME=JSON",
                    help="another papermill parameter, e.g. domains='[\"inverted_pendulum\"]' (repeatable)")
     p.add_argument("--jobs", type=int, default=1, help="lanes of notebooks side by side (flair_lib/artifact/lanes.py)")
+    p.add_argument("--reuse", action="store_true",
+                   help="take the executed copy kept beside a notebook's results where they are current "
+                        "(flair_lib/artifact/committed.py); run only the others")
+    p.add_argument("--make-data", action="store_true",
+                   help="make the profile's data sets first, if some notebook is to be run")
     p.set_defaults(fn=_cmd_notebooks_run)
     p = nbs.add_parser("check", help="committed notebooks have no outputs and a parameters cell")
     p.set_defaults(fn=_cmd_notebooks_check)
@@ -345,9 +364,13 @@ def build_parser() -> argparse.ArgumentParser:
     res = sub.add_parser("results", help="the results files").add_subparsers(dest="action", required=True)
     p = res.add_parser("check", help="every results file parses (exit 1 if not); list the stale ones")
     p.set_defaults(fn=_cmd_results_check)
-    p = res.add_parser("verify", help="re-run one notebook and compare its values with the committed ones")
-    p.add_argument("notebook")
+    p = res.add_parser("verify", help="re-run notebooks and compare their values with the committed ones")
+    p.add_argument("notebook", nargs="*")
+    p.add_argument("--all", action="store_true", help="every notebook that has committed results at the profile")
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--empty-cache", type=Path, default=None, metavar="DIR",
+                   help="train everything again, with DIR (emptied first) as the cache")
+    p.add_argument("--jobs", type=int, default=1, help="lanes of notebooks side by side")
     p.set_defaults(fn=_cmd_results_verify)
     cache = sub.add_parser("cache", help="the artefact cache").add_subparsers(dest="action", required=True)
     p = cache.add_parser("keys", help="every artefact of a profile: its key and whether it is made")

@@ -2,11 +2,13 @@
 
 The book's table of contents (``book/_toc.yml``) is the one list of notebooks: every
 ``notebooks/<name>`` entry is run, in that order, with ``profile`` as its papermill parameter.
-Executed copies go to ``build/<profile>/notebooks/``; the sources stay untouched.
+Executed copies go to ``build/<profile>/notebooks/``, and beside their results in
+``results/<profile>/`` (``committed``); the sources stay untouched.
 """
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import os
 import sys
@@ -15,6 +17,7 @@ from pathlib import Path
 
 import yaml
 
+from flair_lib.artifact import committed
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.base.paths import repo_root
 
@@ -101,6 +104,23 @@ def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None
             os.environ["FLAIR_EXECUTION"] = before
 
 
+def reuse_committed(profile: str, names: list[str], root: Path | None = None) -> list[str]:
+    """Place the kept executed copy of every notebook of ``names`` that can stand for a run
+    (``committed.reusable``) into ``build/<profile>/notebooks/``; return the others, to be run."""
+    out_dir = executed_dir(profile, root)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    todo = []
+    for name in names:
+        doc, why = committed.reusable(name, profile)
+        if doc is None:
+            print(f"run: {name}: {why}")
+            todo.append(name)
+        else:
+            committed.place(name, profile, doc, out_dir)
+            print(f"reuse: {name}: results/{profile}/{name}.ipynb (run {doc.get('started')})")
+    return todo
+
+
 def _run_each(names: list[str], profile: str, root: Path, out_dir: Path, parameters: dict | None) -> list[dict]:
     import papermill as pm
     from tqdm.auto import tqdm
@@ -126,31 +146,77 @@ def _run_each(names: list[str], profile: str, root: Path, out_dir: Path, paramet
                 file=sys.stderr,
             )
             raise SystemExit(1) from None
+        committed.keep(name, profile, dst)
         report.append({"notebook": name, "seconds": round(time.perf_counter() - t0, 1)})
         tqdm.write(f"  {name}: {report[-1]['seconds']} s", file=sys.stdout)
     return report
 
 
-def verify(notebook: str, profile: str, root: Path | None = None) -> list[dict]:
-    """Run ``notebook`` at ``profile`` into a scratch results folder and compare its values, one by
-    one, with the committed ``results/<profile>/<notebook>.json``; returns the differences."""
+REPRODUCE_MARK = ".flair-reproduce"  # a cache folder verify(empty_cache=...) may empty: it made it
+
+
+def _empty_cache(folder: Path) -> None:
+    """Empty ``folder`` for a run from nothing; refuse the configured cache and folders not made here."""
+    import shutil
+
+    from flair_lib.base.paths import cache_dir
+
+    folder = folder.resolve()
+    if folder == cache_dir().resolve():
+        raise SystemExit(f"error: --empty-cache {folder}: that is the cache in use (FLAIR_CACHE); name another folder")
+    if folder.exists() and any(folder.iterdir()) and not (folder / REPRODUCE_MARK).exists():
+        raise SystemExit(f"error: --empty-cache {folder}: not empty and not made by `flair results verify`; "
+                         "name an empty or new folder")
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    (folder / REPRODUCE_MARK).write_text("made by flair results verify --empty-cache; emptied by the next one\n")
+
+
+def verify(notebooks: str | list[str], profile: str, root: Path | None = None, empty_cache: Path | None = None,
+           jobs: int = 1) -> dict[str, list[dict]] | list[dict]:
+    """Run ``notebooks`` at ``profile`` into a scratch results folder and compare their values, one by
+    one and leaving wall-clock values out (``studies.timing_patterns``), with the committed
+    ``results/<profile>/<notebook>.json``. ``empty_cache``: a folder to use as the cache, emptied first
+    (every artefact is trained again; the profile's data sets are made first). Returns the differences
+    (per notebook when given a list)."""
     import tempfile
 
+    from flair_lib.artifact import lanes
     from flair_lib.artifact.results import diff_values, load_results
+    from flair_lib.artifact.studies import timing_patterns
     from flair_lib.base.paths import results_dir
 
-    committed = load_results(notebook, profile)
-    if committed is None:
-        raise SystemExit(f"error: {results_dir(profile) / (notebook + '.json')}: no committed results to verify")
+    names = [notebooks] if isinstance(notebooks, str) else list(notebooks)
+    committed_docs = {n: load_results(n, profile) for n in names}
+    if missing := [n for n, d in committed_docs.items() if d is None]:
+        raise SystemExit(f"error: {results_dir(profile)}: no committed results to verify for {missing}")
+    saved = {k: os.environ.get(k) for k in ("FLAIR_RESULTS", "FLAIR_CACHE")}
     with tempfile.TemporaryDirectory(prefix="flair-verify-") as tmp:
-        old = os.environ.get("FLAIR_RESULTS")
-        os.environ["FLAIR_RESULTS"] = tmp  # the notebook's kernel inherits it
+        os.environ["FLAIR_RESULTS"] = tmp  # the notebooks' kernels inherit it
         try:
-            run_notebooks(profile, only=[notebook], root=root)
-        finally:
-            if old is None:
-                os.environ.pop("FLAIR_RESULTS")
+            if empty_cache is not None:
+                _empty_cache(Path(empty_cache))
+                os.environ["FLAIR_CACHE"] = str(Path(empty_cache).resolve())
+                from flair_lib.artifact.registry import make_data
+
+                make_data(profile)
+            if jobs > 1:
+                code = lanes.run_lanes(lambda lane: [sys.executable, "-m", "flair_lib", "notebooks", "run",
+                                                     "--profile", profile, "--only", *lane], names, jobs)
+                if code:
+                    raise SystemExit(code)
             else:
-                os.environ["FLAIR_RESULTS"] = old
-        fresh = load_results(notebook, profile, root=Path(tmp) / profile)
-    return diff_values(committed["values"], fresh["values"])
+                run_notebooks(profile, only=names, root=root)
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        out = {}
+        for n in names:
+            fresh = load_results(n, profile, root=Path(tmp) / profile)
+            timing = timing_patterns(n)
+            out[n] = [d for d in diff_values(committed_docs[n]["values"], fresh["values"])
+                      if not any(fnmatch.fnmatchcase(d["key"], p) for p in timing)]
+    return out[names[0]] if isinstance(notebooks, str) else out

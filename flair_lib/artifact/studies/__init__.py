@@ -37,6 +37,11 @@ class Result:
         return any(fnmatch.fnmatchcase(key, p) for p in self.timing)
 
 
+def timing_patterns(notebook: str) -> tuple[str, ...]:
+    """The value keys of ``notebook``'s results that are wall-clock measurements (its study's ``TIMING``)."""
+    return getattr(study(notebook), "TIMING", ()) if notebook in STUDIES else ()
+
+
 def study(notebook: str):
     """The study module of ``notebook``; a clear error for a notebook that has none yet."""
     if notebook not in STUDIES:

@@ -18,6 +18,8 @@ from flair_lib.rl.experts import normalised
 from flair_lib.rl.policies import MixturePolicy
 from flair_lib.sim.rollout import rollout
 
+TIMING = ("*.make_wall_s.*",)  # wall-clock values: they differ from run to run
+
 WEAK_COLUMNS = ["domain", "demonstration", "trajectories below threshold", "of", "worst return", "worst normalised"]
 FAILED, SOLVED = 0.5, 0.9  # normalised return of a test trajectory: below FAILED it failed, from SOLVED on it solved
 
@@ -48,7 +50,7 @@ def compute(P: Profile) -> Result:
     two recordings of one skill (the estimator's floor); the same KL summary for the authors' Lunar
     Lander set. Tables: ``sets`` (domain -> (demonstrations, test set, scalability set)),
     ``skills``, ``summary``, ``kls``, ``weak``, ``floor``, ``reference`` ((DemoSet, KL matrix))."""
-    D, res, profile = P.demos, Result(), P.name
+    D, res, profile = P.demos, Result(timing=TIMING), P.name
     sets, skills, summary, kls, weak_rows, floor_rows = {}, {}, [], {}, [], []
     for domain in demo_sets.CONTROL_DOMAINS:
         sk = demo_sets.skills(domain, profile)

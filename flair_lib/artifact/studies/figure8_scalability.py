@@ -24,6 +24,8 @@ from flair_lib.artifact.studies import task_reward_correlation as trc
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair import metrics
 
+TIMING = ("*.wall_s",)  # wall-clock values: they differ from run to run
+
 METRICS = ("return", "log_likelihood", "kl")
 
 
@@ -73,7 +75,7 @@ def reference(P: Profile, domain: str, test) -> dict:
 def compute(P: Profile, domains: list[str] | None = None) -> Result:
     """Tables: ``arrivals`` (tidy, one row per domain and arrival: metrics, strategies, weight errors,
     decisions), ``summary`` (per domain) and ``reference`` (domain -> Table 4's means)."""
-    S, res = P.scalability, Result(timing=("*.wall_s",))
+    S, res = P.scalability, Result(timing=TIMING)
     domains = list(S.domains) if domains is None else domains
     unknown = [d for d in domains if d not in table4.SHORT]
     if unknown:

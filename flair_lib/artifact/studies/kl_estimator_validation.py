@@ -12,6 +12,8 @@ from flair_lib.artifact.studies import Result
 from flair_lib.base.seeding import rng
 from flair_lib.flair.divergence import gaussian_kl, kl_knn
 
+TIMING = ("gaussian.*.ms_per_call",)  # wall-clock values: they differ from run to run
+
 COLUMNS = ("truth", "mean_estimate", "bias", "sd", "rmse", "relative_bias", "same_dist_mean", "ms_per_call")
 
 
@@ -19,7 +21,7 @@ def compute(P: Profile) -> Result:
     """Bias, spread and cost of ``kl_knn`` over the profile's dimensions and sample sizes, the
     estimate between two samples of one distribution, and its behaviour on duplicated states.
     Tables: ``summary`` (one row per dimension and sample size), ``duplicates``."""
-    cfg, res = P.kl_validation, Result(timing=("gaussian.*.ms_per_call",))
+    cfg, res = P.kl_validation, Result(timing=TIMING)
     rows = []
     for d in cfg.dims:
         truth = gaussian_kl(np.zeros(d), np.eye(d), np.full(d, cfg.shift), cfg.scale**2 * np.eye(d))

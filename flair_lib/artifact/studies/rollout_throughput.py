@@ -11,6 +11,8 @@ from flair_lib.artifact.studies import Result
 from flair_lib.data.domains import DOMAINS
 from flair_lib.sim.rollout import rollout
 
+TIMING = ("*.engine_*", "*.sync_*", "*.speedup_*")  # wall-clock values: they differ from run to run
+
 DOMAIN_NAMES = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
 
 
@@ -18,7 +20,7 @@ def compute(P: Profile) -> Result:
     """Steps per second of the engine and of the baseline, one policy and a K-strategy mixture, per
     domain; and, per domain, one untrained episode's rewards after the original environment would
     have terminated. Tables: ``throughput`` (per domain), ``episodes`` (domain -> its rollout)."""
-    cfg, res = P.throughput, Result(timing=("*.engine_*", "*.sync_*", "*.speedup_*"))
+    cfg, res = P.throughput, Result(timing=TIMING)
     k = cfg.strategies
     rows = []
     for domain in DOMAIN_NAMES:

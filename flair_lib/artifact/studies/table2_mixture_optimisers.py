@@ -13,6 +13,8 @@ from flair_lib.base.seeding import int_seed
 from flair_lib.flair.metrics import cosine_distance
 from flair_lib.flair.mixture import OPTIMISERS, MixtureObjective, SearchConfig, make_optimiser, search
 
+TIMING = ("*.wall_s",)  # wall-clock values: they differ from run to run
+
 DOMAIN = "inverted_pendulum"
 NAMES = {"random": "random_search", "pso": "pso", "gpo": "gpo", "cmaes": "cmaes"}
 
@@ -29,7 +31,7 @@ def compute(P: Profile) -> Result:
     """Each optimiser, ``seeds`` times, on mixtures of the pool (true weights known, from the
     scalability set) and on skills outside it. Tables: ``runs`` (one row per search), ``tests``
     (label, states, true weights), ``traces`` ((optimiser, seed, test) -> best KL by candidate)."""
-    T, res = P.mixture_optimisers, Result(timing=("*.wall_s",))
+    T, res = P.mixture_optimisers, Result(timing=TIMING)
     sk = demo_sets.skills(DOMAIN, P.name)
     demos = demo_sets.load(DOMAIN, "diayn", P.name)
     scal = demo_sets.load(DOMAIN, "scalability", P.name)

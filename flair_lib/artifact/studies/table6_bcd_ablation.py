@@ -17,6 +17,8 @@ from flair_lib.data.domains import get_domain
 from flair_lib.flair import metrics
 from flair_lib.irl.msrd import MSRD
 
+TIMING = ("*.wall_s", "known_weights.*.wall_s")  # wall-clock values: they differ from run to run
+
 # (domain, demonstrations, short name): ours in every domain, and the authors' Lunar Lander set
 RUNS = [("inverted_pendulum", "diayn", "ip"), ("lunar_lander", "diayn", "ll"), ("bipedal_walker", "diayn", "bw"),
         ("lunar_lander", "reference", "ll_reference")]
@@ -65,7 +67,7 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
     ((short, arm) -> learner), ``per_demo``, ``runs``, ``records``, ``table`` (Table 6: averages per
     run and arm), ``floors`` (untrained reward nets' correlation on each test set) and
     ``known_weights``."""
-    res, profile = Result(timing=("*.wall_s", "known_weights.*.wall_s")), P.name
+    res, profile = Result(timing=TIMING), P.name
     runs = P.lifelong.table6_runs if runs is None else runs
     chosen = [r for r in RUNS if r[2] in runs]
     if not chosen:

@@ -1,0 +1,83 @@
+"""Executed notebooks kept beside their results, and a book built from them without re-running
+(``flair_lib.artifact.committed``, ``flair notebooks run --reuse``, ``make reproduce``'s emptied cache)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from flair_lib.artifact import committed
+from flair_lib.artifact.notebooks import REPRODUCE_MARK, _empty_cache, reuse_committed
+from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.results import Run
+
+NB = "reference_demonstrations"  # any notebook of the book's table of contents
+
+
+@pytest.fixture
+def results(tmp_path, monkeypatch):
+    monkeypatch.setenv("FLAIR_RESULTS", str(tmp_path / "results"))
+    run = Run(NB, get_profile("smoke"))
+    run.log_values({"x": 1.5})
+    run.save()
+    executed = tmp_path / "build" / f"{NB}.ipynb"
+    executed.parent.mkdir()
+    executed.write_text(json.dumps({"cells": [], "metadata": {"kernelspec": {"name": "python3"}}, "nbformat": 4,
+                                    "nbformat_minor": 5}))
+    return tmp_path, executed
+
+
+def test_a_kept_copy_stands_for_its_run_until_its_results_change(results, monkeypatch):
+    tmp, executed = results
+    kept = committed.keep(NB, "smoke", executed)
+    assert kept == tmp / "results" / "smoke" / f"{NB}.ipynb"
+    assert json.loads(executed.read_text())["metadata"]["flair"]["origin"]["kind"] == "computed"
+    doc, why = committed.reusable(NB, "smoke")
+    assert doc is not None and why == "" and doc["values"] == {"x": 1.5}
+    # placed in a build folder, it says it came committed, with the commit and time of its run
+    out = committed.place(NB, "smoke", doc, tmp / "other")
+    origin = json.loads(out.read_text())["metadata"]["flair"]["origin"]
+    assert origin["kind"] == "committed" and origin["started"] == doc["started"]
+    assert origin["results"] == f"results/smoke/{NB}.json"
+    table = committed.origins_markdown(committed.origins([NB], tmp / "other"))
+    assert f"| {NB} | results/smoke/{NB}.json | committed, {doc['started']}" in table
+    # stale results: run it again
+    monkeypatch.setattr(committed, "stale_reasons", lambda d: ["the code declares version 3"])
+    assert committed.reusable(NB, "smoke") == (None, "stale: the code declares version 3")
+    monkeypatch.undo()
+    monkeypatch.setenv("FLAIR_RESULTS", str(tmp / "results"))
+    # results rewritten by another run: the kept copy no longer shows them
+    res = tmp / "results" / "smoke" / f"{NB}.json"
+    res.write_text(res.read_text().replace('"x": 1.5', '"x": 2.5'))
+    assert committed.reusable(NB, "smoke") == (None, "its results file is not the one it was executed with")
+
+
+def test_reuse_places_the_current_copies_and_returns_the_rest(results, monkeypatch):
+    tmp, executed = results
+    monkeypatch.setattr("flair_lib.artifact.notebooks.executed_dir", lambda profile, root=None: tmp / "b" / profile)
+    assert reuse_committed("smoke", [NB, "demonstrations"]) == [NB, "demonstrations"]  # nothing kept yet
+    committed.keep(NB, "smoke", executed)
+    assert reuse_committed("smoke", [NB, "demonstrations"]) == ["demonstrations"]
+    assert (tmp / "b" / "smoke" / f"{NB}.ipynb").exists()
+    # an unreadable kept copy is run again, not built from
+    (tmp / "results" / "smoke" / f"{NB}.ipynb").write_text("{not json")
+    assert reuse_committed("smoke", [NB]) == [NB]
+
+
+def test_an_emptied_cache_is_never_the_one_in_use_nor_a_folder_we_did_not_make(tmp_path, monkeypatch):
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
+    (tmp_path / "cache").mkdir()
+    with pytest.raises(SystemExit, match="that is the cache in use"):
+        _empty_cache(tmp_path / "cache")
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "notes.txt").write_text("keep me")
+    with pytest.raises(SystemExit, match="not made by `flair results verify`"):
+        _empty_cache(other)
+    assert (other / "notes.txt").read_text() == "keep me"
+    fresh = tmp_path / "reproduce"
+    _empty_cache(fresh)
+    (fresh / "expert").mkdir()
+    _empty_cache(fresh)  # made by us: emptied again
+    assert sorted(p.name for p in fresh.iterdir()) == [REPRODUCE_MARK]
