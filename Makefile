@@ -18,6 +18,10 @@ MATHJAX_VERSION := 3.2.2
 MATHJAX_DIR := .cache/mathjax-$(MATHJAX_VERSION)
 
 export MUJOCO_GL ?= egl
+# RAY=auto|local|ADDRESS: independent trainings as Ray tasks (flair_lib/artifact/ray_runner.py)
+ifneq ($(RAY),)
+export FLAIR_RAY := $(RAY)
+endif
 export PYTHONHASHSEED := 0
 
 .PHONY: help setup test verify reproduce lint pytest notebooks book bench data lock lab fuzz clean

@@ -29,7 +29,46 @@ class BenchSettings:
     airl_iterations: int = 20  # timed AIRL iterations on IP (10 episodes x 1000 steps each)
     flair_candidates: int = 2000  # one mixture-optimisation step at the paper's IP cap ...
     flair_airl_iterations: int = 600  # ... against one new AIRL strategy at the paper's IP budget
+    sweep_tasks: int = 4  # independent trainings (IP TRPO experts) on 2 local task workers against 1 ...
+    sweep_iterations: int = 15  # ... of this many iterations each
     seed: int = 0
+
+
+def _sweep_task(seed: int, iterations: int) -> None:
+    """One training of the sweep benchmark: an IP TRPO expert from scratch, into the task's cache."""
+    from flair_lib.rl.experts import ExpertConfig, train_expert
+
+    train_expert("inverted_pendulum", ExpertConfig(iterations=iterations), seed=seed, progress=False)
+
+
+def sweep_seconds(workers: int, tasks: int, iterations: int, seed: int) -> float:
+    """Wall seconds of ``tasks`` trainings through ``parallel.run_tasks`` on ``workers`` local
+    processes (process start included), each run in an empty cache of its own."""
+    import os
+    import tempfile
+    import time
+
+    from flair_lib.artifact import parallel
+    from flair_lib.sim import rollout
+
+    saved = {k: os.environ.get(k) for k in ("FLAIR_CACHE", parallel.VARIABLE, parallel.RAY_VARIABLE)}
+    cores = rollout.DEFAULT_WORKERS
+    rollout.DEFAULT_WORKERS = 1  # one core per training, as in a task worker
+    with tempfile.TemporaryDirectory(prefix="flair-sweep-") as tmp:
+        os.environ.update({"FLAIR_CACHE": tmp, parallel.VARIABLE: str(workers)})
+        os.environ.pop(parallel.RAY_VARIABLE, None)
+        try:
+            t0 = time.perf_counter()
+            parallel.run_tasks(_sweep_task, {f"expert {k}": {"seed": seed + k, "iterations": iterations}
+                                             for k in range(tasks)}, "sweep")
+            return time.perf_counter() - t0
+        finally:
+            rollout.DEFAULT_WORKERS = cores
+            for k, val in saved.items():
+                if val is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = val
 
 
 def run(s: BenchSettings = BenchSettings()) -> dict:
@@ -56,6 +95,9 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
           f"({s.flair_airl_iterations} iterations), both in full ...")
     fast = tp.mixture_step_vs_new_strategy(s.seed, s.flair_candidates, airl_iterations=s.flair_airl_iterations)
     v.update({f"ip_flair_{k}": val for k, val in fast.items()})
+    print(f"Sweep: {s.sweep_tasks} IP expert trainings ({s.sweep_iterations} iterations) on 1 task worker, then 2 ...")
+    v["sweep_one_worker_s"] = sweep_seconds(1, s.sweep_tasks, s.sweep_iterations, s.seed)
+    v["sweep_two_workers_s"] = sweep_seconds(2, s.sweep_tasks, s.sweep_iterations, s.seed)
     ratios = {
         "ip_physics_limit_over_engine": v["ip_physics_limit_steps_per_s"] / v["ip_engine_mixture_steps_per_s"],
         "ip_engine_over_naive": v["ip_engine_mixture_steps_per_s"] / v["ip_naive_steps_per_s"],
@@ -69,6 +111,7 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         # the "fast" in FLAIR: a new strategy's cost over a mixture step's (worst case: the cap)
         "ip_new_strategy_over_mixture_step_wall": fast["new_strategy_s"] / fast["mixture_step_s"],
         "ip_new_strategy_over_mixture_step_episodes": fast["new_strategy_episodes"] / fast["mixture_step_episodes"],
+        "sweep_two_over_one_worker": v["sweep_one_worker_s"] / v["sweep_two_workers_s"],
     }
     targets = {
         "ip_physics_limit_over_engine": ("<=", 1.5),
@@ -76,6 +119,7 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         "box2d_two_over_one_core": (">=", 1.7),
         "ip_rollout_over_airl_training": ("<=", 2.0),
         "ip_airl_over_imitation_reference": (">=", 5.0),
+        "sweep_two_over_one_worker": (">=", 1.7),
     }
     met = {k: (ratios[k] <= t if op == "<=" else ratios[k] >= t) for k, (op, t) in targets.items()}
     return {"values": v, "ratios": ratios, "targets": {k: list(t) for k, t in targets.items()}, "met": met}

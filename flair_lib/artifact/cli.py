@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -327,6 +328,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(flair_lib/artifact/committed.py); run only the others")
     p.add_argument("--make-data", action="store_true",
                    help="make the profile's data sets first, if some notebook is to be run")
+    p.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS",
+                   help="independent trainings as Ray tasks: a cluster's address, auto (the running cluster) "
+                        "or local (one on this machine); sets FLAIR_RAY for the kernels")
     p.set_defaults(fn=_cmd_notebooks_run)
     p = nbs.add_parser("check", help="committed notebooks have no outputs and a parameters cell")
     p.set_defaults(fn=_cmd_notebooks_check)
@@ -360,6 +364,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compare", action="store_true",
                    help="write nothing; compare the values with the notebook's results/<profile>/<notebook>.json")
     p.add_argument("--jobs", type=int, default=1, help="lanes of notebooks side by side (flair_lib/artifact/lanes.py)")
+    p.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS",
+                   help="independent trainings as Ray tasks: a cluster's address, auto (the running cluster) "
+                        "or local (one on this machine); sets FLAIR_RAY for the kernels")
     p.set_defaults(fn=_cmd_run)
     res = sub.add_parser("results", help="the results files").add_subparsers(dest="action", required=True)
     p = res.add_parser("check", help="every results file parses (exit 1 if not); list the stale ones")
@@ -394,6 +401,10 @@ def main(argv: list[str] | None = None) -> int:
     from flair_lib.data import DataFormatError
 
     args = build_parser().parse_args(argv)
+    if getattr(args, "ray", None):
+        from flair_lib.artifact.parallel import RAY_VARIABLE
+
+        os.environ[RAY_VARIABLE] = args.ray  # the notebooks' kernels and lanes inherit it
     try:
         return args.fn(args)
     except (DataFormatError, ResultsFormatError, ClaimsError) as e:  # a bad file: one line, exit status 1

@@ -4,7 +4,9 @@ A task is a call whose product is a cache artefact (an AIRL baseline, a lifelong
 build and write it, the parent then loads it from the cache as if it had built it itself. Nothing
 random depends on which worker runs what or in which order (every stream is named by the task's
 own seed and inputs), so any number of workers gives the same artefacts. ``FLAIR_TASK_WORKERS``
-sets the number of processes (default: one per core; 1 runs the tasks here, in order).
+sets the number of processes (default: one per core; 1 runs the tasks here, in order). With
+``FLAIR_RAY`` (``local``, ``auto`` or an address) or Ray's ``RAY_ADDRESS`` set, the tasks run on
+Ray instead (``ray_runner``).
 """
 
 from __future__ import annotations
@@ -19,6 +21,20 @@ from tqdm.auto import tqdm
 from flair_lib.base.seeding import positive_int_from_env
 
 VARIABLE = "FLAIR_TASK_WORKERS"
+RAY_VARIABLE = "FLAIR_RAY"
+
+
+def ray_address() -> str | None:
+    """Where tasks go when not to local processes: ``FLAIR_RAY``, else Ray's ``RAY_ADDRESS``, else None."""
+    return os.environ.get(RAY_VARIABLE) or os.environ.get("RAY_ADDRESS") or None
+
+
+def runner(side_by_side: bool) -> Callable[[Callable[..., None], dict[str, dict], str], None]:
+    """The runner a study's ``prepare`` uses: Ray when asked for, else processes side by side
+    (``side_by_side``, a profile's choice) or this process."""
+    if ray_address():
+        return run_tasks
+    return run_tasks if side_by_side else run_serially
 
 
 def task_workers() -> int:
@@ -47,8 +63,15 @@ def run_serially(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "t
 
 def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "tasks") -> None:
     """Call ``fn(**kwargs)`` for every ``name -> kwargs`` of ``tasks`` (``fn`` importable, its
-    arguments picklable), on ``task_workers()`` processes; the first task that fails stops the
-    rest, and its error (of its own type) carries a note naming it."""
+    arguments picklable), on ``task_workers()`` processes (or Ray's, ``ray_address``); the first task
+    that fails stops the rest, and its error (of its own type) carries a note naming it."""
+    if not tasks:
+        return
+    if (address := ray_address()) is not None:
+        from flair_lib.artifact import ray_runner
+
+        ray_runner.run_tasks(fn, tasks, desc, address, task_workers())
+        return
     workers = min(task_workers(), len(tasks))
     if workers <= 1:
         run_serially(fn, tasks, desc)

@@ -83,8 +83,7 @@ def prepare(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> None:
     ip = "inverted_pendulum"
     if not Entry("expert", expert_key(ip, demo_sets.expert_config(ip, P.name), P.seed + 1)).exists():
         tasks["second expert"] = {"profile": P.name, "domain": ip, "variant": "second expert", "k": 1}
-    run = parallel.run_tasks if P.comparison.parallel else parallel.run_serially
-    run(_train_task, tasks, "AIRL trainings")
+    parallel.runner(P.comparison.parallel)(_train_task, tasks, "AIRL trainings")
 
 
 def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:

@@ -113,7 +113,7 @@ def prepare(P: Profile, domains: list[str], batch: bool = False) -> None:
     lifelong = {f"FLAIR {d} seed {s}": {"profile": P.name, "domain": d, "seed": s, "which": "lifelong"}
                 for d, s in runs
                 if not experiments.lifelong_finished(d, P.name, max_demos=P.comparison.demonstrations, seed=s)}
-    run_tasks = parallel.run_tasks if P.comparison.parallel else parallel.run_serially
+    run_tasks = parallel.runner(P.comparison.parallel)
     run_tasks(_train_task, lifelong, "FLAIR runs")
     tasks = {}
     for d, s in runs:
