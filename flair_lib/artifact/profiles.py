@@ -351,6 +351,10 @@ PROFILES: dict[str, Profile] = {
         # MSRD never ran and both BCD arms were one run (book/settings.md)
         lifelong=Lifelong(airl_iterations=_per_domain(400, 200, 200), msrd_iterations=_per_domain(20, 10, 10),
                           cap=_per_domain(300, 90, 90), table6_runs=("ip",), max_demos=6, start_msrd=2),
+        # Figure 8 at quick: the 5 base skills and 15 mixtures on IP and LL. A Bipedal Walker AIRL strategy
+        # took 21 s an iteration beside two other jobs (about 47 CPU-minutes for 200), so its 5 base
+        # strategies alone are some 4 hours; all 100 arrivals are the paper profile's (book/settings.md)
+        scalability=Scalability(domains=("inverted_pendulum", "lunar_lander"), max_demos=20),
     ),
     "paper": Profile(
         name="paper",
