@@ -22,7 +22,7 @@ def test_results_file_records_provenance(tmp_path):
     assert doc["settings"]["name"] == "smoke"
     assert {"python", "packages", "git"} <= set(doc["environment"])
     assert "torch" in doc["environment"]["packages"]
-    assert doc["wall_time_s"] >= 0
+    assert doc["wall_time_s"] >= 0 and doc["cpu_time_s"] >= 0
     assert load_results("nb", "smoke", root=tmp_path)["values"]["n"] == 3
 
 

@@ -83,6 +83,39 @@ def verdict_figure(assessments, path: Path) -> None:
     plt.close(fig)
 
 
+def costs_markdown(names: list[str], results_root: Path) -> str:
+    """The Reproducing page's cost table: per notebook and profile, what its last run recorded (wall
+    time and CPU time: the kernel's and its finished worker processes'), and the wall time that CPU time
+    implies on 2, 16 and 64 cores when its trainings spread perfectly (a lower bound)."""
+    from flair_lib.artifact.results import load_results
+
+    lines = ["", "## What each notebook costs", "",
+             "Measured by each notebook's last run at each profile, as its results file records them (generated "
+             "when the book is built). CPU hours are the kernel's and its finished worker processes'; a run "
+             "recorded before CPU time was recorded shows its wall time only. *On n cores* divides the CPU "
+             "hours by n: a lower bound, reached only when the notebook's trainings spread evenly over "
+             "the cores. A run whose trainings came from the cache cost only what it computed itself; the cold "
+             "cost, training included, is what `make reproduce` measures. Where a profile has no row, the "
+             "notebook has not been run at it here yet.", "",
+             "| notebook | profile | wall | CPU hours | on 2 / 16 / 64 cores (at least) | run |",
+             "|---|---|---|---|---|---|"]
+    for name in names:
+        for prof in ("smoke", "quick", "paper"):
+            try:
+                doc = load_results(name, prof, root=results_root / prof)
+            except ValueError:
+                doc = None
+            if doc is None or not isinstance(doc.get("wall_time_s"), (int, float)):
+                continue
+            cpu = doc.get("cpu_time_s")
+            cpu_h = f"{cpu / 3600:.2f}" if isinstance(cpu, (int, float)) else "not recorded"
+            spread = " / ".join(f"{cpu / 60 / n:.1f} min" for n in (2, 16, 64)) if isinstance(cpu, (int, float)) \
+                else "—"
+            lines.append(f"| {name} | {prof} | {doc['wall_time_s'] / 60:.1f} min | {cpu_h} | {spread} | "
+                         f"{doc.get('started', '?')} |")
+    return "\n".join(lines) + "\n"
+
+
 def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
     root = root or repo_root()
     st = root / "build" / profile / "book"
@@ -114,6 +147,8 @@ def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
     if res.exists():
         shutil.copytree(res, st / "_extra" / "results", dirs_exist_ok=True,
                         ignore=shutil.ignore_patterns("*.tmp", ".*", "*.ipynb"))
+    with open(st / "reproducing.md", "a") as f:
+        f.write(costs_markdown(toc_notebooks(root), res))
     assessments = ledger(results_root=res)
     verdict_figure(assessments, st / "claims_verdicts.png")
     (st / "claims.md").write_text(render_markdown(assessments, figure="claims_verdicts.png"))

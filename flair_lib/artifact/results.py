@@ -53,6 +53,15 @@ def execution_mode() -> str:
     return mode if mode in EXECUTIONS else "interactive"
 
 
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and of its children that have ended (task workers, whose pools close
+    when their sweep ends; a persistent rollout pool's are missed until it ends)."""
+    import resource
+
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 class Run:
     """One execution of one notebook at one profile."""
 
@@ -62,7 +71,7 @@ class Run:
         self.dir = Path(root) if root is not None else results_dir(profile.name)
         self.values: dict[str, Any] = {}
         self.figures: list[dict] = []
-        self._t0 = time.perf_counter()
+        self._t0, self._cpu0 = time.perf_counter(), _cpu_seconds()
         self._uses = 0  # a notebook is one kernel: every artefact the process used counts
         self.started = datetime.now(UTC).isoformat(timespec="seconds")
         self.environment = environment()  # the code's commit when the run starts, not when it saves
@@ -168,6 +177,7 @@ class Run:
             "settings": self.profile.to_dict(),
             "started": self.started,
             "wall_time_s": round(time.perf_counter() - self._t0, 3),
+            "cpu_time_s": round(_cpu_seconds() - self._cpu0, 3),
             "environment": self._environment(),
             "artefacts": self.artefacts(),
             "figures": self.figures,
