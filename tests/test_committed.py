@@ -23,8 +23,14 @@ def results(tmp_path, monkeypatch):
     run.save()
     executed = tmp_path / "build" / f"{NB}.ipynb"
     executed.parent.mkdir()
-    executed.write_text(json.dumps({"cells": [], "metadata": {"kernelspec": {"name": "python3"}}, "nbformat": 4,
-                                    "nbformat_minor": 5}))
+    nb = committed._source(NB)  # as papermill leaves it: outputs, and the injected parameters after "parameters"
+    at = next(i for i, c in enumerate(nb["cells"]) if "parameters" in (c.get("metadata", {}).get("tags") or []))
+    nb["cells"].insert(at + 1, {"cell_type": "code", "metadata": {"tags": ["injected-parameters"]},
+                                "source": 'profile = "smoke"\n', "outputs": [], "execution_count": 2})
+    for c in nb["cells"]:
+        if c["cell_type"] == "code":
+            c["outputs"] = [{"output_type": "stream", "name": "stdout", "text": "ran\n"}]
+    executed.write_text(json.dumps(nb))
     return tmp_path, executed
 
 
@@ -51,6 +57,24 @@ def test_a_kept_copy_stands_for_its_run_until_its_results_change(results, monkey
     res = tmp / "results" / "smoke" / f"{NB}.json"
     res.write_text(res.read_text().replace('"x": 1.5', '"x": 2.5'))
     assert committed.reusable(NB, "smoke") == (None, "its results file is not the one it was executed with")
+
+
+def test_an_edited_explanation_shows_without_a_run_an_edited_code_cell_runs_again(results, monkeypatch):
+    _, executed = results
+    committed.keep(NB, "smoke", executed)
+    source = committed._source(NB)
+    md = next(i for i, c in enumerate(source["cells"]) if c["cell_type"] == "markdown")
+    source["cells"][md]["source"] = "# A better explanation\n"
+    monkeypatch.setattr(committed, "_source", lambda name: source)
+    doc, why = committed.reusable(NB, "smoke")
+    assert why == ""
+    placed = json.loads(committed.place(NB, "smoke", doc, executed.parent / "placed").read_text())
+    assert "# A better explanation\n" in ["".join(c["source"]) for c in placed["cells"]]
+    code = [c for c in placed["cells"] if c["cell_type"] == "code"]
+    assert all(c["outputs"] for c in code) and "injected-parameters" in code[1]["metadata"]["tags"]
+    first = next(i for i, c in enumerate(source["cells"]) if c["cell_type"] == "code")
+    source["cells"][first]["source"] = "profile = 'quick'  # changed\n"
+    assert committed.reusable(NB, "smoke") == (None, "its code cells changed since it ran")
 
 
 def test_reuse_places_the_current_copies_and_returns_the_rest(results, monkeypatch):

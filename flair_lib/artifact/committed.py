@@ -5,8 +5,10 @@ beside the ``<name>.json`` it wrote, with that file's sha256 in the notebook's m
 ``results/<profile>/`` is committed (quick, paper), a fresh clone can build the whole book from these
 copies in minutes instead of regenerating hours of training: ``flair notebooks run --reuse`` takes a
 kept copy when its results file is still the one it was executed with and is not stale
-(``inventory.stale_reasons``), and runs the notebook otherwise. Each copy placed in
-``build/<profile>/notebooks/`` says where it came from (``origin``), and the book's front page lists it.
+(``inventory.stale_reasons``) and its code cells are still the source's, and runs the notebook
+otherwise. The copy placed in ``build/<profile>/notebooks/`` is the *current* source with the kept code
+cells' outputs, so an edited explanation shows without re-running anything; it says where it came from
+(``origin``), and the book's front page lists it.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 from flair_lib.artifact.inventory import stale_reasons
 from flair_lib.artifact.results import load_results
 from flair_lib.base.files import sha256_file
-from flair_lib.base.paths import results_dir
+from flair_lib.base.paths import repo_root, results_dir
 
 KEY = "flair"  # the notebook metadata entry this module writes
 
@@ -57,6 +59,36 @@ def keep(name: str, profile: str, executed: Path) -> Path | None:
     return out
 
 
+def _injected(cell: dict) -> bool:
+    return "injected-parameters" in (cell.get("metadata", {}).get("tags") or [])
+
+
+def _code(cells: list[dict]) -> list[str]:
+    return ["".join(c.get("source", "")) for c in cells if c.get("cell_type") == "code" and not _injected(c)]
+
+
+def merged(source: dict, kept: dict) -> dict | None:
+    """The source notebook with the kept copy's executed code cells (outputs included) in place of its
+    own, papermill's injected parameters after the parameters cell; None when the code cells differ."""
+    if _code(source["cells"]) != _code(kept["cells"]):
+        return None
+    ran = [c for c in kept["cells"] if c.get("cell_type") == "code" and not _injected(c)]
+    injected = [c for c in kept["cells"] if _injected(c)]
+    cells = []
+    for cell in source["cells"]:
+        if cell.get("cell_type") != "code":
+            cells.append(cell)
+            continue
+        cells.append(ran.pop(0))
+        if "parameters" in (cell.get("metadata", {}).get("tags") or []):
+            cells += injected
+    return {**kept, "cells": cells}
+
+
+def _source(name: str) -> dict:
+    return json.loads((repo_root() / "notebooks" / f"{name}.ipynb").read_text())
+
+
 def reusable(name: str, profile: str) -> tuple[dict | None, str]:
     """``(results, "")`` when the kept copy of ``name`` can stand for a run, else ``(None, why not)``."""
     res, kept = results_dir(profile) / f"{name}.json", results_dir(profile) / f"{name}.ipynb"
@@ -72,6 +104,8 @@ def reusable(name: str, profile: str) -> tuple[dict | None, str]:
     meta = nb.get("metadata", {}).get(KEY, {}) if isinstance(nb, dict) else {}
     if not isinstance(meta, dict) or meta.get("results_sha256") != sha256_file(res):
         return None, "its results file is not the one it was executed with"
+    if merged(_source(name), nb) is None:
+        return None, "its code cells changed since it ran"
     why = stale_reasons(doc)
     if why:
         return None, "stale: " + "; ".join(why)
@@ -79,8 +113,9 @@ def reusable(name: str, profile: str) -> tuple[dict | None, str]:
 
 
 def place(name: str, profile: str, doc: dict, build: Path) -> Path:
-    """The kept copy of ``name`` into the build folder ``build``, marked as committed."""
-    nb = json.loads((results_dir(profile) / f"{name}.ipynb").read_text())
+    """The kept copy of ``name``, under the current source's explanations, into the build folder
+    ``build``, marked as committed."""
+    nb = merged(_source(name), json.loads((results_dir(profile) / f"{name}.ipynb").read_text()))
     nb["metadata"][KEY]["origin"] = _origin(doc, "committed")
     out = build / f"{name}.ipynb"
     _write_notebook(nb, out)
