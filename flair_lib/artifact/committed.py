@@ -33,6 +33,7 @@ def _write_notebook(nb: dict, path: Path) -> None:
     with os.fdopen(fd, "w") as f:
         json.dump(nb, f, indent=1, ensure_ascii=False)
         f.write("\n")
+    os.chmod(tmp, 0o644)  # mkstemp's 0600 would make a committed file unreadable to others
     os.replace(tmp, path)
 
 
