@@ -105,3 +105,16 @@ def test_an_emptied_cache_is_never_the_one_in_use_nor_a_folder_we_did_not_make(t
     (fresh / "expert").mkdir()
     _empty_cache(fresh)  # made by us: emptied again
     assert sorted(p.name for p in fresh.iterdir()) == [REPRODUCE_MARK]
+
+
+def test_results_of_an_older_study_version_are_stale(results, monkeypatch):
+    from flair_lib.artifact import studies
+    from flair_lib.artifact.inventory import stale_reasons
+    from flair_lib.artifact.results import load_results
+
+    doc = load_results(NB, "smoke")
+    assert doc["study_version"] == 1 and not any("study" in r for r in stale_reasons(doc))
+    monkeypatch.setattr(studies.study(NB), "VERSION", 2, raising=False)  # the study now computes otherwise
+    assert f"study {NB}: made at version 1, the code declares 2" in stale_reasons(doc)
+    del doc["study_version"]  # a file from before study versions counts as version 1
+    assert f"study {NB}: made at version 1, the code declares 2" in stale_reasons(doc)

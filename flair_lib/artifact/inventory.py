@@ -55,6 +55,12 @@ def stale_reasons(doc: dict) -> list[str]:
         if not isinstance(had, dict) or settings_read_by(nb, had) != now:
             changed = sorted(k for k in now if not isinstance(had, dict) or had.get(k) != now[k])
             reasons.append(f"the {profile} profile's settings this notebook reads changed since ({', '.join(changed)})")
+    from flair_lib.artifact.studies import study_version
+
+    nb_name = doc.get("notebook", "")
+    made, now_v = doc.get("study_version", 1), study_version(nb_name) if nb_name else 1
+    if made != now_v:  # results from before study versions count as version 1
+        reasons.append(f"study {nb_name}: made at version {made}, the code declares {now_v}")
     sets = None
     for a in doc["artefacts"]:
         kind, key, version = a.get("kind"), a.get("key"), a.get("version")

@@ -53,6 +53,12 @@ def execution_mode() -> str:
     return mode if mode in EXECUTIONS else "interactive"
 
 
+def _study_version(notebook: str) -> int:
+    from flair_lib.artifact.studies import study_version
+
+    return study_version(notebook)
+
+
 def _cpu_seconds() -> float:
     """CPU seconds of this process and of its children that have ended (task workers, whose pools close
     when their sweep ends; a persistent rollout pool's are missed until it ends)."""
@@ -178,6 +184,7 @@ class Run:
             "started": self.started,
             "wall_time_s": round(time.perf_counter() - self._t0, 3),
             "cpu_time_s": round(_cpu_seconds() - self._cpu0, 3),
+            "study_version": _study_version(self.notebook),
             "environment": self._environment(),
             "artefacts": self.artefacts(),
             "figures": self.figures,

@@ -3,7 +3,9 @@
 Each study module has ``compute(profile, **parameters) -> Result``. A notebook calls it, logs
 ``result.values`` into its results file, and shows, plots and explains ``result.tables``;
 ``flair run NOTEBOOK --profile P`` calls the same function and writes the same values, so a table
-can be regenerated without a notebook. ``STUDIES`` lists the notebooks that have one.
+can be regenerated without a notebook. ``STUDIES`` lists the notebooks that have one. A study may
+declare ``VERSION`` (default 1), which its results record: bump it when what it computes from the same
+artefacts changes, and the results made before are stale.
 """
 
 from __future__ import annotations
@@ -35,6 +37,12 @@ class Result:
 
     def is_timing(self, key: str) -> bool:
         return any(fnmatch.fnmatchcase(key, p) for p in self.timing)
+
+
+def study_version(notebook: str) -> int:
+    """The version ``notebook``'s study declares (``VERSION``, default 1): bumped when what it computes
+    from the same artefacts changes, so that results made before are marked stale."""
+    return getattr(study(notebook), "VERSION", 1) if notebook in STUDIES else 1
 
 
 def timing_patterns(notebook: str) -> tuple[str, ...]:
