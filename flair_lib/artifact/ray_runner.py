@@ -34,7 +34,7 @@ from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import used_since
 
 RETRIES = 3  # re-runs of a task whose worker died (not of one that raised)
-ENV = ("FLAIR_TORCH_THREADS", "FLAIR_PROFILE", "PYTHONHASHSEED")  # as the driver has them
+ENV = ("FLAIR_TORCH_THREADS", "FLAIR_PROFILE")  # as the driver has them
 TOKEN = ".flair-cache-token"  # in a cache folder: which driver's it is
 
 
@@ -114,8 +114,10 @@ def _task(fn: Callable[..., None], kwargs: dict, env: dict, token: str, bundle: 
     import ray
 
     os.environ.update(env)
+    from flair_lib.base.seeding import pin_threads
     from flair_lib.sim import rollout
 
+    pin_threads()  # the driver's thread count, not the node's: part of what a seed means
     rollout.DEFAULT_WORKERS = 1  # one core per task, as on the local runner
     shared = _token() == token
     if not shared:
