@@ -90,10 +90,11 @@ def test_results_verify_reruns_a_notebook_and_compares_value_by_value(tmp_path, 
 
     monkeypatch.setenv("FLAIR_RESULTS", str(tmp_path))
     assert main(["run", "reference_demonstrations", "--profile", "smoke"]) == 0  # the "committed" file
-    assert verify("reference_demonstrations", "smoke") == []
+    assert verify(["reference_demonstrations"], "smoke") == {"reference_demonstrations": []}
     path = tmp_path / "smoke" / "reference_demonstrations.json"
     doc = json.loads(path.read_text())
     doc["values"]["horizon"] = 499
     path.write_text(json.dumps(doc))
-    assert verify("reference_demonstrations", "smoke") == [{"key": "horizon", "old": 499, "new": 500}]
+    assert verify(["reference_demonstrations"], "smoke") == {
+        "reference_demonstrations": [{"key": "horizon", "old": 499, "new": 500}]}
     assert json.loads(path.read_text())["values"]["horizon"] == 499  # the committed file is left as it was

@@ -44,19 +44,17 @@ def _sweep_task(seed: int, iterations: int) -> None:
 def sweep_seconds(workers: int, tasks: int, iterations: int, seed: int) -> float:
     """Wall seconds of ``tasks`` trainings through ``parallel.run_tasks`` on ``workers`` local
     processes (process start included), each run in an empty cache of its own."""
-    import os
     import tempfile
     import time
 
     from flair_lib.artifact import parallel
+    from flair_lib.base.paths import environ
     from flair_lib.sim import rollout
 
-    saved = {k: os.environ.get(k) for k in ("FLAIR_CACHE", parallel.VARIABLE, parallel.RAY_VARIABLE)}
     cores = rollout.DEFAULT_WORKERS
     rollout.DEFAULT_WORKERS = 1  # one core per training, as in a task worker
-    with tempfile.TemporaryDirectory(prefix="flair-sweep-") as tmp:
-        os.environ.update({"FLAIR_CACHE": tmp, parallel.VARIABLE: str(workers)})
-        os.environ.pop(parallel.RAY_VARIABLE, None)
+    with tempfile.TemporaryDirectory(prefix="flair-sweep-") as tmp, \
+            environ(FLAIR_CACHE=tmp, **{parallel.VARIABLE: str(workers), parallel.RAY_VARIABLE: None}):
         try:
             t0 = time.perf_counter()
             parallel.run_tasks(_sweep_task, {f"expert {k}": {"seed": seed + k, "iterations": iterations}
@@ -64,11 +62,6 @@ def sweep_seconds(workers: int, tasks: int, iterations: int, seed: int) -> float
             return time.perf_counter() - t0
         finally:
             rollout.DEFAULT_WORKERS = cores
-            for k, val in saved.items():
-                if val is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = val
 
 
 def run(s: BenchSettings = BenchSettings()) -> dict:

@@ -120,9 +120,7 @@ def _cmd_notebooks_run(args) -> int:
     if args.jobs > 1:
         from flair_lib.artifact import lanes
 
-        sets = [x for v in args.set for x in ("--set", v)]
-        return lanes.run_lanes(lambda lane: [sys.executable, "-m", "flair_lib", "notebooks", "run", "--profile",
-                                             args.profile, "--only", *lane, *sets], names, args.jobs)
+        return lanes.run_notebook_lanes(args.profile, names, args.jobs, [x for v in args.set for x in ("--set", v)])
     run_notebooks(args.profile, only=names if (args.only or args.reuse) else None, parameters=_parameters(args.set))
     return 0
 

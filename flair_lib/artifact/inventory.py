@@ -58,7 +58,7 @@ def stale_reasons(doc: dict) -> list[str]:
     from flair_lib.artifact.studies import study_version
 
     nb_name = doc.get("notebook", "")
-    made, now_v = doc.get("study_version", 1), study_version(nb_name) if nb_name else 1
+    made, now_v = doc.get("study_version", 1), study_version(nb_name)
     if made != now_v:  # results from before study versions count as version 1
         reasons.append(f"study {nb_name}: made at version {made}, the code declares {now_v}")
     sets = None

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import sys
 from collections.abc import Callable, Sequence
 
 # the notebooks on FLAIR's lifelong runs (the comparison runs of table4 are cached for those after it);
@@ -36,3 +37,9 @@ def run_lanes(argv_of: Callable[[list[str]], list[str]], names: Sequence[str], j
     procs = [subprocess.Popen(argv_of(lane), env=env) for lane in split(names, jobs)]
     codes = [p.wait() for p in procs]
     return next((c for c in codes if c), 0)
+
+
+def run_notebook_lanes(profile: str, names: Sequence[str], jobs: int, extra: Sequence[str] = ()) -> int:
+    """``run_lanes`` of ``flair notebooks run --profile profile --only <lane> *extra``."""
+    return run_lanes(lambda lane: [sys.executable, "-m", "flair_lib", "notebooks", "run", "--profile", profile,
+                                   "--only", *lane, *extra], names, jobs)

@@ -19,7 +19,7 @@ import yaml
 
 from flair_lib.artifact import committed
 from flair_lib.artifact.profiles import get_profile
-from flair_lib.base.paths import repo_root
+from flair_lib.base.paths import environ, repo_root
 
 
 def toc_notebooks(root: Path | None = None) -> list[str]:
@@ -93,15 +93,8 @@ def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None
         raise SystemExit(f"error: not in book/_toc.yml: {sorted(set(only) - set(names))}")
     out_dir = executed_dir(profile, root)
     out_dir.mkdir(parents=True, exist_ok=True)
-    before = os.environ.get("FLAIR_EXECUTION")
-    os.environ["FLAIR_EXECUTION"] = "papermill"  # the kernels inherit it: results say how they were made
-    try:
+    with environ(FLAIR_EXECUTION="papermill"):  # the kernels inherit it: results say how they were made
         return _run_each(names, profile, root, out_dir, parameters)
-    finally:
-        if before is None:
-            os.environ.pop("FLAIR_EXECUTION", None)
-        else:
-            os.environ["FLAIR_EXECUTION"] = before
 
 
 def reuse_committed(profile: str, names: list[str], root: Path | None = None) -> list[str]:
@@ -172,13 +165,13 @@ def _empty_cache(folder: Path) -> None:
     (folder / REPRODUCE_MARK).write_text("made by flair results verify --empty-cache; emptied by the next one\n")
 
 
-def verify(notebooks: str | list[str], profile: str, root: Path | None = None, empty_cache: Path | None = None,
-           jobs: int = 1) -> dict[str, list[dict]] | list[dict]:
+def verify(notebooks: list[str], profile: str, root: Path | None = None, empty_cache: Path | None = None,
+           jobs: int = 1) -> dict[str, list[dict]]:
     """Run ``notebooks`` at ``profile`` into a scratch results folder and compare their values, one by
     one and leaving wall-clock values out (``studies.timing_patterns``), with the committed
     ``results/<profile>/<notebook>.json``. ``empty_cache``: a folder to use as the cache, emptied first
     (every artefact is trained again; the profile's data sets are made first). Returns the differences
-    (per notebook when given a list)."""
+    per notebook."""
     import tempfile
 
     from flair_lib.artifact import lanes
@@ -186,37 +179,26 @@ def verify(notebooks: str | list[str], profile: str, root: Path | None = None, e
     from flair_lib.artifact.studies import timing_patterns
     from flair_lib.base.paths import results_dir
 
-    names = [notebooks] if isinstance(notebooks, str) else list(notebooks)
-    committed_docs = {n: load_results(n, profile) for n in names}
+    committed_docs = {n: load_results(n, profile) for n in notebooks}
     if missing := [n for n, d in committed_docs.items() if d is None]:
         raise SystemExit(f"error: {results_dir(profile)}: no committed results to verify for {missing}")
-    saved = {k: os.environ.get(k) for k in ("FLAIR_RESULTS", "FLAIR_CACHE")}
     with tempfile.TemporaryDirectory(prefix="flair-verify-") as tmp:
-        os.environ["FLAIR_RESULTS"] = tmp  # the notebooks' kernels inherit it
-        try:
+        cache = str(Path(empty_cache).resolve()) if empty_cache is not None else os.environ.get("FLAIR_CACHE")
+        with environ(FLAIR_RESULTS=tmp, FLAIR_CACHE=cache):  # the notebooks' kernels inherit them
             if empty_cache is not None:
                 _empty_cache(Path(empty_cache))
-                os.environ["FLAIR_CACHE"] = str(Path(empty_cache).resolve())
                 from flair_lib.artifact.registry import make_data
 
                 make_data(profile)
             if jobs > 1:
-                code = lanes.run_lanes(lambda lane: [sys.executable, "-m", "flair_lib", "notebooks", "run",
-                                                     "--profile", profile, "--only", *lane], names, jobs)
-                if code:
+                if code := lanes.run_notebook_lanes(profile, notebooks, jobs):
                     raise SystemExit(code)
             else:
-                run_notebooks(profile, only=names, root=root)
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
+                run_notebooks(profile, only=notebooks, root=root)
         out = {}
-        for n in names:
+        for n in notebooks:
             fresh = load_results(n, profile, root=Path(tmp) / profile)
             timing = timing_patterns(n)
             out[n] = [d for d in diff_values(committed_docs[n]["values"], fresh["values"])
                       if not any(fnmatch.fnmatchcase(d["key"], p) for p in timing)]
-    return out[names[0]] if isinstance(notebooks, str) else out
+    return out

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from flair_lib.artifact.profiles import Profile
+from flair_lib.artifact.studies import study_version
 from flair_lib.base import safe_read
 from flair_lib.base.files import to_jsonable, write_json_atomic
 from flair_lib.base.paths import results_dir
@@ -51,12 +52,6 @@ def execution_mode() -> str:
 
     mode = os.environ.get("FLAIR_EXECUTION", "interactive")
     return mode if mode in EXECUTIONS else "interactive"
-
-
-def _study_version(notebook: str) -> int:
-    from flair_lib.artifact.studies import study_version
-
-    return study_version(notebook)
 
 
 def _cpu_seconds() -> float:
@@ -184,7 +179,7 @@ class Run:
             "started": self.started,
             "wall_time_s": round(time.perf_counter() - self._t0, 3),
             "cpu_time_s": round(_cpu_seconds() - self._cpu0, 3),
-            "study_version": _study_version(self.notebook),
+            "study_version": study_version(self.notebook),
             "environment": self._environment(),
             "artefacts": self.artefacts(),
             "figures": self.figures,

@@ -10,6 +10,8 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -37,3 +39,23 @@ def data_dir() -> Path:
 
 def shared_dir() -> Path:
     return Path(os.environ.get("FLAIR_SHARED", repo_root().parent / "shared"))
+
+
+@contextmanager
+def environ(**values: str | None) -> Iterator[None]:
+    """Environment variables set (None: unset) for a block, then put back as they were; child
+    processes started inside (kernels, lanes, task workers) inherit them."""
+    saved = {k: os.environ.get(k) for k in values}
+    try:
+        for k, v in values.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v

@@ -70,12 +70,10 @@ def pin_threads() -> int:
     """Set torch's intra-op thread count, and the BLAS and OpenMP threads numpy, scipy and
     scikit-learn compute with, to ``torch_threads()``; return it (``import flair_lib`` does).
 
-    BLAS too, for the same two reasons: OpenBLAS starts a thread per core, so beside a second job on two
-    cores its threads wait on each other (Table 2's Bayesian optimisation, its GP fits BLAS solves: 30
-    suggestions at 270 points took 118.6 s at two threads beside another job, 20.9 s at one); and a
-    thread count can change the order of its sums. The environment variables reach the runtimes that
-    load later (scipy's OpenBLAS, scikit-learn's OpenMP) and worker processes; threadpoolctl those
-    already loaded (numpy's)."""
+    BLAS too, for the same two reasons: a runtime's default of a thread per core oversubscribes two cores
+    shared by two jobs (measured: book/reproducing.md), and a thread count can change the order of its
+    sums. The environment variables reach the runtimes that load later (scipy's OpenBLAS, scikit-learn's
+    OpenMP) and worker processes; threadpoolctl those already loaded (numpy's)."""
     n = torch_threads()
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(n)

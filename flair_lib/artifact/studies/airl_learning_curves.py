@@ -49,8 +49,10 @@ def _which(P: Profile, variant: str) -> list[int]:
     return [0] if variant == "single" else list(range(P.learning.demos))
 
 
-def _expert_demos(P: Profile, domain: str):
-    expert, _, _ = train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed, progress=False)
+def _expert_demos(P: Profile, domain: str, expert=None):
+    """The demonstrations of ``domain``'s expert (loaded from the cache when not given)."""
+    if expert is None:
+        expert, _, _ = train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed, progress=False)
     return expert_demonstrations(domain, expert, P.learning.demos, P.learning.trajectories_per_demo, P.seed,
                                  f"{domain}_expert")
 
@@ -102,7 +104,7 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
     for domain in domains:
         expert, expert_hist, _ = train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed)
         rnd, exp_ret = reference_returns(domain, expert, L.eval_episodes, P.seed)
-        demos = _expert_demos(P, domain)
+        demos = _expert_demos(P, domain, expert)
         acfg = L.airl_config(domain)
         test = demo_sets.load(domain, "test_set", P.name)
         floor = untrained_reward_correlations(test, P.lifelong.floor_nets, int_seed(P.seed, "floor", domain))
