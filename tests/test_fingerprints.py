@@ -27,7 +27,7 @@ from flair_lib.irl.msrd import MSRD, MSRD_VERSION, MSRDConfig
 from flair_lib.rl import experts
 from flair_lib.rl.experts import ExpertConfig
 from flair_lib.rl.policies import GaussianMLPPolicy
-from flair_lib.tabletennis import robot_airl, strike_policies, strikes, user_study
+from flair_lib.tabletennis import mixing, robot_airl, strike_policies, strikes, user_study
 
 # kind -> (version constant, the version the fingerprint was recorded at, sha256)
 FINGERPRINTS = {
@@ -53,8 +53,10 @@ FINGERPRINTS = {
         "23fb2093304322ef072e7c115195b8436a87d19da3d2f6610a1c1ad61c390281"),
     "lifelong": ("flair_lib.flair.LIFELONG_VERSION", 2,
         "da72ea9113d0254f6aaa13b4c64b75e8ad517f55190ea3461c56578bef11b8e4"),
-    "strike": ("flair_lib.tabletennis.strike_policies.STRIKE_VERSION", 1,
+    "strike": ("flair_lib.tabletennis.strike_policies.STRIKE_VERSION", 2,
         "bb71e739999a565768f99abced8435d6297525bacd16c6f45fae9f5f343dc8a7"),
+    "strike_mix": ("flair_lib.tabletennis.mixing.MIXING_VERSION", 1,
+        "c203de73e2f676e84164983413180209d6a5b44266b5e77c596d347e41fafe2b"),
     "scratch": ("flair_lib.tabletennis.user_study.SCRATCH_VERSION", 1,
         "b0d31a18afa6d88ff5d6073554d27711d4134eb909aef2016afb26f0571c1984"),
     "baseline": ("flair_lib.flair.baselines.BASELINE_VERSION", 1,
@@ -172,6 +174,14 @@ def test_strike(monkeypatch):
     check("strike", strike_policies.STRIKE_VERSION,
           cache.tensors_sha256({"policy": out["push"]["policy"].state_dict(),
                                 "demo": {"q": torch.as_tensor(out["push"]["demo"].q)}}))
+
+
+def test_strike_mix(monkeypatch):
+    monkeypatch.setattr(strikes, "STRIKES", {n: strikes.STRIKES[n] for n in ("push", "slice")})
+    trained = strike_policies.train_strikes(TINY_WARM, seed=0, demos_per_strike=1, max_launches=1, progress=False)
+    mixed, _ = mixing.mixable_strikes(trained, TINY_WARM, mixing.Mixing(rounds=1, rollouts=3, eval_episodes=0,
+                                                                        epochs=20), seed=0, progress=False)
+    check("strike_mix", mixing.MIXING_VERSION, cache.tensors_sha256({n: p.state_dict() for n, p in mixed.items()}))
 
 
 def _participant():

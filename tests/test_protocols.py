@@ -58,14 +58,14 @@ def test_the_questionnaire_rates_every_policy_repeats_times_in_a_shuffled_order(
     demos = us.demonstrate(env, person, [0], strikes.IK(), rng(0, "test-demos"))
     still = lambda obs: np.zeros(7)  # noqa: E731
     acts = {"a": still, "b": still}
-    answers, seen = us.administer(env, person, acts, [demos[0]["paddle"]], 2, lambda j: 100 + j, rng(0, "q"))
+    answers, seen = us.administer(env, person, acts, [demos[0]], 2, lambda j: 100 + j, rng(0, "q"))
     assert sorted(r["policy"] for r in answers) == ["a", "a", "b", "b"]
     assert [r["order"] for r in seen] == [0, 1, 2, 3]
     for r in answers:
         assert 6 <= r["strategy"] <= 30 and 4 <= r["task"] <= 20
         assert r["strategy"] + r["task"] == sum(
             (6 - r[f"item {i + 1}"]) if neg else r[f"item {i + 1}"] for i, (_, _, neg) in enumerate(us.ITEMS))
-    again, _ = us.administer(env, person, acts, [demos[0]["paddle"]], 2, lambda j: 100 + j, rng(0, "q"))
+    again, _ = us.administer(env, person, acts, [demos[0]], 2, lambda j: 100 + j, rng(0, "q"))
     assert again == answers
 
 

@@ -48,12 +48,13 @@ def test_replay_through_play_is_the_demonstration(push):
 def test_warm_start_runs_the_three_phases_and_is_deterministic(push):
     env, demo = push
     launches = lambda k: 100 + k  # noqa: E731
-    p1, h1 = warm_start(env, demo, 0, launches, TINY, seed=3, progress=False)
-    p2, h2 = warm_start(env, demo, 0, launches, TINY, seed=3, progress=False)
+    p1, h1, (obs, lab) = warm_start(env, demo, 0, launches, TINY, seed=3, progress=False)
+    p2, h2, _ = warm_start(env, demo, 0, launches, TINY, seed=3, progress=False)
     assert [h["phase"] for h in h1] == ["bc", "augmented bc", "dagger"]
     assert sum(h["kept"] for h in h1) == 1
     assert h1[0]["pairs"] == env.robot.horizon and h1[-1]["pairs"] == 3 * env.robot.horizon
     assert h1[-1]["episodes"] == 3 * TINY.eval_episodes + TINY.augment_episodes + TINY.dagger_episodes
     assert h1 == h2
+    assert obs.shape == (h1[-1]["pairs"], 17) and lab.shape == (h1[-1]["pairs"], 7)
     obs = np.random.default_rng(1).normal(size=(4, 17))
     np.testing.assert_array_equal(p1.act(obs), p2.act(obs))

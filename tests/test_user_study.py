@@ -38,9 +38,42 @@ def test_observed_style_is_one_for_ones_own_path_and_falls_with_distance():
     path = np.zeros((101, 3))
     ep = {"outcome": {"contact": True, "over_net": True, "landed": True, "target_distance": 0.0},
           "paddle": path}
-    assert us.observe(ep, [path])["u_style"] == pytest.approx(1.0) and us.observe(ep, [path])["u_task"] == 1.0
-    far = us.observe({**ep, "paddle": path + 0.1}, [path])
+    assert us.observe(ep, [ep])["u_style"] == pytest.approx(1.0) and us.observe(ep, [ep])["u_task"] == 1.0
+    far = us.observe({**ep, "paddle": path + 0.1}, [ep])
     assert far["u_style"] == pytest.approx(np.exp(-np.sqrt(3)), rel=1e-6)
+
+
+def _swing(speed: float = 2.0, tilt: float = 0.2, wobble: float = 0.0, rise: float = 0.0, spin: float = 10.0,
+           apex: float = 0.3) -> dict:
+    """A straight paddle swing along (1, 0, ``rise``) peaking at ``speed`` m/s, the blade tilted by
+    ``tilt``, with an optional 25 Hz ``wobble`` (m) across it (jerk)."""
+    t = np.arange(101) * us.DT
+    s = speed * 0.5 * (t - np.sin(2 * np.pi * t) / (2 * np.pi))  # speed * sin^2(pi t) along the line
+    u = np.array([1.0, 0.0, rise]) / np.hypot(1.0, rise)
+    path = s[:, None] * u + np.outer(wobble * np.sin(2 * np.pi * 25 * t), [0.0, 1.0, 0.0])
+    normal = np.tile([np.cos(tilt), 0.0, np.sin(tilt)], (101, 1))
+    return {"paddle": path, "blade_normal": normal,
+            "outcome": {"contact": True, "over_net": True, "landed": True, "target_distance": 0.0, "spin": spin,
+                        "apex": apex}}
+
+
+def test_the_descriptor_respondent_reads_speed_tilt_and_jerk():
+    own = _swing()
+    d = us.descriptors(own)
+    assert d["speed"] == pytest.approx(2.0, rel=1e-2) and d["tilt"] == pytest.approx(0.2)
+    np.testing.assert_allclose(d["direction"], [1, 0, 0], atol=1e-6)
+    # spread of the two prototypes: speed 1 m/s, tilt 0.2 rad, spin 5 rad/s, apex 0.1 m
+    scales = us.descriptor_scales([_swing(1.0, 0.0, rise=-0.2, spin=5.0, apex=0.2),
+                                   _swing(3.0, 0.4, rise=0.2, spin=15.0, apex=0.4)])
+    assert dict(scales)["speed"] == pytest.approx(1.0, rel=1e-2) and dict(scales)["tilt"] == pytest.approx(0.2)
+    resp = us.Respondent(style="descriptors", descriptor_scales=scales)
+    assert us.observe(own, [own], resp)["u_style"] == pytest.approx(1.0)
+    # one prototype-spread faster: of five descriptors (spin and apex equal), D = sqrt(1/5)
+    assert us.observe(_swing(3.0), [own], resp)["u_style"] == pytest.approx(np.exp(-np.sqrt(0.2)), rel=2e-2)
+    jerky = us.observe(_swing(wobble=0.002), [own], resp)["u_style"]
+    assert jerky < 0.5 * us.observe(own, [own], resp)["u_style"]
+    with pytest.raises(ValueError, match="descriptor_scales"):
+        us.Respondent(style="descriptors")
 
 
 def _participant_demos(n: int = 2) -> tuple:
@@ -102,3 +135,24 @@ def test_airl_from_scratch_on_the_robot_is_deterministic():
     np.testing.assert_array_equal(runs[0], runs[1])
     with pytest.raises(ValueError, match="episodes"):
         ScratchAIRL(episodes=1, episodes_per_iteration=5)
+
+
+def test_the_shared_mixtures_are_flairs_own_candidates_one_hot_first():
+    from flair_lib.artifact.studies.table1_user_study import shared_mixtures
+
+    w = shared_mixtures(4, 7, seed=3)
+    np.testing.assert_array_equal(w[:4], np.eye(4))
+    assert w.shape == (7, 4) and np.allclose(w.sum(1), 1.0) and (w >= 0).all() and (w[4:].max(1) < 1).all()
+    np.testing.assert_array_equal(w, shared_mixtures(4, 7, seed=3))
+
+
+def test_a_practised_participant_keeps_a_strike_only_if_most_demonstrations_land():
+    from flair_lib.tabletennis import strikes
+    from flair_lib.tabletennis.environment import TableTennisEnv
+
+    env, ik = TableTennisEnv(), strikes.IK()
+    person, eps, tried = us.practised_participant(0, lambda k: rng(0, "practised-test", k), env, [0, 1], ik,
+                                                  rng(0, "practised-demos"), max_draws=3)
+    landed = sum(e["outcome"]["landed"] for e in eps)
+    assert 1 <= tried <= 3 and len(eps) == 2 and (landed > 1 or tried == 3)
+    assert person.index == 0 and np.isclose(sum(person.weights), 1.0)

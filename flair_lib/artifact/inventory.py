@@ -21,7 +21,7 @@ from flair_lib.irl import infogail
 from flair_lib.irl import train as airl_train
 from flair_lib.rl import experts
 from flair_lib.rl.experts import expert_key
-from flair_lib.tabletennis import robot_airl, strike_policies, user_study
+from flair_lib.tabletennis import mixing, robot_airl, strike_policies, user_study
 from flair_lib.tabletennis.strike_policies import strike_key
 from flair_lib.tabletennis.strikes import STRIKES
 
@@ -30,6 +30,7 @@ def current_version(kind: str) -> int:
     """The version the code declares for artefacts of ``kind``."""
     versions = {"expert": experts.EXPERT_VERSION, "airl": airl_train.AIRL_VERSION, "skills": diayn.SKILLS_VERSION,
                 "lifelong": flair.LIFELONG_VERSION, "strike": strike_policies.STRIKE_VERSION,
+                "strike_mix": mixing.MIXING_VERSION,
                 "scratch": user_study.SCRATCH_VERSION, "tt_airl": robot_airl.TT_AIRL_VERSION,
                 "baseline": baselines.BASELINE_VERSION, "infogail": infogail.INFOGAIL_VERSION,
                 "selection": SELECTION_VERSION,
@@ -124,9 +125,11 @@ def artefacts(profile: str) -> list[dict]:
             rows.append(_lifelong(domain, profile, bcd, "diayn"))
     rows.append(_lifelong("lunar_lander", profile, True, "reference"))
     t = p.table_tennis
-    for name, strike in STRIKES.items():
-        rows.append(_entry("strike", name, strike_key(strike, t.warm_start(), p.seed, t.demos_per_strike,
-                                                      replays=t.demo_replays)))
+    keys = [strike_key(strike, t.warm_start(), p.seed, t.demos_per_strike, replays=t.demo_replays)
+            for strike in STRIKES.values()]
+    rows += [_entry("strike", name, key) for name, key in zip(STRIKES, keys, strict=True)]
+    rows.append(_entry("strike_mix", "the four strikes after the mixing phase",
+                       mixing.mixing_key(keys, t.warm_start(), t.mixing(), p.seed)))
     waits = {"scratch": ("per participant", "the participants' demonstrations"),
              "tt_airl": ("per participant", "the participants' demonstrations"),
              "baseline": ("AIRL / MSRD at FLAIR's budget", "FLAIR's runs (their episode count)"),

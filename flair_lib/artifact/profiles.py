@@ -204,6 +204,14 @@ class TableTennis:
     fit_epochs: int = 500  # full-batch Adam steps per fit
     eval_episodes: int = 4  # policy rollouts after each fit (the warm-start learning curve)
     strike_launches: int = 20  # fresh launches scoring each finished policy and the 90/10 mixture
+    # the mixing phase (flair_lib.tabletennis.mixing): rounds of Dirichlet(1) mixture rollouts, every
+    # visited state relabelled with each prototype's own Equation 1 target
+    mixing_rounds: int = 3
+    mixing_rollouts: int = 24
+    mixing_eval_episodes: int = 4  # each prototype alone after each refit
+    mixing_epochs: int = 1500  # per refit: the data grow to several times the warm start's
+    blend_mixtures: int = 20  # mixtures whose stray from the joint-space blend the notebook measures
+    blend_launches: int = 5  # fresh launches per mixture in that measurement
 
     def warm_start(self):
         from flair_lib.tabletennis.strike_policies import WarmStart
@@ -211,6 +219,12 @@ class TableTennis:
         return WarmStart(epochs=self.fit_epochs, augment_episodes=self.augment_episodes,
                          dagger_iterations=self.dagger_iterations, dagger_episodes=self.dagger_episodes,
                          eval_episodes=self.eval_episodes)
+
+    def mixing(self):
+        from flair_lib.tabletennis.mixing import Mixing
+
+        return Mixing(rounds=self.mixing_rounds, rollouts=self.mixing_rollouts, eval_episodes=self.mixing_eval_episodes,
+                      epochs=self.mixing_epochs)
 
 
 @dataclass(frozen=True)
@@ -234,6 +248,8 @@ class UserStudy:
     airl_participants: int = 6
     airl_episodes: int = 20  # the same budget as learning from scratch
     airl_episodes_per_iteration: int = 5
+    practised_draws: int = 10  # the "practised" variant: personal strikes a participant tries at most
+    variant_participants: int | None = None  # participants of each sensitivity variant (None: ``participants``)
 
 
 @dataclass(frozen=True)
@@ -327,11 +343,12 @@ PROFILES: dict[str, Profile] = {
                               steiger_trials=40, parallel=False),
         table_tennis=TableTennis(vision_launches=3, demos_per_strike=2, demo_replays=1, augment_episodes=2,
                                  dagger_iterations=1, dagger_episodes=1, fit_epochs=100, eval_episodes=1,
-                                 strike_launches=2),
+                                 strike_launches=2, mixing_rounds=1, mixing_rollouts=2, mixing_eval_episodes=1,
+                                 mixing_epochs=100, blend_mixtures=2, blend_launches=1),
         user_study=UserStudy(participants=4, mixtures=3, demos_per_participant=2, mixture_rollouts=1, repeats=1,
                              scratch_augment=1, scratch_dagger_iterations=1, scratch_dagger_episodes=1,
                              validation_studies=40, airl_participants=1, airl_episodes=2,
-                             airl_episodes_per_iteration=1),
+                             airl_episodes_per_iteration=1, practised_draws=2, variant_participants=2),
     ),
     "quick": Profile(
         name="quick",

@@ -36,7 +36,7 @@ from flair_lib.tabletennis.strikes import Demonstration, play
 
 # Bump when the same config and seed would train other strike policies (strikes, vision, IK,
 # Equation 1, the warm-start phases); tests/test_fingerprints.py fails until it is bumped.
-STRIKE_VERSION = 1
+STRIKE_VERSION = 2  # 2: the artefact keeps the warm start's pairs (the mixing phase refits on them)
 
 
 @dataclass(frozen=True)
@@ -87,7 +87,7 @@ def mixture(policies: Sequence[StrikePolicy], weights: Sequence[float]) -> Calla
     return act
 
 
-def _fit(policy: StrikePolicy, obs: np.ndarray, labels: np.ndarray, cfg: WarmStart, seed: int) -> float:
+def fit_policy(policy: StrikePolicy, obs: np.ndarray, labels: np.ndarray, cfg: WarmStart, seed: int) -> float:
     """Full-batch regression of ``policy`` on the pairs; returns the final mean absolute error."""
     x = torch.as_tensor(obs, dtype=torch.float64)
     y = torch.as_tensor(labels, dtype=torch.float32)
@@ -106,9 +106,11 @@ def _fit(policy: StrikePolicy, obs: np.ndarray, labels: np.ndarray, cfg: WarmSta
 
 
 def warm_start(env: TableTennisEnv, demo: Demonstration, demo_launch: int, launches: Callable[[int], int],
-               cfg: WarmStart, seed: int, progress: bool = True) -> tuple[StrikePolicy, list[dict]]:
+               cfg: WarmStart, seed: int, progress: bool = True
+               ) -> tuple[StrikePolicy, list[dict], tuple[np.ndarray, np.ndarray]]:
     """Train one strike's policy through the three phases. ``launches(k)`` gives the k-th fresh feeder
-    launch (each used once). Returns the policy and one history row per fit: phase, iteration,
+    launch (each used once). Returns the policy, the pairs it was fitted on (observations (N, 17),
+    labels (N, 7)) and one history row per fit: phase, iteration,
     pairs, training error, on that fit's own policy-only evaluation rollouts the label error and
     the share of strikes that landed on the far side, and ``episodes``, the robot episodes used so
     far (phase 2 replays, DAgger rollouts and evaluation rollouts; not the demonstration's own
@@ -123,7 +125,7 @@ def warm_start(env: TableTennisEnv, demo: Demonstration, demo_launch: int, launc
 
     def fit_and_score(phase: str, it: int) -> None:
         nonlocal k
-        err = _fit(policy, np.concatenate(obs), np.concatenate(lab), cfg, seed)
+        err = fit_policy(policy, np.concatenate(obs), np.concatenate(lab), cfg, seed)
         eps = [play(env, policy.act, launches(k + i), demo) for i in range(cfg.eval_episodes)]
         k += cfg.eval_episodes
         label_err = float(np.mean([np.abs(e["actions"] - e["labels"]).mean() for e in eps]))
@@ -158,7 +160,7 @@ def warm_start(env: TableTennisEnv, demo: Demonstration, demo_launch: int, launc
     policy.load_state_dict(best["state"])
     for h in history:
         h["kept"] = h is history[best["fit"]]
-    return policy, history
+    return policy, history, (np.concatenate(obs), np.concatenate(lab))
 
 
 def launch_seed(seed: int, *keys: object) -> int:
@@ -201,9 +203,10 @@ def train_strikes(cfg: WarmStart, seed: int, demos_per_strike: int = 5, max_laun
                 tries.append(outcomes)
                 if any(o["replays_landed"] > 0 for o in outcomes):
                     break
-            policy, hist = warm_start(env, demo, demo_launch, lambda k: launch_seed(seed, name, "train", k),
-                                      cfg, seed, progress)
-            return ({"policy": policy.state_dict(), "demo": {"q": torch.as_tensor(demo.q)}},
+            policy, hist, (obs, lab) = warm_start(env, demo, demo_launch,
+                                                  lambda k: launch_seed(seed, name, "train", k), cfg, seed, progress)
+            return ({"policy": policy.state_dict(), "demo": {"q": torch.as_tensor(demo.q)},
+                     "data": {"obs": torch.as_tensor(obs), "labels": torch.as_tensor(lab)}},
                     {"history": hist, "demo_outcomes": tries, "demo_launch": demo_launch,
                      "ik_error": demo.ik_error, "t_hit": demo.t_hit})
 
@@ -211,5 +214,6 @@ def train_strikes(cfg: WarmStart, seed: int, demos_per_strike: int = 5, max_laun
         policy = StrikePolicy(cfg.hidden, torch_generator(seed, "strike-policy", name))
         policy.load_state_dict(tensors["policy"])
         demo = Demonstration(name, tensors["demo"]["q"].numpy().astype(float), meta["ik_error"], meta["t_hit"])
-        out[name] = {"policy": policy, "demo": demo, **meta}
+        data = (tensors["data"]["obs"].numpy(), tensors["data"]["labels"].numpy())
+        out[name] = {"policy": policy, "demo": demo, "data": data, "key": key, **meta}
     return out

@@ -285,12 +285,13 @@ def play(env: TableTennisEnv, act: Callable[[np.ndarray], np.ndarray] | None, la
          r: np.random.Generator | None = None) -> dict:
     """One episode on feeder launch ``launch``: observations (T, 17), joint positions (T + 1, 7),
     executed actions (T, 7), the Equation 1 labels (T, 7) if ``demo`` is given, the paddle path
-    (T + 1, 3) and the strike's outcome. The executed action is ``beta * label + (1 - beta) *
-    act(obs)`` plus Gaussian ``noise`` (rad, from ``r``): ``beta = 1`` replays the demonstration,
-    ``beta = 0`` is the policy alone, in between DAgger's mixture of the two."""
+    (T + 1, 3), the blade's normal (T + 1, 3) and the strike's outcome. The executed action is
+    ``beta * label + (1 - beta) * act(obs)`` plus Gaussian ``noise`` (rad, from ``r``): ``beta = 1``
+    replays the demonstration, ``beta = 0`` is the policy alone, in between DAgger's mixture of the two."""
     obs, _ = env.reset(seed=launch)
     site = env.model.site("paddle_centre").id
     o, q, a, lab, paddle = [obs], [env.q], [], [], [env.data.site_xpos[site].copy()]
+    normal = [env.data.site_xmat[site].reshape(3, 3)[:, 2].copy()]  # the blade's normal: the paddle's z axis
     for t in range(env.robot.horizon):
         label = demo.q[t + 1] - env.q if demo is not None else None
         step = (beta * label if beta else 0.0) + ((1 - beta) * act(obs) if beta < 1 else 0.0)
@@ -299,8 +300,9 @@ def play(env: TableTennisEnv, act: Callable[[np.ndarray], np.ndarray] | None, la
         a.append(step), lab.append(label)
         obs, *_ = env.step(step)
         o.append(obs), q.append(env.q), paddle.append(env.data.site_xpos[site].copy())
+        normal.append(env.data.site_xmat[site].reshape(3, 3)[:, 2].copy())
     ep = {"obs": np.array(o[:-1]), "q": np.array(q), "actions": np.array(a), "paddle": np.array(paddle),
-          "outcome": env.outcome()}
+          "blade_normal": np.array(normal), "outcome": env.outcome()}
     if demo is not None:  # labels beyond the action bound cannot be executed: taught as the bound
         ep["labels"] = np.clip(np.array(lab), -env.robot.max_delta, env.robot.max_delta)
     return ep

@@ -8,9 +8,13 @@ from scipy.spatial.distance import cdist
 
 from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import Result
+from flair_lib.base.seeding import rng
+from flair_lib.tabletennis import mixing
 from flair_lib.tabletennis.environment import TableTennisEnv
 from flair_lib.tabletennis.strike_policies import launch_seed, mixture, play, train_strikes
-from flair_lib.tabletennis.strikes import REPLAN_STEPS, STRIKES, prediction_error
+from flair_lib.tabletennis.strikes import REPLAN_STEPS, STRIKES, Demonstration, prediction_error
+
+VERSION = 2  # 2: the mixing phase and how far mixtures stray from the joint-space blend
 
 MIXTURE = "90% topspin + 10% lob"
 PREDICTION_STEPS = tuple(range(10, 50, 5))
@@ -25,7 +29,9 @@ def compute(P: Profile) -> Result:
     warm-start fits, every policy (and its demonstration replayed, and the 90/10 mixture) on fresh
     launches, and whether the strikes can be told apart by their paddle paths. Tables:
     ``prediction``, ``demos``, ``trained``, ``players``, ``launches``, ``episodes``, ``rollouts``,
-    ``summary``, ``styles`` (true and predicted strike per rollout)."""
+    ``summary``, ``styles`` (true and predicted strike per rollout), ``mixing_history``, ``blend``
+    (per mixture and launch: stray from the blend and landed, before and after the mixing phase)
+    and ``blend_summary``."""
     T, res, env = P.table_tennis, Result(), TableTennisEnv()
     err = prediction_error(env, [launch_seed(P.seed, "prediction", k) for k in range(T.strike_launches)],
                            PREDICTION_STEPS)
@@ -88,7 +94,33 @@ def compute(P: Profile) -> Result:
     np.fill_diagonal(d, np.inf)
     predicted = labs[d.argmin(1)]
     res.log("styles.paddle_path_1nn_accuracy", float((predicted == labs).mean()))
+
+    # the mixing phase: do mixtures of the prototypes track the joint-space blend of their demonstrations?
+    mixed, mix_hist = mixing.mixable_strikes(trained, T.warm_start(), T.mixing(), P.seed)
+    names = list(STRIKES)
+    demos = [trained[n]["demo"] for n in names]
+    blend_w = rng(P.seed, "blend-mixtures").dirichlet(np.ones(len(names)), T.blend_mixtures)
+    blend_launches = [launch_seed(P.seed, "blend", k) for k in range(T.blend_launches)]
+    rows = []
+    for label, pols in (("warm start", [trained[n]["policy"] for n in names]),
+                        ("after the mixing phase", [mixed[n] for n in names])):
+        rows += [{"policies": label, **r} for r in mixing.blend_tracking(env, pols, demos, blend_w, blend_launches)]
+    for m, w in enumerate(blend_w):  # the ceiling: the blend itself replayed with Equation 1's exact corrector
+        target = Demonstration("blend", mixing.blend(demos, w), 0.0, 0.0)
+        for launch in blend_launches:
+            ep = play(env, None, launch, target, beta=1.0)
+            rows.append({"policies": "blend replayed", "mixture": m, "launch": launch,
+                         "stray_rad": mixing.stray(ep, target.q), "landed": bool(ep["outcome"]["landed"])})
+    blend = pd.DataFrame(rows)
+    blend_summary = blend.groupby("policies", sort=False)[["stray_rad", "landed"]].mean()
+    for who, key in (("warm start", "before"), ("after the mixing phase", "after"), ("blend replayed", "blend")):
+        res.log(f"mixing.{key}.stray_rad", float(blend_summary.loc[who, "stray_rad"]))
+        res.log(f"mixing.{key}.landed", float(blend_summary.loc[who, "landed"]))
+    for n in names:  # each prototype alone after the mixing phase, on the same launches as above
+        res.log(f"mixing.own_landed.{n}", float(np.mean([play(env, mixed[n].act, launch)["outcome"]["landed"]
+                                                          for launch in launches])))
     env.close()
+    res.tables.update(mixing_history=pd.DataFrame(mix_hist), blend=blend, blend_summary=blend_summary, mixed=mixed)
     res.tables.update(prediction=pred, demos=pd.DataFrame(demo_rows).set_index("strike"), trained=trained,
                       players=players, launches=launches, episodes=episodes, rollouts=rollouts, summary=summary,
                       styles=(labs, predicted))
