@@ -24,12 +24,13 @@ export FLAIR_RAY := $(RAY)
 endif
 export PYTHONHASHSEED := 0
 
-.PHONY: help setup test verify reproduce lint pytest notebooks book bench data lock lab fuzz clean
+.PHONY: help setup test ray-check verify reproduce lint pytest notebooks book bench data lock lab fuzz clean
 
 help:
 	@echo "make book PROFILE=smoke|quick|paper  build book/_build/html, running the notebooks without current"
 	@echo "                                     committed results (REUSE=0: run all)"
-	@echo "make test                            lint + unit tests + every notebook at smoke + book"
+	@echo "make test                            lint + unit tests + every notebook at smoke + book + ray-check"
+	@echo "make ray-check                       after the smoke book: Table 4's sweep on a local Ray cluster"
 	@echo "make verify                          after make test: flair run --compare of every study at smoke"
 	@echo "make reproduce PROFILE=quick         everything again from an empty cache, compared with results/"
 	@echo "make setup                           build .venv from environment.lock"
@@ -99,6 +100,14 @@ test: lint pytest
 	$(MAKE) book PROFILE=smoke NOTEBOOK_JOBS=2 REUSE=0
 	$(PY) -m flair_lib book check
 	$(PY) -m flair_lib results check
+	$(MAKE) ray-check
+
+# Table 4's smoke sweep again as Ray tasks on a local 2-CPU cluster, every training from an empty cache (the
+# smoke data sets copied in), its values compared one by one with the serial notebook's results/smoke file
+RAY_CHECK_CACHE := .cache/ray-check
+ray-check: $(STAMP)
+	rm -rf $(RAY_CHECK_CACHE) && mkdir -p $(RAY_CHECK_CACHE)/data && cp -r "$${FLAIR_CACHE:-.cache/flair}/data/smoke" $(RAY_CHECK_CACHE)/data/
+	FLAIR_CACHE=$(RAY_CHECK_CACHE) $(PY) -m flair_lib run table4_policy_metrics --profile smoke --ray local --compare
 
 # every study again through `flair run`, compared value by value with the smoke notebooks' results
 # (after `make test`; about 2.5 min: out of `make test` to keep it under 20 min)
