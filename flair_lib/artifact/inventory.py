@@ -128,7 +128,7 @@ def artefacts(profile: str) -> list[dict]:
     keys = [strike_key(strike, t.warm_start(), p.seed, t.demos_per_strike, replays=t.demo_replays)
             for strike in STRIKES.values()]
     rows += [_entry("strike", name, key) for name, key in zip(STRIKES, keys, strict=True)]
-    rows.append(_entry("strike_mix", "the four strikes after the mixing phase",
+    rows.append(_entry("strike_mix", "all four, mixing phase",
                        mixing.mixing_key(keys, t.warm_start(), t.mixing(), p.seed)))
     waits = {"scratch": ("per participant", "the participants' demonstrations"),
              "tt_airl": ("per participant", "the participants' demonstrations"),
