@@ -156,3 +156,10 @@ def test_a_practised_participant_keeps_a_strike_only_if_most_demonstrations_land
     landed = sum(e["outcome"]["landed"] for e in eps)
     assert 1 <= tried <= 3 and len(eps) == 2 and (landed > 1 or tried == 3)
     assert person.index == 0 and np.isclose(sum(person.weights), 1.0)
+
+
+def test_a_user_study_needs_three_participants_for_its_anova():
+    from flair_lib.artifact.profiles import UserStudy
+
+    with pytest.raises(ValueError, match="variant_participants: expected at least 3"):
+        UserStudy(variant_participants=2)

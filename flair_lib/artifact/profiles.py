@@ -251,6 +251,13 @@ class UserStudy:
     practised_draws: int = 10  # the "practised" variant: personal strikes a participant tries at most
     variant_participants: int | None = None  # participants of each sensitivity variant (None: ``participants``)
 
+    def __post_init__(self):
+        # the repeated-measures ANOVA's sphericity test needs two residual degrees of freedom
+        for name in ("participants", "variant_participants"):
+            n = getattr(self, name)
+            if n is not None and n < 3:
+                raise ValueError(f"UserStudy.{name}: expected at least 3 participants, got {n}")
+
 
 @dataclass(frozen=True)
 class Profile:
@@ -348,7 +355,7 @@ PROFILES: dict[str, Profile] = {
         user_study=UserStudy(participants=4, mixtures=3, demos_per_participant=2, mixture_rollouts=1, repeats=1,
                              scratch_augment=1, scratch_dagger_iterations=1, scratch_dagger_episodes=1,
                              validation_studies=40, airl_participants=1, airl_episodes=2,
-                             airl_episodes_per_iteration=1, practised_draws=2, variant_participants=2),
+                             airl_episodes_per_iteration=1, practised_draws=2, variant_participants=3),
     ),
     "quick": Profile(
         name="quick",
