@@ -40,6 +40,25 @@ def test_matched_iterations_spend_flairs_episodes():
         baselines.matched_iterations(100, 0, 10)
 
 
+def test_the_comparison_runs_flair_with_its_own_settings():
+    """Where a profile sets ``Comparison.lifelong``, the comparison's FLAIR (and so the baselines'
+    budget) uses it and the other lifelong runs keep ``Lifelong``'s; elsewhere the two are one."""
+    from flair_lib.artifact import experiments
+    from flair_lib.artifact.profiles import get_profile
+
+    quick = get_profile("quick")
+    assert quick.comparison.lifelong is not None
+    for domain in quick.comparison.domains:
+        own = experiments.config_from_profile(domain, "quick", comparison=True)
+        shared = experiments.config_from_profile(domain, "quick")
+        assert own.airl.iterations == quick.comparison.lifelong.airl_iterations[domain] != shared.airl.iterations
+        assert own.search.cap == quick.comparison.lifelong.cap[domain]
+        assert shared.airl.iterations == quick.lifelong.airl_iterations[domain]
+    assert get_profile("paper").comparison.lifelong is None
+    assert experiments.config_from_profile("lunar_lander", "paper", comparison=True) == \
+        experiments.config_from_profile("lunar_lander", "paper")
+
+
 def test_episodes_to_reach_counts_to_the_first_iteration_at_the_target():
     ll = np.array([-50.0, -30.0, -10.0, -20.0])
     assert baselines.episodes_to_reach(ll, -15.0, 10) == 30

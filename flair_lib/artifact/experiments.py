@@ -39,10 +39,11 @@ def run_tag(domain: str, bcd: bool = True, demos: str = "diayn") -> str:
     return f"{domain}{'' if demos == 'diayn' else '_' + demos}{'' if bcd else '_no_bcd'}"
 
 
-def config_from_profile(domain: str, profile: str, bcd: bool = True) -> FlairConfig:
-    """The loop's settings for ``domain`` at ``profile`` (``flair_lib.artifact.profiles.Lifelong``)."""
+def config_from_profile(domain: str, profile: str, bcd: bool = True, comparison: bool = False) -> FlairConfig:
+    """The loop's settings for ``domain`` at ``profile`` (``flair_lib.artifact.profiles.Lifelong``; with
+    ``comparison``, ``Comparison.lifelong`` where the profile sets one)."""
     p = get_profile(profile)
-    lf, lr = p.lifelong, p.learning
+    lf, lr = (p.comparison.lifelong if comparison and p.comparison.lifelong else p.lifelong), p.learning
     msrd = MSRDConfig(iterations=lf.msrd_iterations[domain], episodes_per_iteration=lr.episodes, bcd=bcd,
                       fusion_size=lr.fusion_size)
     # a new strategy's AIRL trains its strategy reward with MSRD's L2 (the authors' code)
@@ -55,32 +56,34 @@ def config_from_profile(domain: str, profile: str, bcd: bool = True) -> FlairCon
 PROFILE = "profile"  # lifelong(max_demos=PROFILE): the profile's Lifelong.max_demos (Scalability's for that set)
 
 
-def _lifelong_run(domain: str, profile: str, bcd: bool, demos: str, max_demos: int | None | str, seed: int | None):
+def _lifelong_run(domain: str, profile: str, bcd: bool, demos: str, max_demos: int | None | str, seed: int | None,
+                  comparison: bool = False):
     p = get_profile(profile)
     seed = p.seed if seed is None else seed
     ds = load_demos(domain, demos, profile)
     if max_demos == PROFILE:
         max_demos = p.scalability.max_demos if demos == "scalability" else p.lifelong.max_demos
     order = arrival_order(ds.n_demonstrations, seed)[:max_demos]
-    cfg = config_from_profile(domain, profile, bcd)
+    cfg = config_from_profile(domain, profile, bcd, comparison)
     key = lifelong_key(domain, ds, order, cfg, seed)
     return ds, order, cfg, seed, key, cache_dir() / "lifelong" / f"{key}.pt"
 
 
 def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", progress: bool = True,
-             max_demos: int | None | str = PROFILE, seed: int | None = None) -> Flair:
+             max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False) -> Flair:
     """FLAIR at ``profile`` on a domain's demonstrations in the seeded order (``seed``: default the
     profile's; it also seeds every strategy's AIRL), its first ``max_demos`` arrivals (None: all;
-    default the profile's ``Lifelong.max_demos``), checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt``
-    (``lifelong_key``; a finished run loads at once)."""
-    ds, order, cfg, seed, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed)
+    default the profile's ``Lifelong.max_demos``), with the comparison's settings when ``comparison``
+    (``config_from_profile``), checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt`` (``lifelong_key``;
+    a finished run loads at once)."""
+    ds, order, cfg, seed, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison)
     note_use("lifelong", key)
     return run(domain, ds, order, cfg, seed, checkpoint=ck, progress=progress)
 
 
 def lifelong_finished(domain: str, profile: str, bcd: bool = True, demos: str = "diayn",
-                      max_demos: int | None | str = PROFILE, seed: int | None = None) -> bool:
+                      max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False) -> bool:
     """Whether ``lifelong`` with these arguments would only load (its checkpoint holds every arrival)."""
-    _, order, _, _, _, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed)
+    _, order, _, _, _, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison)
     state = load_checkpoint(ck)
     return state is not None and len(state["learner"]["records"]) == len(order)

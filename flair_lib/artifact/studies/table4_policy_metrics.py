@@ -50,7 +50,8 @@ def _mean_reward(fn, states: np.ndarray) -> float:
 
 
 def _learner(P: Profile, domain: str, seed: int, progress: bool = True):
-    return experiments.lifelong(domain, P.name, max_demos=P.comparison.demonstrations, seed=seed, progress=progress)
+    return experiments.lifelong(domain, P.name, max_demos=P.comparison.demonstrations, seed=seed, progress=progress,
+                                comparison=True)
 
 
 def _settings(P: Profile, domain: str, learner) -> tuple[dict, AIRLConfig, MSRDConfig]:
@@ -58,7 +59,7 @@ def _settings(P: Profile, domain: str, learner) -> tuple[dict, AIRLConfig, MSRDC
     lr, n, episodes = P.learning, len(learner.demos), flair_episodes(learner)
     its = baselines.matched_iterations(episodes, n, lr.episodes)
     airl = lr.airl_config(domain, its)  # plain AIRL: no L2 on its reward
-    msrd = replace(experiments.config_from_profile(domain, P.name).msrd, iterations=its, bcd=False)
+    msrd = replace(experiments.config_from_profile(domain, P.name, comparison=True).msrd, iterations=its, bcd=False)
     budget = {"flair_episodes": episodes, "demonstrations": n, "baseline_iterations": its,
               "episodes_per_iteration": lr.episodes, "airl_episodes_each": its * lr.episodes,
               "msrd_episodes": its * lr.episodes * n}
@@ -112,7 +113,8 @@ def prepare(P: Profile, domains: list[str], batch: bool = False) -> None:
     runs = [(d, comparison_seed(P, k)) for d in domains for k in range(seeds_of(P, d))]
     lifelong = {f"FLAIR {d} seed {s}": {"profile": P.name, "domain": d, "seed": s, "which": "lifelong"}
                 for d, s in runs
-                if not experiments.lifelong_finished(d, P.name, max_demos=P.comparison.demonstrations, seed=s)}
+                if not experiments.lifelong_finished(d, P.name, max_demos=P.comparison.demonstrations, seed=s,
+                                                  comparison=True)}
     run_tasks = parallel.runner(P.comparison.parallel)
     run_tasks(_train_task, lifelong, "FLAIR runs")
     tasks = {}
