@@ -382,11 +382,12 @@ PROFILES: dict[str, Profile] = {
         # took 21 s an iteration beside two other jobs (about 47 CPU-minutes for 200), so its 5 base
         # strategies alone are some 4 hours; all 100 arrivals are the paper profile's (book/settings.md)
         scalability=Scalability(domains=("inverted_pendulum", "lunar_lander"), max_demos=20),
-        # Tables 4-5 at quick: the first 5 arrivals, FLAIR with short AIRL and MSRD. The baselines get FLAIR's
-        # episodes, and a best KL above epsilon trains a new strategy, so the comparison costs some 3-4 x
-        # (arrivals x AIRL iterations) iterations (IP and LL ~1 s, BW ~5 s here): about 3 CPU-hours for all
-        # its runs, IP's 3 seeds among them (book/settings.md). The paper's budgets are the paper profile's.
-        comparison=Comparison(demonstrations=5, lifelong=Lifelong(
+        # Tables 4-5 at quick: IP and LL, the first 5 arrivals, FLAIR with short AIRL and MSRD. The baselines get
+        # FLAIR's episodes, and a best KL above epsilon trains a new strategy, so the comparison costs some
+        # 3-4 x (arrivals x AIRL iterations) iterations (IP and LL ~1 s here, BW ~5 s): IP's 3 seeds about
+        # 1.3 CPU-hours. BW (its 30 here if asked for with the domains parameter) is the paper profile's
+        # (book/settings.md).
+        comparison=Comparison(domains=("inverted_pendulum", "lunar_lander"), demonstrations=5, lifelong=Lifelong(
             airl_iterations=_per_domain(80, 80, 30), msrd_iterations=_per_domain(5, 5, 5), cap=_per_domain(60, 18, 18),
             start_msrd=2)),
     ),
