@@ -82,7 +82,7 @@ def train(P: Profile, domain: str, seed: int, which: str, progress: bool = True)
     AIRL on all demonstrations, for FLAIR's episodes in total; ``task_reward_correlation``) or
     ``"airl_<position>"`` (the AIRL baseline of FLAIR's position-th arrival). Cached: a repeated call
     loads."""
-    learner = _learner(P, domain, seed, progress)
+    learner = _learner(P, domain, seed, progress and which == "lifelong")  # a baseline's call only loads it
     if which == "lifelong":
         return learner
     budget, airl_cfg, msrd_cfg = _settings(P, domain, learner)
