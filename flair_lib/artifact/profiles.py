@@ -169,8 +169,9 @@ class Comparison:
 
     domains: tuple[str, ...] = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
     demonstrations: int | None = None  # arrivals (None: all ten; the paper's)
-    # FLAIR's settings in the comparison (None: the profile's ``Lifelong``). The baselines' budgets are
-    # counted from FLAIR's episodes, so this one section sets the cost of the whole comparison.
+    # FLAIR's loop settings in the comparison (None: the profile's ``Lifelong``; its arrivals are
+    # ``demonstrations`` above, its Table 6 / Figure 9 fields unused). The baselines' budgets are counted
+    # from FLAIR's episodes, so this one section sets the cost of the whole comparison.
     lifelong: Lifelong | None = None
     seeds: int = 3  # whole comparisons on ``seed_domains``: seed 0 is the profile's, the rest derived from it
     seed_domains: tuple[str, ...] = ("inverted_pendulum",)
@@ -384,9 +385,8 @@ PROFILES: dict[str, Profile] = {
         scalability=Scalability(domains=("inverted_pendulum", "lunar_lander"), max_demos=20),
         # Tables 4-5 at quick: IP and LL, the first 5 arrivals, FLAIR with short AIRL and MSRD. The baselines get
         # FLAIR's episodes, and a best KL above epsilon trains a new strategy, so the comparison costs some
-        # 3-4 x (arrivals x AIRL iterations) iterations (IP and LL ~1 s here, BW ~5 s): IP's 3 seeds about
-        # 1.3 CPU-hours. BW (its 30 here if asked for with the domains parameter) is the paper profile's
-        # (book/settings.md).
+        # 3-4 x (arrivals x AIRL iterations) iterations (IP and LL ~1 s here, BW ~5 s). BW (its 30 here if
+        # asked for with the domains parameter) is the paper profile's (book/settings.md, README timings).
         comparison=Comparison(domains=("inverted_pendulum", "lunar_lander"), demonstrations=5, lifelong=Lifelong(
             airl_iterations=_per_domain(80, 80, 30), msrd_iterations=_per_domain(5, 5, 5), cap=_per_domain(60, 18, 18),
             start_msrd=2)),
