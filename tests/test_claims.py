@@ -55,6 +55,22 @@ def test_absolute_tolerance_and_numeric_direction():
     assert assess(c, {"a": 0.6}, "quick").verdict == "not reproduced"
 
 
+def test_a_lower_bound_stands_in_for_a_target_never_reached():
+    c = _claim(lower_bound="bound", direction=("a", ">", "b"))
+    # the bound lies below the tolerance's top and above b: undecided, with the direction proved
+    a = assess(c, {"bound": 8.0, "b": 5.0}, "quick")
+    assert (a.verdict, a.ours, a.bound, a.direction_holds) == ("never reached", 8.0, True, True)
+    assert "> 8" in render_markdown([a]) and "never reached (direction holds)" in render_markdown([a])
+    # a bound already beyond the tolerance settles it, and proves the direction
+    assert assess(c, {"bound": 30.0, "b": 5.0}, "quick").verdict == "same direction"
+    # a bound below b proves nothing about the direction
+    assert assess(c, {"bound": 8.0, "b": 9.0}, "quick").direction_holds is None
+    assert assess(c, {"bound": 30.0, "b": 40.0}, "quick").verdict == "not reproduced"
+    # the value itself, where present, wins over the bound
+    assert assess(c, {"a": 10.2, "bound": 30.0, "b": 5.0}, "quick").verdict == "reproduced"
+    assert assess(c, {"b": 5.0}, "quick").verdict == "not yet run"
+
+
 def test_ledger_reads_results_files_and_prefers_faithful_profiles(tmp_path):
     c = _claim(notebook="demo_nb", key="v")
     for prof, value in (("smoke", 0.0), ("quick", 10.2)):

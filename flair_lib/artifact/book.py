@@ -70,7 +70,7 @@ def verdict_figure(assessments, path: Path) -> None:
     counts = {v: [sum(a.claim.notebook == b and a.verdict == v for a in assessments) for b in books]
               for v in VERDICTS}
     colours = {"reproduced": "#2a9d55", "same direction": "#e9c46a", "not reproduced": "#d1495b",
-               "not yet run": "#c8c8c8"}
+               "never reached": "#8ab6d6", "not yet run": "#c8c8c8"}
     fig, ax = plt.subplots(figsize=(8, 0.35 * len(books) + 1.2))
     left = [0] * len(books)
     for v in VERDICTS:
@@ -78,7 +78,7 @@ def verdict_figure(assessments, path: Path) -> None:
         left = [a + b for a, b in zip(left, counts[v], strict=True)]
     ax.invert_yaxis()
     ax.set_xlabel("claims")
-    ax.legend(ncol=4, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
+    ax.legend(ncol=len(VERDICTS), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 

@@ -6,6 +6,9 @@ notebooks write; nothing here computes or stores a result. A claim's verdict:
 - ``reproduced``: our value is within tolerance of the paper's (and its direction holds, if it has one);
 - ``same direction``: the value is off, but the qualitative claim (``direction``) holds;
 - ``not reproduced``: neither;
+- ``never reached``: the method never reached the claim's target within its budget, so a results file
+  holds only a lower bound on our value (the claim's ``lower_bound`` key), and the bound does not decide
+  the verdict (a bound already beyond the tolerance does: ``same direction`` or ``not reproduced``);
 - ``not yet run``: no results file (at any profile) holds the value.
 
 The value comes from the most faithful profile that has it: ``paper``, then ``quick``, then ``smoke``.
@@ -27,7 +30,7 @@ from flair_lib.base import safe_read
 
 CLAIMS_FILE = Path(__file__).with_name("claims.toml")
 PROFILE_PREFERENCE = ("paper", "quick", "smoke")
-VERDICTS = ("reproduced", "same direction", "not reproduced", "not yet run")
+VERDICTS = ("reproduced", "same direction", "not reproduced", "never reached", "not yet run")
 _OPS = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge}
 
 
@@ -43,6 +46,7 @@ class Claim:
     abs_tol: float | None = None
     direction: tuple | None = None
     origin: str = "supplementary"
+    lower_bound: str | None = None  # key of a lower bound on ``key``'s value, for when the value is missing
 
 
 @dataclass(frozen=True)
@@ -54,13 +58,14 @@ class Assessment:
     direction_holds: bool | None
     stale: tuple[str, ...] = ()  # why the results file no longer matches what the code makes
     execution: str | None = None  # how the results file was made (results.EXECUTIONS)
+    bound: bool = False  # ``ours`` is only a lower bound (``Claim.lower_bound``)
 
 
 class ClaimsError(ValueError):
     """A claims file that does not parse or check; the message names the file, the claim and the field."""
 
 
-_TEXT_FIELDS = ("id", "source", "text", "notebook", "key", "origin")
+_TEXT_FIELDS = ("id", "source", "text", "notebook", "key", "origin", "lower_bound")
 
 
 def load_claims(path: Path = CLAIMS_FILE) -> list[Claim]:
@@ -113,25 +118,38 @@ def _value(values: dict, ref: Any) -> float | None:
     return float(v) if isinstance(v, (int, float)) and v is not None and math.isfinite(v) else None
 
 
+def _holds(claim: Claim, values: dict, ours: float, bound: bool) -> bool | None:
+    if not claim.direction:
+        return None
+    a, op, b = claim.direction
+    va, vb = _value(values, a), _value(values, b)
+    if bound:
+        # a lower bound on the claim's own value proves "value > b" once it exceeds b, and nothing else
+        if a != claim.key or op not in (">", ">=") or vb is None or not _OPS[op](ours, vb):
+            return None
+        return True
+    return None if va is None or vb is None else bool(_OPS[op](va, vb))
+
+
 def assess(claim: Claim, values: dict, profile: str) -> Assessment:
     """The verdict on ``claim`` given one results file's ``values``."""
-    ours = _value(values, claim.key)
+    ours, bound = _value(values, claim.key), False
+    if ours is None and claim.lower_bound:
+        ours, bound = _value(values, claim.lower_bound), True
     if ours is None:
         return Assessment(claim, None, None, "not yet run", None)
-    holds = None
-    if claim.direction:
-        a, op, b = claim.direction
-        va, vb = _value(values, a), _value(values, b)
-        holds = None if va is None or vb is None else bool(_OPS[op](va, vb))
+    holds = _holds(claim, values, ours, bound)
     tol = claim.abs_tol if claim.abs_tol is not None else claim.tol * abs(claim.paper)
     close = abs(ours - claim.paper) <= tol
-    if close and holds is not False:
+    if bound and ours <= claim.paper + tol:
+        verdict = "never reached"  # the true value lies somewhere above the bound: inside the tolerance or not
+    elif close and holds is not False:
         verdict = "reproduced"
     elif holds:
         verdict = "same direction"
     else:
         verdict = "not reproduced"
-    return Assessment(claim, ours, profile, verdict, holds)
+    return Assessment(claim, ours, profile, verdict, holds, bound=bound)
 
 
 def ledger(claims: list[Claim] | None = None, results_root: Path | None = None) -> list[Assessment]:
@@ -185,7 +203,8 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True, fi
         "",
         "Verdicts: **reproduced** (within the claim's tolerance, and its qualitative direction holds), "
         "**same direction** (the number differs but the qualitative claim holds), **not reproduced**, "
-        "**not yet run** (no notebook has produced the value yet).",
+        "**never reached** (the method never reached the target within its budget, so ours is a lower bound, "
+        "shown as > x, that does not decide the verdict), **not yet run** (no notebook has produced the value yet).",
         "",
         f"**{len(assessments)} claims**: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS) + ".",
         "",
@@ -239,7 +258,8 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True, fi
             verdict = a.verdict + (" **(stale)**" if a.stale else "")
             if c.direction and a.direction_holds is not None:
                 verdict += " (direction holds)" if a.direction_holds else " (direction fails)"
-            lines.append(f"| `{c.id}` | {text} | {_fmt(c.paper)} | {_fmt(a.ours)} | {prof} | {tol} | {verdict} |")
+            ours = ("> " if a.bound else "") + _fmt(a.ours)
+            lines.append(f"| `{c.id}` | {text} | {_fmt(c.paper)} | {ours} | {prof} | {tol} | {verdict} |")
         lines.append("")
     lines += [
         "",

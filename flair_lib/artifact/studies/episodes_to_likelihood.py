@@ -47,9 +47,10 @@ def episodes_per_demo(P: Profile, domain: str) -> pd.DataFrame:
 
 def compute(P: Profile, domains: list[str] | None = None) -> Result:
     """Per domain and method: mean and median episodes over the mixture demonstrations (reached
-    only), how many never reached the target, and the censored mean (a miss counted at the
-    budget: a lower bound). ``summary.fewer_episodes_pct``: FLAIR's mean against the baselines'
-    censored means, averaged over them and over the Figure 7 domains that ran."""
+    only), how many never reached the target, and the censored mean and median (a miss counted at
+    the budget: lower bounds, which the ledger shows when every demonstration missed).
+    ``summary.fewer_episodes_pct``: FLAIR's mean against the baselines' censored means, averaged over
+    them and over the Figure 7 domains that ran."""
     res = Result()
     domains = list(P.comparison.domains) if domains is None else domains
     frames, fewer = {}, []
@@ -65,7 +66,9 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
             res.log(f"{short}.{m}.mean_episodes", float(hit.mean()) if hit.size else float("nan"))
             res.log(f"{short}.{m}.median_episodes", float(np.median(hit)) if hit.size else float("nan"))
             res.log(f"{short}.{m}.never_reached", int(np.isnan(x).sum()))
-            res.log(f"{short}.{m}.censored_mean_episodes", float(np.where(np.isnan(x), df["budget"], x).mean()))
+            censored = np.where(np.isnan(x), df["budget"], x)
+            res.log(f"{short}.{m}.censored_mean_episodes", float(censored.mean()))
+            res.log(f"{short}.{m}.censored_median_episodes", float(np.median(censored)))
         if domain in FIGURE_DOMAINS:
             f = res.values[f"{short}.flair.censored_mean_episodes"]
             fewer += [100 * (1 - f / res.values[f"{short}.{b}.censored_mean_episodes"]) for b in ("airl", "msrd")]
