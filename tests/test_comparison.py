@@ -54,7 +54,14 @@ def test_the_comparison_runs_flair_with_its_own_settings():
         assert own.airl.iterations == quick.comparison.lifelong.airl_iterations[domain] != shared.airl.iterations
         assert own.search.cap == quick.comparison.lifelong.cap[domain]
         assert shared.airl.iterations == quick.lifelong.airl_iterations[domain]
+    # Figure 8 at quick runs with the comparison's settings (its reference lines are the comparison's FLAIR)
+    assert quick.scalability.lifelong == quick.comparison.lifelong
+    for domain in quick.scalability.domains:
+        assert experiments.config_from_profile(domain, "quick", scalability=True) == \
+            experiments.config_from_profile(domain, "quick", comparison=True)
+    assert "bipedal_walker" in quick.comparison.domains
     assert get_profile("paper").comparison.lifelong is None
+    assert get_profile("paper").scalability.lifelong is None
     assert experiments.config_from_profile("lunar_lander", "paper", comparison=True) == \
         experiments.config_from_profile("lunar_lander", "paper")
 

@@ -39,11 +39,14 @@ def run_tag(domain: str, bcd: bool = True, demos: str = "diayn") -> str:
     return f"{domain}{'' if demos == 'diayn' else '_' + demos}{'' if bcd else '_no_bcd'}"
 
 
-def config_from_profile(domain: str, profile: str, bcd: bool = True, comparison: bool = False) -> FlairConfig:
+def config_from_profile(domain: str, profile: str, bcd: bool = True, comparison: bool = False,
+                        scalability: bool = False) -> FlairConfig:
     """The loop's settings for ``domain`` at ``profile`` (``flair_lib.artifact.profiles.Lifelong``; with
-    ``comparison``, ``Comparison.lifelong`` where the profile sets one)."""
+    ``comparison``, ``Comparison.lifelong``, with ``scalability``, ``Scalability.lifelong``, where the
+    profile sets one)."""
     p = get_profile(profile)
-    lf, lr = (p.comparison.lifelong if comparison and p.comparison.lifelong else p.lifelong), p.learning
+    own = p.comparison.lifelong if comparison else p.scalability.lifelong if scalability else None
+    lf, lr = own or p.lifelong, p.learning
     msrd = MSRDConfig(iterations=lf.msrd_iterations[domain], episodes_per_iteration=lr.episodes, bcd=bcd,
                       fusion_size=lr.fusion_size)
     # a new strategy's AIRL trains its strategy reward with MSRD's L2 (the authors' code)
@@ -64,7 +67,7 @@ def _lifelong_run(domain: str, profile: str, bcd: bool, demos: str, max_demos: i
     if max_demos == PROFILE:
         max_demos = p.scalability.max_demos if demos == "scalability" else p.lifelong.max_demos
     order = arrival_order(ds.n_demonstrations, seed)[:max_demos]
-    cfg = config_from_profile(domain, profile, bcd, comparison)
+    cfg = config_from_profile(domain, profile, bcd, comparison, scalability=demos == "scalability")
     key = lifelong_key(domain, ds, order, cfg, seed)
     return ds, order, cfg, seed, key, cache_dir() / "lifelong" / f"{key}.pt"
 
@@ -79,6 +82,13 @@ def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", 
     ds, order, cfg, seed, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison)
     note_use("lifelong", key)
     return run(domain, ds, order, cfg, seed, checkpoint=ck, progress=progress)
+
+
+def lifelong_checkpoint(domain: str, profile: str, bcd: bool = True, demos: str = "diayn",
+                        max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False):
+    """The cache key of ``lifelong`` with these arguments and the path of its checkpoint."""
+    *_, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison)
+    return key, ck
 
 
 def lifelong_finished(domain: str, profile: str, bcd: bool = True, demos: str = "diayn",

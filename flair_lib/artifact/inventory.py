@@ -143,14 +143,10 @@ def artefacts(profile: str) -> list[dict]:
 
 def _lifelong(domain: str, profile: str, bcd: bool, demos: str) -> dict:
     name = experiments.run_tag(domain, bcd, demos)
-    p = get_profile(profile)
     try:
-        ds = experiments.load_demos(domain, demos, profile, make=False)
+        key, path = experiments.lifelong_checkpoint(domain, profile, bcd, demos)
     except StaleDataset:
         return _row("lifelong", name, None, f"waits for current demonstrations (make data PROFILE={profile})")
     except DataFormatError:
         return _row("lifelong", name, None, f"waits for its demonstrations (make data PROFILE={profile})")
-    order = flair.arrival_order(ds.n_demonstrations, p.seed)[:p.lifelong.max_demos]
-    key = flair.lifelong_key(domain, ds, order, experiments.config_from_profile(domain, profile, bcd), p.seed)
-    path = cache_dir() / "lifelong" / f"{key}.pt"
     return _row("lifelong", name, key, "checkpointed" if path.exists() else "missing", _where(path))

@@ -193,6 +193,10 @@ class Scalability:
     # a demonstration counts as explainable by the strategies known when it arrives if some convex
     # combination of their true weights lies within this L1 distance of its own (then "mixture" is right)
     representable_l1: float = 0.1
+    # FLAIR's loop settings here (None: the profile's ``Lifelong``; its arrivals are ``max_demos`` above).
+    # Figure 8's reference lines are the comparison's FLAIR, so a profile that gives the comparison its
+    # own settings gives them here too.
+    lifelong: Lifelong | None = None
 
 
 @dataclass(frozen=True)
@@ -330,6 +334,12 @@ _SKILL_MAX_KL = _per_domain(0.001, 0.01, 0.01)
 
 _SEED = 20221214  # one seed for every profile: the CoRL 2022 presentation date
 
+# quick's FLAIR in the comparison and in Figure 8 (whose reference lines are the comparison's): short AIRL
+# and MSRD, 2 batches of candidates. A best KL above epsilon trains a new strategy, so a run costs about
+# arrivals x AIRL iterations plus MSRD's iterations x strategies (IP and LL ~1 s an iteration here, BW ~5 s)
+_QUICK_SHORT = Lifelong(airl_iterations=_per_domain(80, 80, 30), msrd_iterations=_per_domain(5, 5, 5),
+                        cap=_per_domain(60, 18, 18), start_msrd=2)
+
 PROFILES: dict[str, Profile] = {
     "smoke": Profile(
         name="smoke",
@@ -382,14 +392,12 @@ PROFILES: dict[str, Profile] = {
         # Figure 8 at quick: the 5 base skills and 15 mixtures on IP and LL. A Bipedal Walker AIRL strategy
         # took 21 s an iteration beside two other jobs (about 47 CPU-minutes for 200), so its 5 base
         # strategies alone are some 4 hours; all 100 arrivals are the paper profile's (book/settings.md)
-        scalability=Scalability(domains=("inverted_pendulum", "lunar_lander"), max_demos=20),
-        # Tables 4-5 at quick: IP and LL, the first 5 arrivals, FLAIR with short AIRL and MSRD. The baselines get
-        # FLAIR's episodes, and a best KL above epsilon trains a new strategy, so the comparison costs some
-        # 3-4 x (arrivals x AIRL iterations) iterations (IP and LL ~1 s here, BW ~5 s). BW (its 30 here if
-        # asked for with the domains parameter) is the paper profile's (book/settings.md, README timings).
-        comparison=Comparison(domains=("inverted_pendulum", "lunar_lander"), demonstrations=5, lifelong=Lifelong(
-            airl_iterations=_per_domain(80, 80, 30), msrd_iterations=_per_domain(5, 5, 5), cap=_per_domain(60, 18, 18),
-            start_msrd=2)),
+        scalability=Scalability(domains=("inverted_pendulum", "lunar_lander"), max_demos=20, lifelong=_QUICK_SHORT),
+        # Tables 4-5 at quick: the first 5 arrivals, FLAIR with short AIRL and MSRD. The baselines get FLAIR's
+        # episodes, and a best KL above epsilon trains a new strategy, so the comparison costs some
+        # 3-4 x (arrivals x AIRL iterations) iterations (IP and LL ~1 s here, BW ~5 s): BW's 30 keep it near
+        # an hour, and test only the wiring (book/settings.md, README timings).
+        comparison=Comparison(demonstrations=5, lifelong=_QUICK_SHORT),
     ),
     "paper": Profile(
         name="paper",
