@@ -116,6 +116,53 @@ def costs_markdown(names: list[str], results_root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def estimates_markdown(names: list[str], results_root: Path) -> str:
+    """The Reproducing page's estimated costs: per notebook with a cost model (``costs.MODELS``) and
+    profile, the CPU hours of its trainings from an empty cache, extrapolated from the units the last
+    ``rollout_throughput`` run measured, and the least wall time that implies at ``paper``."""
+    from flair_lib.artifact import costs
+    from flair_lib.artifact.profiles import PROFILE_NAMES, get_profile
+    from flair_lib.artifact.results import load_results
+
+    head = ["", "## What each notebook would cost, estimated", ""]
+    doc = next((d for prof in ("quick", "paper", "smoke")
+                if (d := load_results("rollout_throughput", prof, root=results_root / prof)) is not None), None)
+    if doc is None:
+        return "\n".join(head + ["No `rollout_throughput` results yet: its cost units are what these estimates "
+                                 "are extrapolated from.", ""])
+    units = costs.units_from(doc.get("values", {}))
+    commit = str(doc.get("environment", {}).get("git", {}).get("commit", "?"))[:8]
+    lines = head + [
+        "**Extrapolated, not measured**: the AIRL iterations and mixture candidates each notebook's settings ask "
+        "for (`flair_lib/artifact/costs.py`, which says what it counts and leaves out), priced with the per-domain "
+        f"units {{doc}}`notebooks/rollout_throughput` measured at `{doc.get('profile')}` on "
+        f"{str(doc.get('started', '?'))[:10]} (commit `{commit}`): an AIRL "
+        "iteration " + ", ".join(f"{d.split('_')[0]} {units['airl', d]:.2f} s" for d in costs.CONTROL)
+        + "; a mixture candidate " + ", ".join(f"{d.split('_')[0]} {units['candidate', d] * 1000:.0f} ms"
+                                              for d in costs.CONTROL) + ". "
+        "Where FLAIR decides, the count is an upper bound: every arrival trains a new strategy. Each notebook is "
+        "counted from an empty cache, so notebooks that share runs (the comparison's, the experts) are charged "
+        "for them each, and the total overstates. The wall times are lower bounds: per stage, the longer of its "
+        "CPU time over the cores and its longest training, which one core runs alone.", "",
+        "| notebook | " + " | ".join(f"{p} CPU hours" for p in PROFILE_NAMES) + " | paper on 2 / 16 / 64 cores |",
+        "|---|" + "---|" * (len(PROFILE_NAMES) + 1)]
+    total = dict.fromkeys(PROFILE_NAMES, 0.0)
+    for name in names:
+        if name not in costs.MODELS:
+            continue
+        est = {p: costs.estimate(costs.MODELS[name](get_profile(p)), units) for p in PROFILE_NAMES}
+        for p in PROFILE_NAMES:
+            total[p] += est[p]["cpu_s"]
+        walls = " / ".join(f"{est['paper'][f'wall_s_{n}'] / 3600:.1f} h" for n in (2, 16, 64))
+        lines.append(f"| {name} | " + " | ".join(f"{est[p]['cpu_s'] / 3600:.2f}" for p in PROFILE_NAMES)
+                     + f" | {walls} |")
+    lines.append("| all of the above | " + " | ".join(f"{total[p] / 3600:.1f}" for p in PROFILE_NAMES) + " | |")
+    rest = [n for n in names if n not in costs.MODELS]
+    lines += ["", "Not modelled (their cost is not AIRL iterations or mixture candidates; the measured table above "
+              "has them): " + ", ".join(rest) + ".", ""]
+    return "\n".join(lines)
+
+
 def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
     root = root or repo_root()
     st = root / "build" / profile / "book"
@@ -149,6 +196,7 @@ def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
                         ignore=shutil.ignore_patterns("*.tmp", ".*", "*.ipynb"))
     with open(st / "reproducing.md", "a") as f:
         f.write(costs_markdown(toc_notebooks(root), res))
+        f.write(estimates_markdown(toc_notebooks(root), res))
     assessments = ledger(results_root=res)
     verdict_figure(assessments, st / "claims_verdicts.png")
     (st / "claims.md").write_text(render_markdown(assessments, figure="claims_verdicts.png"))

@@ -48,6 +48,10 @@ class Throughput:
     baseline_episodes: int  # copies in gymnasium's SyncVectorEnv baseline
     horizon_fraction: float  # share of each domain's fixed horizon that is timed
     strategies: int = 5  # K of the mixture rollouts (64 x 64 MLPs)
+    # the units the Reproducing page's estimates count in (flair_lib.artifact.costs): AIRL iterations
+    # and batches of mixture candidates (the domain's Lifelong batch and rollouts) timed per domain
+    cost_iterations: int = 3
+    cost_batches: int = 2
 
 
 @dataclass(frozen=True)
@@ -346,7 +350,8 @@ PROFILES: dict[str, Profile] = {
         seed=_SEED,
         kl_validation=KLValidation(sample_sizes=(100, 1000), dims=(2, 8), seeds=2),
         reference_demos=ReferenceDemos(trajectories_plotted=1),
-        throughput=Throughput(ip_episodes=8, box2d_episodes=4, baseline_episodes=2, horizon_fraction=0.05),
+        throughput=Throughput(ip_episodes=8, box2d_episodes=4, baseline_episodes=2, horizon_fraction=0.05,
+                              cost_iterations=1, cost_batches=1),
         learning=Learning(expert_iterations=_per_domain(2, 2, 2), airl_iterations=_per_domain(2, 2, 2), episodes=2,
                           demos=2, trajectories_per_demo=1, eval_episodes=2, fusion_size=100, seeds=2),
         demos=Demos(skill_iterations=_per_domain(2, 2, 2), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,

@@ -132,6 +132,37 @@ def airl_training(iterations: int, seed: int, episodes: int = 10) -> tuple[float
     return train, bare
 
 
+def airl_iteration_seconds(domain: str, iterations: int, seed: int, episodes: int = 10) -> float:
+    """Wall seconds of one AIRL iteration on ``domain`` (``episodes`` rollouts, discriminator and TRPO
+    updates), averaged over ``iterations`` after a warm-up: the unit ``flair_lib.artifact.costs``
+    counts trainings in."""
+    from flair_lib.irl.airl import AIRL, AIRLConfig
+
+    pol = strategies(domain, 1, hidden=(32, 32), seed=seed)[0]
+    demo = rollout(domain, pol, 3, seed)
+    cfg = AIRLConfig(iterations=iterations + 1, episodes_per_iteration=episodes)
+    model = AIRL(domain, demo.states, demo.actions, cfg, seed)
+    model.iteration(0)  # warm-up
+    t0 = time.perf_counter()
+    for i in range(1, iterations + 1):
+        model.iteration(i)
+    return (time.perf_counter() - t0) / iterations
+
+
+def candidate_seconds(domain: str, batch: int, rollouts: int, batches: int, seed: int, k: int = 3) -> float:
+    """Wall seconds per mixture candidate of FLAIR's random search on ``domain`` (``batch`` candidates
+    rolled out ``rollouts`` times each per batch, k-NN KL included), over ``batches`` batches: the other
+    unit of ``flair_lib.artifact.costs``."""
+    from flair_lib.flair.mixture import MixtureObjective, RandomSearch, SearchConfig, search
+
+    pols = strategies(domain, k, hidden=(32, 32), seed=seed)
+    demo = rollout(domain, pols[0], 3, seed)
+    obj = MixtureObjective(domain, pols, demo.state_samples(), rollouts=rollouts, seed=seed)
+    obj(np.full((1, k), 1 / k))  # warm-up
+    res = search(obj, RandomSearch(k, seed), SearchConfig(batch=batch, cap=batch * batches, epsilon=float("-inf")))
+    return res.wall_s / (batch * batches)
+
+
 def mixture_step_vs_new_strategy(seed: int, candidates: int = 2000, batch: int = 30, k: int = 3,
                                  airl_iterations: int = 600, episodes: int = 10) -> dict[str, float]:
     """FLAIR's 'fast' on Inverted Pendulum: one mixture-optimisation step at the paper's settings

@@ -11,15 +11,29 @@ from flair_lib.artifact.studies import Result
 from flair_lib.data.domains import DOMAINS
 from flair_lib.sim.rollout import rollout
 
-TIMING = ("*.engine_*", "*.sync_*", "*.speedup_*")  # wall-clock values: they differ from run to run
+TIMING = ("*.engine_*", "*.sync_*", "*.speedup_*", "units.*")  # wall-clock values: they differ from run to run
 
 DOMAIN_NAMES = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
+
+
+def units(P: Profile) -> pd.DataFrame:
+    """Per domain, the wall seconds of one AIRL iteration (``Learning.episodes`` episodes, both updates)
+    and of one mixture candidate (the domain's ``Lifelong`` batch and rollouts, k-NN KL included): the
+    units of the Reproducing page's cost estimates (``flair_lib.artifact.costs``)."""
+    cfg, L = P.throughput, P.lifelong
+    rows = [{"domain": d,
+             "AIRL iteration (s)": tp.airl_iteration_seconds(d, cfg.cost_iterations, P.seed, P.learning.episodes),
+             "mixture candidate (s)": tp.candidate_seconds(d, L.batch[d], L.rollouts[d], cfg.cost_batches, P.seed),
+             "candidates per batch": L.batch[d], "rollouts per candidate": L.rollouts[d]}
+            for d in DOMAIN_NAMES]
+    return pd.DataFrame(rows).set_index("domain")
 
 
 def compute(P: Profile) -> Result:
     """Steps per second of the engine and of the baseline, one policy and a K-strategy mixture, per
     domain; and, per domain, one untrained episode's rewards after the original environment would
-    have terminated. Tables: ``throughput`` (per domain), ``episodes`` (domain -> its rollout)."""
+    have terminated, and the cost units (``units``). Tables: ``throughput`` (per domain), ``units``,
+    ``episodes`` (domain -> its rollout)."""
     cfg, res = P.throughput, Result(timing=TIMING)
     k = cfg.strategies
     rows = []
@@ -49,6 +63,10 @@ def compute(P: Profile) -> Result:
         res.log(f"{domain}.speedup_single", row["speed-up, one policy"])
         res.log(f"{domain}.speedup_mixture", row["speed-up, mixture"])
     res.tables["throughput"] = table
+    res.tables["units"] = units(P)
+    for domain, row in res.tables["units"].iterrows():
+        res.log(f"units.{domain}.airl_iteration_s", row["AIRL iteration (s)"])
+        res.log(f"units.{domain}.candidate_s", row["mixture candidate (s)"])
 
     episodes = {}
     for domain in DOMAIN_NAMES:

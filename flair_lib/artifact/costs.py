@@ -1,0 +1,157 @@
+"""Each notebook's training cost at a profile, estimated for the Reproducing page: the AIRL iterations
+and mixture candidates its settings ask for, priced with the units ``rollout_throughput`` measured on
+this machine (``units.<domain>.airl_iteration_s``, ``units.<domain>.candidate_s``).
+
+A notebook's work is a list of stages (a stage waits for the one before: the comparison's baselines
+for FLAIR's episodes), each a list of independent tasks (one training each), so that the wall time on
+n cores is at least, per stage, the longer of its CPU time over n and its longest task.
+
+The counts are upper bounds where FLAIR decides: every arrival after the first searches to its cap and
+trains a new strategy (at quick no best KL fell below epsilon), and MSRD + BCD runs over every strategy
+kept after each arrival from ``start_msrd`` on: all of them on the ten distinct skills of a DIAYN set,
+one per base skill on a scalability set (Figure 8's claim, which bounds the MSRD it costs). An MSRD
+iteration over k strategies counts as k AIRL iterations, a skill iteration as its episodes over an AIRL
+iteration's, a TRPO expert iteration as one.
+Left out: scoring finished runs, recording demonstrations, the notebooks' own statistics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable
+
+from flair_lib.artifact.profiles import Lifelong, Profile
+
+Task = Counter  # ("airl" | "candidate", domain) -> how many
+Work = list[list[Task]]  # stages of independent tasks
+
+IP, LL, BW = "inverted_pendulum", "lunar_lander", "bipedal_walker"
+CONTROL = (IP, LL, BW)
+SET_SIZE = 10  # demonstrations in each domain's DIAYN set and in the authors' Lunar Lander set
+
+
+def _airl(domain: str, n: float) -> Task:
+    return Counter({("airl", domain): n})
+
+
+def lifelong_run(lf: Lifelong, domain: str, arrivals: int, strategies: int | None = None) -> Task:
+    """One lifelong run of ``arrivals`` demonstrations, each training a new AIRL strategy (the upper
+    bound), of which at most ``strategies`` are kept (default: all) for MSRD to train after each arrival."""
+    keep = arrivals if strategies is None else strategies
+    msrd = sum(lf.msrd_iterations[domain] * min(k, keep) for k in range(max(lf.start_msrd, 1), arrivals + 1))
+    return Counter({("airl", domain): arrivals * lf.airl_iterations[domain] + msrd,
+                    ("candidate", domain): max(arrivals - 1, 0) * lf.cap[domain]})
+
+
+def flair_episodes(task: Task, lf: Lifelong, domain: str, episodes: int) -> float:
+    """The environment episodes of a lifelong run's ``task`` (``table4_policy_metrics.flair_episodes``)."""
+    return task[("airl", domain)] * episodes + task[("candidate", domain)] * lf.rollouts[domain]
+
+
+def _comparison(P: Profile, domain: str, batch: bool) -> Work:
+    """FLAIR, then the baselines at its episodes: an AIRL per demonstration and MSRD over all of them,
+    each for episodes / (n x Learning.episodes) iterations (times n strategies for MSRD), and with
+    ``batch`` AIRL on all demonstrations pooled for all of FLAIR's episodes."""
+    C, lf = P.comparison, P.comparison.lifelong or P.lifelong
+    n, e = C.demonstrations or SET_SIZE, P.learning.episodes
+    seeds = C.seeds if domain in C.seed_domains else 1
+    flair = lifelong_run(lf, domain, n)
+    its = math.ceil(flair_episodes(flair, lf, domain, e) / (n * e))
+    baselines = [_airl(domain, its) for _ in range(n)] + [_airl(domain, its * n)]
+    return [[flair] * seeds, baselines * seeds + ([_airl(domain, its * n)] if batch else [])]
+
+
+def _merge(works: list[Work]) -> Work:
+    """Works that run side by side: their k-th stages together."""
+    depth = max((len(w) for w in works), default=0)
+    return [[t for w in works if k < len(w) for t in w[k]] for k in range(depth)]
+
+
+def _table4(P: Profile) -> Work:
+    return _merge([_comparison(P, d, batch=False) for d in P.comparison.domains])
+
+
+def _task_reward_correlation(P: Profile) -> Work:
+    # its own training: the pooled AIRL baseline of each domain, at the comparison run's episodes
+    return [[_comparison(P, d, batch=True)[1][-1] for d in P.comparison.domains]]
+
+
+def _infogail(P: Profile) -> Work:
+    return [[_comparison(P, IP, batch=True)[1][-1]]]  # one InfoGAIL iteration as one AIRL iteration
+
+
+def _airl_learning_curves(P: Profile) -> Work:
+    L = P.learning
+    tasks = [_airl(d, L.airl_iterations[d]) for d in CONTROL for _ in range(2 * (L.seeds if d == IP else 1))]
+    return [tasks + [_airl(IP, L.expert_iterations[IP])]]  # Single and Batch, and IP's second expert
+
+
+def _table2(P: Profile) -> Work:
+    T = P.mixture_optimisers
+    return [[Counter({("candidate", IP): T.cap}) for _ in range(4 * T.seeds * (T.mixtures + T.novel))]]
+
+
+def _table6(P: Profile) -> Work:
+    from flair_lib.artifact.studies.table6_bcd_ablation import RUNS
+
+    L = P.lifelong
+    runs = [lifelong_run(L, d, L.max_demos or SET_SIZE) for d, _, short in RUNS if short in L.table6_runs]
+    check = [_airl(IP, L.check_iterations * P.demos.scalability_base) for _ in range(2)]
+    return [runs * 2 + check]  # both arms
+
+
+def _figure8(P: Profile) -> Work:
+    S = P.scalability
+    n = S.max_demos or P.demos.scalability_base + P.demos.scalability_mixtures
+    # the set is mixtures of its base skills: a FLAIR that works keeps one strategy per base skill
+    return [[lifelong_run(S.lifelong or P.lifelong, d, n, P.demos.scalability_base) for d in S.domains]]
+
+
+def _figure9(P: Profile) -> Work:
+    L = P.lifelong
+    airl = [_airl(IP, L.airl_iterations[IP]) for _ in range(SET_SIZE)]
+    return [airl, [Counter({("candidate", IP): SET_SIZE * L.roc_pools * L.cap[IP]})]]
+
+
+def _demonstrations(P: Profile) -> Work:
+    # make data: the expert (and, for a domain with a teacher, the run from scratch), then the skills
+    from flair_lib.artifact.demo_sets import TEACHERS
+
+    L, D = P.learning, P.demos
+    experts = [_airl(d, L.expert_iterations[d] * (2 if d in TEACHERS else 1)) for d in CONTROL]
+    skills = [_airl(d, D.skill_iterations[d] * D.skills * D.episodes_per_skill / L.episodes) for d in CONTROL]
+    return [experts, skills]
+
+
+MODELS: dict[str, Callable[[Profile], Work]] = {
+    "demonstrations": _demonstrations,
+    "airl_learning_curves": _airl_learning_curves,
+    "table2_mixture_optimisers": _table2,
+    "table4_policy_metrics": _table4,
+    "task_reward_correlation": _task_reward_correlation,
+    "infogail_comparison": _infogail,
+    "table6_bcd_ablation": _table6,
+    "figure8_scalability": _figure8,
+    "figure9_threshold_roc": _figure9,
+}
+
+
+def units_from(values: dict) -> dict:
+    """The unit prices (("airl" | "candidate", domain) -> seconds) in ``rollout_throughput``'s values."""
+    u = values.get("units", {})
+    try:
+        return {(kind, d): float(u[d][f"{'airl_iteration' if kind == 'airl' else 'candidate'}_s"])
+                for kind in ("airl", "candidate") for d in CONTROL}
+    except (KeyError, TypeError, ValueError):
+        raise ValueError("rollout_throughput's results: field 'units': expected <domain>.airl_iteration_s and "
+                         f"<domain>.candidate_s for {list(CONTROL)}; run the notebook again") from None
+
+
+def estimate(work: Work, units: dict, cores: tuple[int, ...] = (2, 16, 64)) -> dict:
+    """CPU seconds of ``work`` at ``units`` prices, and the least wall seconds on each of ``cores``."""
+    stages = [[sum(n * units[k] for k, n in t.items()) for t in stage] for stage in work]
+    out = {"cpu_s": sum(sum(s) for s in stages)}
+    for n in cores:
+        out[f"wall_s_{n}"] = sum(max(sum(s) / n, max(s)) for s in stages if s)
+    return out

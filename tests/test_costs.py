@@ -1,0 +1,69 @@
+"""The Reproducing page's cost estimates: the counts follow the settings, and the page says they are estimates."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import pytest
+
+from flair_lib.artifact import costs
+from flair_lib.artifact.book import estimates_markdown
+from flair_lib.artifact.profiles import Lifelong, get_profile
+from flair_lib.artifact.results import Run
+from flair_lib.flair import baselines
+
+IP = "inverted_pendulum"
+
+
+def _lf():
+    return Lifelong(airl_iterations=dict.fromkeys(costs.CONTROL, 10), msrd_iterations=dict.fromkeys(costs.CONTROL, 2),
+                    cap=dict.fromkeys(costs.CONTROL, 5), start_msrd=2)
+
+
+def test_a_lifelong_run_counts_every_arrival_as_new_and_msrd_over_the_strategies_kept():
+    run = costs.lifelong_run(_lf(), IP, 4)
+    assert run[("airl", IP)] == 4 * 10 + 2 * (2 + 3 + 4)  # MSRD after arrivals 2, 3 and 4
+    assert run[("candidate", IP)] == 3 * 5  # no search for the first arrival
+    assert costs.lifelong_run(_lf(), IP, 4, strategies=2)[("airl", IP)] == 40 + 2 * (2 + 2 + 2)
+
+
+def test_the_baselines_get_the_iterations_table4_gives_them():
+    P = get_profile("quick")
+    lf, n = P.comparison.lifelong, P.comparison.demonstrations
+    flair, baselines_stage = costs._comparison(P, IP, batch=True)
+    episodes = costs.flair_episodes(flair[0], lf, IP, P.learning.episodes)
+    its = baselines.matched_iterations(int(episodes), n, P.learning.episodes)
+    seeds = P.comparison.seeds
+    assert len(flair) == seeds and len(baselines_stage) == (n + 1) * seeds + 1
+    assert baselines_stage[0][("airl", IP)] == its  # one AIRL per demonstration
+    assert baselines_stage[n][("airl", IP)] == its * n  # MSRD: its iterations over n strategies
+
+
+def test_wall_time_is_bounded_by_the_longest_training_of_each_stage():
+    units = {("airl", IP): 1.0}
+    work = [[Counter({("airl", IP): 3}), Counter({("airl", IP): 1})], [Counter({("airl", IP): 2})]]
+    est = costs.estimate(work, units, cores=(2, 64))
+    assert est["cpu_s"] == 6
+    assert est["wall_s_2"] == max(4 / 2, 3) + 2 and est["wall_s_64"] == 3 + 2
+
+
+def test_the_page_says_it_extrapolates_and_from_what(tmp_path):
+    names = list(costs.MODELS) + ["kl_estimator_validation"]
+    assert "No `rollout_throughput` results yet" in estimates_markdown(names, tmp_path)
+    run = Run("rollout_throughput", get_profile("quick"), root=tmp_path / "quick")
+    for d in costs.CONTROL:
+        run.log(f"units.{d}.airl_iteration_s", 1.0)
+        run.log(f"units.{d}.candidate_s", 0.01)
+    run.save()
+    md = estimates_markdown(names, tmp_path)
+    assert "Extrapolated, not measured" in md and "| table4_policy_metrics |" in md
+    assert "Not modelled" in md and "kl_estimator_validation" in md
+    # paper asks for more than quick, quick more than smoke
+    row = next(line for line in md.splitlines() if line.startswith("| table4_policy_metrics |"))
+    smoke, quick, paper = (float(x) for x in row.split("|")[2:5])
+    assert smoke < quick < paper
+
+
+def test_units_missing_from_the_results_name_the_field():
+    with pytest.raises(ValueError, match="field 'units'"):
+        costs.units_from({"units": {IP: {"airl_iteration_s": 1.0}}})
