@@ -190,7 +190,7 @@ class Comparison:
 @dataclass(frozen=True)
 class Scalability:
     """``figure8_scalability``: FLAIR's loop over each domain's scalability set (``Demos.scalability_*``:
-    base skills, then mixtures of them with known weights), with ``Lifelong``'s settings."""
+    base skills, then mixtures of them with known weights), with ``lifelong`` (below) or ``Lifelong``'s settings."""
 
     domains: tuple[str, ...] = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
     max_demos: int | None = None  # arrivals (None: the whole set; the paper's 100)
