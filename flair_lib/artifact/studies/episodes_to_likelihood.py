@@ -46,11 +46,11 @@ def episodes_per_demo(P: Profile, domain: str) -> pd.DataFrame:
 
 
 def compute(P: Profile, domains: list[str] | None = None) -> Result:
-    """Per domain and method: mean and median episodes over the mixture demonstrations (reached
-    only), how many never reached the target, and the censored mean and median (a miss counted at
-    the budget: lower bounds, which the ledger shows when every demonstration missed).
-    ``summary.fewer_episodes_pct``: FLAIR's mean against the baselines' censored means, averaged over
-    them and over the Figure 7 domains that ran."""
+    """Per domain and method: mean and median episodes over the mixture demonstrations (when all
+    reached the target; ``reached_mean_episodes``: over those that did), how many never reached it,
+    and the censored mean and median (a miss counted at the budget: lower bounds, which the ledger
+    shows when some demonstration missed). ``summary.fewer_episodes_pct``: FLAIR's mean against the
+    baselines' censored means, averaged over them and over the Figure 7 domains that ran."""
     res = Result()
     domains = list(P.comparison.domains) if domains is None else domains
     frames, fewer = {}, []
@@ -63,8 +63,12 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
         for m in ("airl", "msrd", "flair"):
             x = df[m].to_numpy(float)
             hit = x[~np.isnan(x)]
-            res.log(f"{short}.{m}.mean_episodes", float(hit.mean()) if hit.size else float("nan"))
-            res.log(f"{short}.{m}.median_episodes", float(np.median(hit)) if hit.size else float("nan"))
+            # the mean and median of all demonstrations only when every one reached the target: the
+            # ledger then falls back to the censored bounds, never to a mean of the easy ones
+            every = hit.size == x.size
+            res.log(f"{short}.{m}.mean_episodes", float(hit.mean()) if every else float("nan"))
+            res.log(f"{short}.{m}.median_episodes", float(np.median(hit)) if every else float("nan"))
+            res.log(f"{short}.{m}.reached_mean_episodes", float(hit.mean()) if hit.size else float("nan"))
             res.log(f"{short}.{m}.never_reached", int(np.isnan(x).sum()))
             censored = np.where(np.isnan(x), df["budget"], x)
             res.log(f"{short}.{m}.censored_mean_episodes", float(censored.mean()))
