@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from flair_lib.artifact.claims import Claim, assess, ledger, load_claims, render_markdown
+from flair_lib.artifact.claims import Claim, assess, conditions, ledger, load_claims, render_markdown
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.artifact.results import Run
 
@@ -71,6 +71,25 @@ def test_a_lower_bound_stands_in_for_a_target_never_reached():
     assert assess(c, {"b": 5.0}, "quick").verdict == "not yet run"
 
 
+def test_a_significant_difference_the_wrong_way_does_not_hold_the_papers_direction():
+    """The paper's z claims say FLAIR's correlation is *higher*: a small two-sided p with FLAIR lower fails."""
+    zs = [c for c in load_claims() if c.id.startswith("S3.5.2.") and ".z_" in c.id]
+    assert len(zs) == 6
+    for c in zs:
+        d, b = c.key.split(".")[0], c.key.rsplit("_", 1)[1]
+        lower = {d: {f"z_flair_vs_{b}": -7.0, f"p_flair_vs_{b}": 1e-10}}
+        higher = {d: {f"z_flair_vs_{b}": 7.0, f"p_flair_vs_{b}": 1e-10}}
+        assert assess(c, lower, "quick").direction_holds is False
+        assert assess(c, higher, "quick").direction_holds is True
+    # the user study's paired t-tests: a reversed difference with a small p fails too
+    ts = {c.id: c for c in load_claims() if c.id.startswith("S1.4.t.")}
+    c = ts["S1.4.t.strategy.best_vs_scratch"]
+    reversed_ = {"posthoc": {"strategy": {"best_vs_scratch": {"t": -6.45, "p_holm": 1e-9}}}}
+    assert assess(c, reversed_, "quick").direction_holds is False
+    # a list of conditions is checked as a whole when the file is read
+    assert all(len(cond) == 3 for c in ts.values() for cond in conditions(c))
+
+
 def test_ledger_reads_results_files_and_prefers_faithful_profiles(tmp_path):
     c = _claim(notebook="demo_nb", key="v")
     for prof, value in (("smoke", 0.0), ("quick", 10.2)):
@@ -87,6 +106,13 @@ def test_ledger_without_results_says_not_yet_run(tmp_path):
     rows = ledger(results_root=tmp_path)
     assert rows and all(a.verdict == "not yet run" for a in rows)
     assert "not yet run" in render_markdown(rows)
+
+
+def test_a_direction_of_several_conditions_must_all_hold():
+    c = _claim(direction=(("a", ">", 0), ("p", "<", 0.05)))
+    assert assess(c, {"a": 10.2, "p": 0.01}, "quick").verdict == "reproduced"
+    assert assess(c, {"a": 10.2, "p": 0.2}, "quick").verdict == "not reproduced"
+    assert assess(c, {"a": 10.2}, "quick").direction_holds is None
 
 
 def test_bad_claims_file(tmp_path):

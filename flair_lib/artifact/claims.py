@@ -98,13 +98,14 @@ def load_claims(path: Path = CLAIMS_FILE) -> list[Claim]:
         if "tol" not in raw and "abs_tol" not in raw:
             raise ClaimsError(f"{where}: expected 'tol' or 'abs_tol'")
         d = raw.get("direction")
-        if d is not None and (not isinstance(d, list) or len(d) != 3 or d[1] not in _OPS
-                              or not all(isinstance(x, (str, int, float)) for x in d)):
-            raise ClaimsError(f"{where}: field 'direction': expected [a, op, b] with op in {sorted(_OPS)}")
+        if d is not None and not (_is_condition(d) or (isinstance(d, list) and d and all(map(_is_condition, d)))):
+            raise ClaimsError(f"{where}: field 'direction': expected [a, op, b] with op in {sorted(_OPS)}, or a "
+                              "list of them (all must hold)")
         unknown = set(raw) - set(Claim.__dataclass_fields__)
         if unknown:
             raise ClaimsError(f"{where}: unknown fields {sorted(unknown)}")
-        claims.append(Claim(**{**raw, "direction": tuple(d) if d else None}))
+        claims.append(Claim(**{**raw, "direction": (tuple(d) if _is_condition(d) else tuple(map(tuple, d))) if d
+                               else None}))
     return claims
 
 
@@ -118,17 +119,30 @@ def _value(values: dict, ref: Any) -> float | None:
     return float(v) if isinstance(v, (int, float)) and v is not None and math.isfinite(v) else None
 
 
+def _is_condition(d) -> bool:
+    return (isinstance(d, (list, tuple)) and len(d) == 3 and d[1] in _OPS
+            and all(isinstance(x, (str, int, float)) and not isinstance(x, bool) for x in d))
+
+
+def conditions(claim: Claim) -> list[tuple]:
+    """The claim's direction as a list of [a, op, b] conditions, all of which must hold."""
+    d = claim.direction
+    return [] if not d else [tuple(d)] if _is_condition(d) else [tuple(c) for c in d]
+
+
 def _holds(claim: Claim, values: dict, ours: float, bound: bool) -> bool | None:
+    """Whether every condition of the direction holds: False when one fails, None when one is unknown."""
     if not claim.direction:
         return None
-    a, op, b = claim.direction
-    va, vb = _value(values, a), _value(values, b)
-    if bound:
-        # a lower bound on the claim's own value proves "value > b" once it exceeds b, and nothing else
-        if a != claim.key or op not in (">", ">=") or vb is None or not _OPS[op](ours, vb):
-            return None
-        return True
-    return None if va is None or vb is None else bool(_OPS[op](va, vb))
+    verdicts = []
+    for a, op, b in conditions(claim):
+        va, vb = _value(values, a), _value(values, b)
+        if bound and a == claim.key:
+            # a lower bound on the claim's own value proves "value > b" once it exceeds b, and nothing else
+            verdicts.append(True if op in (">", ">=") and vb is not None and _OPS[op](ours, vb) else None)
+        else:
+            verdicts.append(None if va is None or vb is None else bool(_OPS[op](va, vb)))
+    return False if False in verdicts else None if None in verdicts else True
 
 
 def assess(claim: Claim, values: dict, profile: str) -> Assessment:
