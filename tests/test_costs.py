@@ -49,8 +49,12 @@ def test_wall_time_is_bounded_by_the_longest_training_of_each_stage():
 
 def test_the_page_says_it_extrapolates_and_from_what(tmp_path):
     names = list(costs.MODELS) + ["kl_estimator_validation"]
-    assert "No `rollout_throughput` results yet" in estimates_markdown(names, tmp_path)
-    run = Run("rollout_throughput", get_profile("quick"), root=tmp_path / "quick")
+    assert "No `rollout_throughput` results with cost units yet" in estimates_markdown(names, tmp_path)
+    old = Run("rollout_throughput", get_profile("quick"), root=tmp_path / "quick")  # made before the units
+    old.log("inverted_pendulum.engine_single_steps_per_s", 1.0)
+    old.save()
+    assert "No `rollout_throughput` results with cost units yet" in estimates_markdown(names, tmp_path)
+    run = Run("rollout_throughput", get_profile("smoke"), root=tmp_path / "smoke")
     for d in costs.CONTROL:
         run.log(f"units.{d}.airl_iteration_s", 1.0)
         run.log(f"units.{d}.candidate_s", 0.01)

@@ -125,12 +125,19 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
     from flair_lib.artifact.results import load_results
 
     head = ["", "## What each notebook would cost, estimated", ""]
-    doc = next((d for prof in ("quick", "paper", "smoke")
-                if (d := load_results("rollout_throughput", prof, root=results_root / prof)) is not None), None)
-    if doc is None:
-        return "\n".join(head + ["No `rollout_throughput` results yet: its cost units are what these estimates "
-                                 "are extrapolated from.", ""])
-    units = costs.units_from(doc.get("values", {}))
+    found = []  # the most faithful rollout_throughput run that measured the units (an older one did not)
+    for prof in ("quick", "paper", "smoke"):
+        doc = load_results("rollout_throughput", prof, root=results_root / prof)
+        if doc is None:
+            continue
+        try:
+            found.append((doc, costs.units_from(doc.get("values", {}))))
+        except ValueError:
+            continue
+    if not found:
+        return "\n".join(head + ["No `rollout_throughput` results with cost units yet: they are what these "
+                                 "estimates are extrapolated from.", ""])
+    doc, units = found[0]
     commit = str(doc.get("environment", {}).get("git", {}).get("commit", "?"))[:8]
     lines = head + [
         "**Extrapolated, not measured**: the AIRL iterations and mixture candidates each notebook's settings ask "
