@@ -144,8 +144,8 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
         "for (`flair_lib/artifact/costs.py`, which says what it counts and leaves out), priced with the per-domain "
         f"units {{doc}}`notebooks/rollout_throughput` measured at `{doc.get('profile')}` on "
         f"{str(doc.get('started', '?'))[:10]} (commit `{commit}`): an AIRL "
-        "iteration " + ", ".join(f"{d.split('_')[0]} {units['airl', d]:.2f} s" for d in costs.CONTROL)
-        + "; a mixture candidate " + ", ".join(f"{d.split('_')[0]} {units['candidate', d] * 1000:.0f} ms"
+        "iteration " + ", ".join(f"{costs.ABBREVIATION[d]} {units['airl', d]:.2f} s" for d in costs.CONTROL)
+        + "; a mixture candidate " + ", ".join(f"{costs.ABBREVIATION[d]} {units['candidate', d] * 1000:.0f} ms"
                                               for d in costs.CONTROL) + ". "
         "Where FLAIR decides, the count is an upper bound: every arrival trains a new strategy. Each notebook is "
         "counted from an empty cache, so notebooks that share runs (the comparison's, the experts) are charged "
