@@ -125,19 +125,17 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
     from flair_lib.artifact.results import load_results
 
     head = ["", "## What each notebook would cost, estimated", ""]
-    found = []  # the most faithful rollout_throughput run that measured the units (an older one did not)
-    for prof in ("quick", "paper", "smoke"):
+    for prof in ("quick", "paper", "smoke"):  # the first rollout_throughput run that measured the units
         doc = load_results("rollout_throughput", prof, root=results_root / prof)
-        if doc is None:
-            continue
         try:
-            found.append((doc, costs.units_from(doc.get("values", {}))))
-        except ValueError:
-            continue
-    if not found:
+            units = costs.units_from(doc.get("values", {})) if doc is not None else None
+        except ValueError:  # made before the units were measured
+            units = None
+        if units:
+            break
+    else:
         return "\n".join(head + ["No `rollout_throughput` results with cost units yet: they are what these "
                                  "estimates are extrapolated from.", ""])
-    doc, units = found[0]
     commit = str(doc.get("environment", {}).get("git", {}).get("commit", "?"))[:8]
     lines = head + [
         "**Extrapolated, not measured**: the AIRL iterations and mixture candidates each notebook's settings ask "

@@ -17,7 +17,6 @@ Left out: scoring finished runs, recording demonstrations, the notebooks' own st
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from collections.abc import Callable
 
@@ -54,13 +53,16 @@ def _comparison(P: Profile, domain: str, batch: bool) -> Work:
     """FLAIR, then the baselines at its episodes: an AIRL per demonstration and MSRD over all of them,
     each for episodes / (n x Learning.episodes) iterations (times n strategies for MSRD), and with
     ``batch`` AIRL on all demonstrations pooled for all of FLAIR's episodes."""
+    from flair_lib.flair.baselines import matched_iterations
+
     C, lf = P.comparison, P.comparison.lifelong or P.lifelong
     n, e = C.demonstrations or SET_SIZE, P.learning.episodes
     seeds = C.seeds if domain in C.seed_domains else 1
     flair = lifelong_run(lf, domain, n)
-    its = math.ceil(flair_episodes(flair, lf, domain, e) / (n * e))
-    baselines = [_airl(domain, its) for _ in range(n)] + [_airl(domain, its * n)]
-    return [[flair] * seeds, baselines * seeds + ([_airl(domain, its * n)] if batch else [])]
+    episodes = round(flair_episodes(flair, lf, domain, e))
+    its, pooled = matched_iterations(episodes, n, e), matched_iterations(episodes, 1, e)
+    per_seed = [_airl(domain, its) for _ in range(n)] + [_airl(domain, its * n)]  # AIRL each, MSRD over n
+    return [[flair] * seeds, per_seed * seeds + ([_airl(domain, pooled)] if batch else [])]
 
 
 def _merge(works: list[Work]) -> Work:

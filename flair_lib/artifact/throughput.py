@@ -110,24 +110,45 @@ def warm_box2d_pool(domain: str, workers: int = 2) -> None:
         rollout(domain, strategies(domain, 1)[0], 2 * box2d_batch.N_GROUPS, 0, horizon=5, workers=workers)
 
 
+def _demo(domain: str, seed: int) -> Trajectories:
+    """Three rollouts of the first of ``strategies(domain, k, (32, 32), seed)``: the demonstration each
+    timing below learns or scores against (speed does not depend on what it shows)."""
+    return rollout(domain, strategies(domain, 1, hidden=(32, 32), seed=seed)[0], 3, seed)
+
+
+def _timed_airl(domain: str, demo: Trajectories, iterations: int, seed: int, episodes: int, warm_up: bool):
+    """AIRL on ``demo`` and the wall seconds of ``iterations`` of its iterations (after one untimed
+    iteration when ``warm_up``)."""
+    from flair_lib.irl.airl import AIRL, AIRLConfig
+
+    first = int(warm_up)
+    cfg = AIRLConfig(iterations=first + iterations, episodes_per_iteration=episodes)
+    model = AIRL(domain, demo.states, demo.actions, cfg, seed)
+    if warm_up:
+        model.iteration(0)
+    t0 = time.perf_counter()
+    for i in range(first, first + iterations):
+        model.iteration(i)
+    return model, time.perf_counter() - t0
+
+
+def _objective(domain: str, k: int, rollouts: int, seed: int, demo: Trajectories):
+    from flair_lib.flair.mixture import MixtureObjective
+
+    pols = strategies(domain, k, hidden=(32, 32), seed=seed)
+    return MixtureObjective(domain, pols, demo.state_samples(), rollouts=rollouts, seed=seed)
+
+
 def airl_training(iterations: int, seed: int, episodes: int = 10) -> tuple[float, float]:
     """Inverted Pendulum AIRL training throughput (rollouts, discriminator and TRPO updates, in
     environment steps per second) and the bare engine rollout of the same batches."""
-    from flair_lib.irl.airl import AIRL, AIRLConfig
-
-    pol = strategies("inverted_pendulum", 1, hidden=(32, 32), seed=seed)[0]
-    demo = rollout("inverted_pendulum", pol, 3, seed)
-    cfg = AIRLConfig(iterations=iterations, episodes_per_iteration=episodes)
-    model = AIRL("inverted_pendulum", demo.states, demo.actions, cfg, seed)
-    model.iteration(0)  # warm-up
-    h = get_domain("inverted_pendulum").horizon
+    ip = "inverted_pendulum"
+    model, dt = _timed_airl(ip, _demo(ip, seed), iterations, seed, episodes, warm_up=True)
+    h = get_domain(ip).horizon
+    train = iterations * episodes * h / dt
     t0 = time.perf_counter()
     for i in range(1, iterations + 1):
-        model.iteration(i)
-    train = iterations * episodes * h / (time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    for i in range(1, iterations + 1):
-        rollout("inverted_pendulum", model.policy, episodes, seed + i)
+        rollout(ip, model.policy, episodes, seed + i)
     bare = iterations * episodes * h / (time.perf_counter() - t0)
     return train, bare
 
@@ -136,28 +157,17 @@ def airl_iteration_seconds(domain: str, iterations: int, seed: int, episodes: in
     """Wall seconds of one AIRL iteration on ``domain`` (``episodes`` rollouts, discriminator and TRPO
     updates), averaged over ``iterations`` after a warm-up: the unit ``flair_lib.artifact.costs``
     counts trainings in."""
-    from flair_lib.irl.airl import AIRL, AIRLConfig
-
-    pol = strategies(domain, 1, hidden=(32, 32), seed=seed)[0]
-    demo = rollout(domain, pol, 3, seed)
-    cfg = AIRLConfig(iterations=iterations + 1, episodes_per_iteration=episodes)
-    model = AIRL(domain, demo.states, demo.actions, cfg, seed)
-    model.iteration(0)  # warm-up
-    t0 = time.perf_counter()
-    for i in range(1, iterations + 1):
-        model.iteration(i)
-    return (time.perf_counter() - t0) / iterations
+    _, dt = _timed_airl(domain, _demo(domain, seed), iterations, seed, episodes, warm_up=True)
+    return dt / iterations
 
 
 def candidate_seconds(domain: str, batch: int, rollouts: int, batches: int, seed: int, k: int = 3) -> float:
     """Wall seconds per mixture candidate of FLAIR's random search on ``domain`` (``batch`` candidates
     rolled out ``rollouts`` times each per batch, k-NN KL included), over ``batches`` batches: the other
     unit of ``flair_lib.artifact.costs``."""
-    from flair_lib.flair.mixture import MixtureObjective, RandomSearch, SearchConfig, search
+    from flair_lib.flair.mixture import RandomSearch, SearchConfig, search
 
-    pols = strategies(domain, k, hidden=(32, 32), seed=seed)
-    demo = rollout(domain, pols[0], 3, seed)
-    obj = MixtureObjective(domain, pols, demo.state_samples(), rollouts=rollouts, seed=seed)
+    obj = _objective(domain, k, rollouts, seed, _demo(domain, seed))
     obj(np.full((1, k), 1 / k))  # warm-up
     res = search(obj, RandomSearch(k, seed), SearchConfig(batch=batch, cap=batch * batches, epsilon=float("-inf")))
     return res.wall_s / (batch * batches)
@@ -170,18 +180,12 @@ def mixture_step_vs_new_strategy(seed: int, candidates: int = 2000, batch: int =
     the cap of ``candidates`` with no early stop: the worst case) against training one new AIRL
     strategy for ``airl_iterations`` (``episodes`` each). Wall seconds and episodes of both; both
     are measured in full, not extrapolated."""
-    from flair_lib.flair.mixture import MixtureObjective, RandomSearch, SearchConfig, search
-    from flair_lib.irl.airl import AIRL, AIRLConfig
+    from flair_lib.flair.mixture import RandomSearch, SearchConfig, search
 
-    pols = strategies("inverted_pendulum", k, hidden=(32, 32), seed=seed)
-    demo = rollout("inverted_pendulum", pols[0], 3, seed)
-    obj = MixtureObjective("inverted_pendulum", pols, demo.state_samples(), rollouts=1, seed=seed)
+    ip = "inverted_pendulum"
+    demo = _demo(ip, seed)
+    obj = _objective(ip, k, 1, seed, demo)
     res = search(obj, RandomSearch(k, seed), SearchConfig(batch=batch, cap=candidates, epsilon=float("-inf")))
-    model = AIRL("inverted_pendulum", demo.states, demo.actions,
-                 AIRLConfig(iterations=airl_iterations, episodes_per_iteration=episodes), seed)
-    t0 = time.perf_counter()
-    for i in range(airl_iterations):
-        model.iteration(i)
-    airl_s = time.perf_counter() - t0
+    _, airl_s = _timed_airl(ip, demo, airl_iterations, seed, episodes, warm_up=False)
     return {"mixture_step_s": res.wall_s, "mixture_step_episodes": float(res.episodes),
             "new_strategy_s": airl_s, "new_strategy_episodes": float(airl_iterations * episodes)}
