@@ -394,10 +394,10 @@ PROFILES: dict[str, Profile] = {
         # MSRD never ran and both BCD arms were one run (book/settings.md)
         lifelong=Lifelong(airl_iterations=_per_domain(400, 200, 200), msrd_iterations=_per_domain(20, 10, 10),
                           cap=_per_domain(300, 90, 90), table6_runs=("ip",), max_demos=6, start_msrd=2),
-        # Figure 8 at quick: the 5 base skills and 15 mixtures on IP and LL. A Bipedal Walker AIRL strategy
-        # took 21 s an iteration beside two other jobs (about 47 CPU-minutes for 200), so its 5 base
-        # strategies alone are some 4 hours; all 100 arrivals are the paper profile's (book/settings.md)
-        scalability=Scalability(domains=("inverted_pendulum", "lunar_lander"), max_demos=20, lifelong=_QUICK_SHORT),
+        # Figure 8 at quick: the 5 base skills and 15 mixtures per domain, with the comparison's short FLAIR
+        # (BW's 30 AIRL iterations keep its run near the comparison's hour); all 100 arrivals are the paper
+        # profile's (book/settings.md)
+        scalability=Scalability(max_demos=20, lifelong=_QUICK_SHORT),
         # Tables 4-5 at quick: the first 5 arrivals, FLAIR with short AIRL and MSRD. The baselines get FLAIR's
         # episodes, and a best KL above epsilon trains a new strategy, so the comparison costs some
         # 3-4 x (arrivals x AIRL iterations) iterations (IP and LL ~1 s here, BW ~5 s): BW's 30 keep it near
