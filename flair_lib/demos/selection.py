@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from flair_lib.base.seeding import seed_sequence
 from flair_lib.data import DataFormatError, DemoSet
@@ -19,7 +20,7 @@ SELECTION_VERSION = 1
 
 
 def select_successful(sk: Skills, random: float, expert: float, threshold: float, episodes: int,
-                      seed: int) -> list[int]:
+                      seed: int, progress: bool = True) -> list[int]:
     """Per skill, the index into ``sk.snapshots`` of its last snapshot whose normalised return (random
     0, expert 1) is at least ``threshold`` in *every one* of ``episodes`` rollouts (a mean let
     through walkers that fell in one rollout of five); -1 is the final policy. The final policy is
@@ -29,7 +30,8 @@ def select_successful(sk: Skills, random: float, expert: float, threshold: float
     k = len(sk.policies)
     cands = sk.snapshots + sk.policies  # the final policies last
     returns = []
-    for c in range(0, len(cands), SELECTION_CHUNK):
+    for c in tqdm(range(0, len(cands), SELECTION_CHUNK), desc=f"selection {sk.domain}", unit="chunk",
+                  disable=not progress, leave=False):
         part = cands[c : c + SELECTION_CHUNK]
         stream = seed_sequence(seed, "skill-selection") if c == 0 else seed_sequence(seed, "skill-selection", c)
         traj = rollout(sk.domain, MixturePolicy.for_candidates(part, np.eye(len(part)), repeats=episodes),
