@@ -186,6 +186,40 @@ def test_selection_keeps_the_last_fully_passing_snapshot_else_the_most_passing_c
     assert selection.select_successful(fake, 0.0, 1.0, 0.9, 4, seed=0) == [-1, -1]
 
 
+def test_an_interrupted_selection_resumes_after_its_last_finished_chunk(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from flair_lib.demos import selection
+
+    monkeypatch.setattr(selection, "SELECTION_CHUNK", 2)
+    fake = SimpleNamespace(domain="inverted_pendulum", snapshots=["s0", "s1", "s2", "s3"], policies=["f0", "f1"])
+    passes = {"s0": 2, "s1": 1, "s2": 2, "s3": 0, "f0": 0, "f1": 1}
+    rolled = []
+
+    def fake_rollout(domain, part, n, stream):
+        if len(rolled) == 2 and fail[0]:
+            raise KeyboardInterrupt  # the third chunk is interrupted
+        rolled.append(part)
+        e = n // len(part)
+        return SimpleNamespace(returns=np.array([[1.0] * min(passes[c], e) + [0.0] * (e - min(passes[c], e))
+                                                 for c in part]).ravel())
+
+    monkeypatch.setattr(selection, "rollout", fake_rollout)
+    monkeypatch.setattr(selection.MixturePolicy, "for_candidates", staticmethod(lambda part, *a, **k: part))
+    ck = tmp_path / "chunks.pt"
+    fail = [True]
+    with pytest.raises(KeyboardInterrupt):
+        selection.select_successful(fake, 0.0, 1.0, 0.9, 2, seed=0, progress=False, checkpoint=ck)
+    fail[0] = False
+    assert selection.select_successful(fake, 0.0, 1.0, 0.9, 2, seed=0, progress=False, checkpoint=ck) == [2, -1]
+    assert rolled == [["s0", "s1"], ["s2", "s3"], ["f0", "f1"]]  # the first two chunks were not rolled again
+    # a checkpoint of another selection (other rollouts per candidate) is not used
+    rolled.clear()
+    with pytest.warns(UserWarning, match="episodes"):
+        assert selection.select_successful(fake, 0.0, 1.0, 0.9, 1, seed=0, progress=False, checkpoint=ck) == [2, -1]
+    assert len(rolled) == 3
+
+
 def test_the_profiles_selection_is_made_once_and_a_choice_that_does_not_fit_is_refused(tmp_path, monkeypatch):
     from types import SimpleNamespace
 
@@ -197,7 +231,7 @@ def test_the_profiles_selection_is_made_once_and_a_choice_that_does_not_fit_is_r
     calls = []
     choice = [1, -1]
 
-    def fake_select(sk, rnd, exp_ret, threshold, episodes, seed):
+    def fake_select(sk, rnd, exp_ret, threshold, episodes, seed, progress=True, checkpoint=None):
         calls.append((rnd, exp_ret, threshold, episodes, seed))
         return choice
 

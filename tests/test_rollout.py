@@ -117,6 +117,27 @@ def test_mixture_is_weighted_sum_of_independent_samples():
     assert acts.std() == pytest.approx(np.sqrt(((np.array([0.2, 0.3, 0.5]) * sig) ** 2).sum()), rel=0.03)
 
 
+@pytest.mark.parametrize("domain,hidden", [("inverted_pendulum", (32, 32)), ("bipedal_walker", (64, 64))])
+def test_one_hot_mixtures_act_bit_for_bit_as_the_dense_path(domain, hidden):
+    # the one-hot path evaluates each network on its own copies only; cached artefacts were made
+    # by the dense path, so its actions must not differ in any bit
+    pols = [_policy(domain, k, hidden) for k in range(12)]
+    rng = np.random.default_rng(3)
+    layouts = [np.repeat(np.eye(12), 20, axis=0), np.eye(12)[rng.integers(0, 12, 150)], np.eye(12)[[0, 5] * 40]]
+    for w in layouts:
+        mix = MixturePolicy(pols, w)
+        assert mix._groups is not None
+        obs = rng.normal(size=(len(w), get_domain(domain).obs_dim)).astype(np.float32) * 2
+        dense = MixturePolicy(pols, w)
+        dense._groups = None
+        for det in (True, False):
+            a = mix.act(obs, torch_generator(1, "mix"), deterministic=det)
+            b = dense.act(obs, torch_generator(1, "mix"), deterministic=det)
+            np.testing.assert_array_equal(a, b)
+    assert MixturePolicy(pols, np.eye(12)[:10])._groups is None  # too few copies: the dense path
+    assert MixturePolicy(pols, np.full((100, 12), 1 / 12))._groups is None
+
+
 def test_for_candidates_layout():
     pols = [_policy("inverted_pendulum", k) for k in range(2)]
     mix = MixturePolicy.for_candidates(pols, np.array([[1.0, 0.0], [0.0, 1.0]]), repeats=3)

@@ -31,6 +31,9 @@ class BenchSettings:
     flair_airl_iterations: int = 600  # ... against one new AIRL strategy at the paper's IP budget
     sweep_tasks: int = 4  # independent trainings (IP TRPO experts) on 2 local task workers against 1 ...
     sweep_iterations: int = 15  # ... of this many iterations each
+    selection_candidates: int = 256  # snapshot selection's chunk: this many one-hot candidates ...
+    selection_repeats: int = 20  # ... of this many rollouts each
+    selection_steps: int = 10  # timed policy calls (the dense path takes about 1 s each)
     seed: int = 0
 
 
@@ -88,6 +91,10 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
           f"({s.flair_airl_iterations} iterations), both in full ...")
     fast = tp.mixture_step_vs_new_strategy(s.seed, s.flair_candidates, airl_iterations=s.flair_airl_iterations)
     v.update({f"ip_flair_{k}": val for k, val in fast.items()})
+    print(f"Selection's policy calls: {s.selection_candidates} one-hot candidates x {s.selection_repeats} copies, "
+          "one network per copy against every network on every copy ...")
+    v["selection_one_hot_calls_per_s"], v["selection_dense_calls_per_s"] = tp.one_hot_act(
+        s.selection_candidates, s.selection_repeats, s.selection_steps, s.seed)
     print(f"Sweep: {s.sweep_tasks} IP expert trainings ({s.sweep_iterations} iterations) on 1 task worker, then 2 ...")
     v["sweep_one_worker_s"] = sweep_seconds(1, s.sweep_tasks, s.sweep_iterations, s.seed)
     v["sweep_two_workers_s"] = sweep_seconds(2, s.sweep_tasks, s.sweep_iterations, s.seed)
@@ -105,6 +112,7 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         "ip_new_strategy_over_mixture_step_wall": fast["new_strategy_s"] / fast["mixture_step_s"],
         "ip_new_strategy_over_mixture_step_episodes": fast["new_strategy_episodes"] / fast["mixture_step_episodes"],
         "sweep_two_over_one_worker": v["sweep_one_worker_s"] / v["sweep_two_workers_s"],
+        "selection_one_hot_over_dense_calls": v["selection_one_hot_calls_per_s"] / v["selection_dense_calls_per_s"],
     }
     targets = {
         "ip_physics_limit_over_engine": ("<=", 1.5),
@@ -113,6 +121,7 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         "ip_rollout_over_airl_training": ("<=", 2.0),
         "ip_airl_over_imitation_reference": (">=", 5.0),
         "sweep_two_over_one_worker": (">=", 1.7),
+        "selection_one_hot_over_dense_calls": (">=", 20.0),
     }
     met = {k: (ratios[k] <= t if op == "<=" else ratios[k] >= t) for k, (op, t) in targets.items()}
     return {"values": v, "ratios": ratios, "targets": {k: list(t) for k, t in targets.items()}, "met": met}
@@ -125,7 +134,8 @@ def main(out: Path = Path("results/bench.json"), settings: BenchSettings = Bench
     write_json_atomic(out, doc)
     print(f"\n{'measurement':40s} {'value':>12s}")
     for k, val in res["values"].items():
-        unit = "steps/s" if k.endswith("steps_per_s") else ("s" if k.endswith("_s") else "episodes")
+        unit = next((u for end, u in (("steps_per_s", "steps/s"), ("calls_per_s", "calls/s"), ("_s", "s"))
+                     if k.endswith(end)), "episodes")
         print(f"{k:40s} {val:12,.1f} {unit}")
     print(f"\n{'ratio':40s} {'value':>8s}  target")
     for k, val in res["ratios"].items():

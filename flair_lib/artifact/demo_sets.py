@@ -109,15 +109,18 @@ def selection_key(domain: str, profile: str) -> str:
                         [skills_key(domain, profile), expert_key(domain, expert_config(domain, profile), p.seed)])
 
 
-def _selected(sk: demos_mod.Skills, domain: str, profile: str, rnd: float, exp_ret: float) -> list[int]:
-    """``select_successful`` of the profile, cached: on Bipedal Walker at quick its 2,200 rollouts take
-    over 15 minutes, and every notebook that loads the skills needs the choice."""
+def _selected(sk: demos_mod.Skills, domain: str, profile: str, rnd: float, exp_ret: float,
+              progress: bool = True) -> list[int]:
+    """``select_successful`` of the profile, cached and checkpointed by chunk: on Bipedal Walker at
+    quick its 2,200 rollouts take over 15 minutes, and every notebook that loads the skills needs the
+    choice."""
     p = get_profile(profile)
     d = p.demos
     entry = Entry("selection", selection_key(domain, profile))
 
-    def build(_):
-        chosen = select_successful(sk, rnd, exp_ret, d.success_threshold[domain], d.selection_episodes, p.seed)
+    def build(work):
+        chosen = select_successful(sk, rnd, exp_ret, d.success_threshold[domain], d.selection_episodes, p.seed,
+                                   progress=progress, checkpoint=work / "chunks.pt")
         return {"selection": {"chosen": torch.tensor(chosen, dtype=torch.int64)}}, {"domain": domain}
 
     tensors, _, _ = load_or_build(entry, build)
@@ -147,7 +150,7 @@ def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills
     expert, rnd, exp_ret = expert_and_reference_returns(domain, profile, progress)
     sk = demos_mod.train_skills(domain, skill_config(domain, profile), p.seed, init=expert, progress=progress,
                                 init_key=expert_key(domain, expert_config(domain, profile), p.seed))
-    chosen = _selected(sk, domain, profile, rnd, exp_ret)
+    chosen = _selected(sk, domain, profile, rnd, exp_ret, progress)
     sk.selected, sk.reference = chosen, (rnd, exp_ret)
     sk.policies = [sk.snapshots[j] if j >= 0 else sk.policies[k] for k, j in enumerate(chosen)]
     return sk

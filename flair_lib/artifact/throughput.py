@@ -35,6 +35,26 @@ def random_mixture(domain: str, n: int, k: int = 5, seed: int = 0) -> MixturePol
     return MixturePolicy(strategies(domain, k, seed=seed), w / w.sum(axis=1, keepdims=True))
 
 
+def one_hot_act(candidates: int, repeats: int, steps: int, seed: int = 0,
+                hidden=(32, 32)) -> tuple[float, float]:
+    """Policy calls per second of snapshot selection's layout (``candidates`` IP networks, each
+    acting for its own ``repeats`` copies): the one-hot path, and the dense path (every network on
+    every copy) that it replaced."""
+    pols = strategies("inverted_pendulum", candidates, hidden, seed)
+    mix = MixturePolicy.for_candidates(pols, np.eye(candidates), repeats=repeats)
+    dense = MixturePolicy.for_candidates(pols, np.eye(candidates), repeats=repeats)
+    dense._groups = None
+    obs = rng(seed, "bench-obs").normal(size=(candidates * repeats, 4)).astype(np.float32)
+    rates = []
+    for m in (mix, dense):
+        g = torch_generator(seed, "bench-act")
+        t = time.perf_counter()
+        for _ in range(steps):
+            m.act(obs, g)
+        rates.append(steps / (time.perf_counter() - t))
+    return rates[0], rates[1]
+
+
 def timed(fn, *args, **kwargs):
     t0 = time.perf_counter()
     out = fn(*args, **kwargs)

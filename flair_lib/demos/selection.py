@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import warnings
+from pathlib import Path
+
 import numpy as np
+import torch
 from tqdm.auto import tqdm
 
+from flair_lib.base.cache import load_checkpoint, save_checkpoint
 from flair_lib.base.seeding import seed_sequence
 from flair_lib.data import DataFormatError, DemoSet
 from flair_lib.demos.diayn import Skills
@@ -20,23 +25,33 @@ SELECTION_VERSION = 1
 
 
 def select_successful(sk: Skills, random: float, expert: float, threshold: float, episodes: int,
-                      seed: int, progress: bool = True) -> list[int]:
+                      seed: int, progress: bool = True, checkpoint: Path | None = None) -> list[int]:
     """Per skill, the index into ``sk.snapshots`` of its last snapshot whose normalised return (random
     0, expert 1) is at least ``threshold`` in *every one* of ``episodes`` rollouts (a mean let
     through walkers that fell in one rollout of five); -1 is the final policy. The final policy is
     kept when it passes; when nothing of the skill passes, its candidate with the most passing
     rollouts is kept (the latest among ties), so a skill that solves the task most of the time is
-    not replaced by a final policy that rarely does."""
+    not replaced by a final policy that rarely does.
+
+    With ``checkpoint`` (a file), the returns of each finished chunk of candidates are saved there,
+    and a call that finds them resumes after the last one."""
     k = len(sk.policies)
     cands = sk.snapshots + sk.policies  # the final policies last
-    returns = []
-    for c in tqdm(range(0, len(cands), SELECTION_CHUNK), desc=f"selection {sk.domain}", unit="chunk",
-                  disable=not progress, leave=False):
+    returns = _resume(checkpoint, len(cands), episodes)
+    chunks = range(0, len(cands), SELECTION_CHUNK)
+    bar = tqdm(total=len(chunks), initial=len(returns), desc=f"selection {sk.domain}", unit="chunk",
+               disable=not progress, leave=False)
+    for c in chunks[len(returns):]:
         part = cands[c : c + SELECTION_CHUNK]
         stream = seed_sequence(seed, "skill-selection") if c == 0 else seed_sequence(seed, "skill-selection", c)
         traj = rollout(sk.domain, MixturePolicy.for_candidates(part, np.eye(len(part)), repeats=episodes),
                        len(part) * episodes, stream)
         returns.append(traj.returns.reshape(len(part), episodes))
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, {"candidates": len(cands), "episodes": episodes, "chunk": SELECTION_CHUNK,
+                                         "returns": [torch.from_numpy(r) for r in returns]})
+        bar.update()
+    bar.close()
     passes = (normalised(np.concatenate(returns), random, expert) >= threshold).sum(axis=1)
     chosen = []
     for z in range(k):
@@ -51,6 +66,24 @@ def select_successful(sk: Skills, random: float, expert: float, threshold: float
             best = max(reversed(mine), key=lambda j: passes[j])  # reversed: ties go to the latest
         chosen.append(-1 if best == final else best)
     return chosen
+
+
+def _resume(checkpoint: Path | None, candidates: int, episodes: int) -> list[np.ndarray]:
+    """The chunks' returns a checkpoint holds, or none when there is none or it is of another selection."""
+    state = load_checkpoint(checkpoint) if checkpoint is not None else None
+    if state is None:
+        return []
+    want = {"candidates": candidates, "episodes": episodes, "chunk": SELECTION_CHUNK}
+    got = {f: state.get(f) for f in want}
+    parts = state.get("returns")
+    sizes = [min(SELECTION_CHUNK, candidates - c) for c in range(0, candidates, SELECTION_CHUNK)]
+    shapes_ok = isinstance(parts, list) and len(parts) <= len(sizes) and all(
+        isinstance(r, torch.Tensor) and tuple(r.shape) == (n, episodes) for r, n in zip(parts, sizes, strict=False))
+    if got != want or not shapes_ok:
+        warnings.warn(f"{checkpoint}: fields {sorted(want)}: expected {want} and one (chunk, {episodes}) array of "
+                      f"returns per finished chunk, found {got}; starting the selection over", stacklevel=3)
+        return []
+    return [r.numpy() for r in parts]
 
 
 def failed_trajectories(ds: DemoSet, random: float, expert: float, threshold: float) -> list[dict]:

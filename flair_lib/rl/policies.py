@@ -119,10 +119,20 @@ class StackedMLP:
 
     @torch.no_grad()
     def means(self, obs: torch.Tensor) -> torch.Tensor:
-        h = obs.unsqueeze(0).expand(self.k, *obs.shape)
-        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+        return self._forward(obs.unsqueeze(0).expand(self.k, *obs.shape), self.weights, self.biases)
+
+    @torch.no_grad()
+    def group_means(self, obs: torch.Tensor, which: torch.Tensor | None = None) -> torch.Tensor:
+        """``(G, c, in) -> (G, c, out)``: group g's observations through network ``which[g]`` only
+        (all K in order when ``which`` is None)."""
+        if which is None:
+            return self._forward(obs, self.weights, self.biases)
+        return self._forward(obs, [w[which] for w in self.weights], [b[which] for b in self.biases])
+
+    def _forward(self, h: torch.Tensor, weights, biases) -> torch.Tensor:
+        for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
             h = torch.baddbmm(b, h, w)
-            if i < len(self.weights) - 1:
+            if i < len(weights) - 1:
                 h = self.act_fn(h)
         return h
 
@@ -143,6 +153,7 @@ class MixturePolicy:
             raise ValueError("weights: expected finite non-negative values")
         self.weights = w
         self._w = torch.as_tensor(w, dtype=torch.float32)
+        self._groups = _one_hot_groups(w, len(self.policies))
 
     @classmethod
     def for_candidates(cls, policies, candidates: np.ndarray, repeats: int = 1) -> MixturePolicy:
@@ -157,6 +168,8 @@ class MixturePolicy:
     @torch.no_grad()
     def act(self, obs: np.ndarray, generator: torch.Generator | None = None, deterministic: bool = False):
         o = torch.as_tensor(obs, dtype=torch.float32)
+        if self._groups is not None and o.shape[0] == self._w.shape[0]:
+            return self._act_one_hot(o, generator, deterministic)
         mu = self.stack.means(o)  # (K, N, A)
         if not deterministic:
             mu = mu + torch.randn(mu.shape, generator=generator) * self.stack.std[:, None, :]
@@ -164,6 +177,40 @@ class MixturePolicy:
         if w.shape[0] != o.shape[0]:
             raise ValueError(f"weights are for {w.shape[0]} environments, got {o.shape[0]} observations")
         return torch.einsum("nk,kna->na", w, mu).numpy()
+
+    def _act_one_hot(self, o: torch.Tensor, generator, deterministic: bool) -> np.ndarray:
+        # Every copy follows one strategy (snapshot selection: 1,010 candidates at once). The dense
+        # path evaluates all K networks on all N copies, K times the work (1.1 s a step at K = 256);
+        # this evaluates each network on its own copies only. The actions are bit for bit the dense
+        # path's (tests/test_rollout.py): each group is padded to at least GROUP_ROWS rows, because
+        # the BLAS rounds a matrix of few rows differently, and the noise is still drawn as (K, N, A).
+        group, rank, which, rows = self._groups
+        x = o.new_zeros((len(which), rows, o.shape[1]))
+        x[group, rank] = o
+        out = self.stack.group_means(x, which)[group, rank]
+        if not deterministic:
+            owner = which[group]
+            noise = torch.randn((self.stack.k, o.shape[0], out.shape[1]), generator=generator)
+            out = out + noise[owner, torch.arange(o.shape[0])] * self.stack.std[owner]
+        return out.numpy()
+
+
+# rows of the smallest matrix the one-hot path multiplies (see ``MixturePolicy._act_one_hot``)
+GROUP_ROWS = 64
+
+
+def _one_hot_groups(w: np.ndarray, k: int):
+    """For ``(N, K)`` weights whose every row is one-hot and ``N >= GROUP_ROWS``: ``(group (N,), rank
+    (N,), which (G,), rows)``, copy n being row ``rank[n]`` of group ``group[n]``, which follows
+    strategy ``which[group[n]]``; ``rows`` the padded rows per group. None for any other weights."""
+    if w.ndim != 2 or w.shape[0] < GROUP_ROWS or not (np.isin(w, (0.0, 1.0)).all() and (w.sum(axis=1) == 1).all()):
+        return None
+    owner = w.argmax(axis=1)
+    which, group, counts = np.unique(owner, return_inverse=True, return_counts=True)
+    order = np.argsort(group, kind="stable")
+    rank = np.empty(len(owner), np.int64)
+    rank[order] = np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts)
+    return (torch.as_tensor(group), torch.as_tensor(rank), torch.as_tensor(which), max(int(counts.max()), GROUP_ROWS))
 
 
 @torch.no_grad()
