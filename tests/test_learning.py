@@ -215,3 +215,30 @@ def test_airl_learning_curves_declares_its_trainings_once(monkeypatch):
     _, _, built = train_airl("inverted_pendulum", states, actions, P.learning.airl_config("inverted_pendulum"),
                              seed=P.seed, progress=False)
     assert not built
+
+
+def test_figure9_declares_one_training_per_demonstration_once(monkeypatch):
+    """Figure 9's per-demonstration AIRL trainings are tasks: all of them before they are cached, none
+    after, and ``compute``'s strategies then load from the cache."""
+    from flair_lib.artifact import parallel
+    from flair_lib.artifact.profiles import get_profile
+    from flair_lib.artifact.studies import figure9_threshold_roc as study
+
+    P, declared, run_serially = get_profile("smoke"), [], parallel.run_serially
+
+    def serially(fn, tasks, desc="tasks"):
+        declared.append(sorted(tasks))
+        run_serially(fn, tasks, desc)
+
+    from conftest import make_demoset
+
+    ds = make_demoset(n_demos=3, per_demo=1, domain=study.DOMAIN)  # in this test's own empty cache
+    monkeypatch.setattr(study.experiments, "load_demos", lambda *a, **k: ds)
+    monkeypatch.setattr(study.parallel, "run_tasks", serially)
+    monkeypatch.setattr(study.parallel, "run_serially", serially)
+    study.prepare(P)
+    study.prepare(P)
+    assert declared == [["AIRL demo 0", "AIRL demo 1", "AIRL demo 2"], []]
+    cfg = study.experiments.config_from_profile(study.DOMAIN, P.name)
+    _, _, built = train_airl(study.DOMAIN, *ds.transitions(2), cfg.airl, seed=P.seed, progress=False)
+    assert not built

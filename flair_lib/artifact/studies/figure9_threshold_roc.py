@@ -6,12 +6,13 @@ import numpy as np
 import pandas as pd
 from sklearn.metrics import roc_auc_score, roc_curve
 
-from flair_lib.artifact import experiments
-from flair_lib.artifact.profiles import Profile
+from flair_lib.artifact import experiments, parallel
+from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import Result
+from flair_lib.base.cache import Entry
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair.threshold import threshold_cases
-from flair_lib.irl.train import train_airl
+from flair_lib.irl.train import airl_key, train_airl
 
 DOMAIN = "inverted_pendulum"
 
@@ -32,6 +33,27 @@ def _auc_interval(y: np.ndarray, score: np.ndarray, seed: int, n: int = 1000) ->
     return float(lo), float(hi)
 
 
+def _strategy(P: Profile, i: int, progress: bool = True):
+    """The AIRL strategy of demonstration ``i`` (cached training)."""
+    cfg = experiments.config_from_profile(DOMAIN, P.name)
+    states, actions = experiments.load_demos(DOMAIN, "diayn", P.name).transitions(i)
+    return train_airl(DOMAIN, states, actions, cfg.airl, P.seed, progress=progress, label=f"AIRL demo {i}")[0].policy
+
+
+def _train_task(profile: str, i: int) -> None:
+    _strategy(get_profile(profile), i, progress=False)
+
+
+def prepare(P: Profile) -> None:
+    """Every demonstration's AIRL training that is not cached yet, side by side
+    (``Comparison.parallel``); ``compute`` then loads them."""
+    cfg = experiments.config_from_profile(DOMAIN, P.name)
+    ds = experiments.load_demos(DOMAIN, "diayn", P.name)
+    tasks = {f"AIRL demo {i}": {"profile": P.name, "i": i} for i in range(ds.n_demonstrations)
+             if not Entry("airl", airl_key(DOMAIN, *ds.transitions(i), cfg.airl, P.seed)).exists()}
+    parallel.runner(P.comparison.parallel)(_train_task, tasks, "AIRL trainings")
+
+
 def compute(P: Profile) -> Result:
     """The cases (``flair.threshold``) on Inverted Pendulum's demonstrations with their own AIRL
     strategies, and the ROC of the best mixture's KL as the score (with a bootstrap interval of
@@ -40,8 +62,8 @@ def compute(P: Profile) -> Result:
     cfg = experiments.config_from_profile(DOMAIN, P.name)
     ds = experiments.load_demos(DOMAIN, "diayn", P.name)
     demos = [ds.transitions(i) for i in range(ds.n_demonstrations)]
-    strategies = [train_airl(DOMAIN, s, a, cfg.airl, P.seed, label=f"AIRL demo {i}")[0].policy
-                  for i, (s, a) in enumerate(demos)]
+    prepare(P)
+    strategies = [_strategy(P, i) for i in range(len(demos))]
     cases = pd.DataFrame(threshold_cases(DOMAIN, demos, strategies, cfg, L.roc_pools, L.roc_max_pool, P.seed))
     res.log("cases", cases.to_dict(orient="records"))
     res.log("n_cases", len(cases))
