@@ -31,6 +31,7 @@ class BenchSettings:
     flair_airl_iterations: int = 600  # ... against one new AIRL strategy at the paper's IP budget
     sweep_tasks: int = 4  # independent trainings (IP TRPO experts) on 2 local task workers against 1 ...
     sweep_iterations: int = 15  # ... of this many iterations each
+    sweep_repeats: int = 2  # runs of each arm, alternating; the faster counts
     selection_candidates: int = 256  # snapshot selection's chunk: this many one-hot candidates ...
     selection_repeats: int = 20  # ... of this many rollouts each
     selection_steps: int = 10  # timed policy calls (the dense path takes about 1 s each)
@@ -95,9 +96,14 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
           "one network per copy against every network on every copy ...")
     v["selection_one_hot_calls_per_s"], v["selection_dense_calls_per_s"] = tp.one_hot_act(
         s.selection_candidates, s.selection_repeats, s.selection_steps, s.seed)
-    print(f"Sweep: {s.sweep_tasks} IP expert trainings ({s.sweep_iterations} iterations) on 1 task worker, then 2 ...")
-    v["sweep_one_worker_s"] = sweep_seconds(1, s.sweep_tasks, s.sweep_iterations, s.seed)
-    v["sweep_two_workers_s"] = sweep_seconds(2, s.sweep_tasks, s.sweep_iterations, s.seed)
+    print(f"Sweep: {s.sweep_tasks} IP expert trainings ({s.sweep_iterations} iterations) on 1 task worker, then 2, "
+          f"{s.sweep_repeats} times ...")
+    # each arm twice, alternating, and its faster run: single runs varied by a quarter (book/reproducing.md)
+    runs = {w: [] for w in (1, 2)}
+    for _ in range(s.sweep_repeats):
+        for w in runs:
+            runs[w].append(sweep_seconds(w, s.sweep_tasks, s.sweep_iterations, s.seed))
+    v["sweep_one_worker_s"], v["sweep_two_workers_s"] = min(runs[1]), min(runs[2])
     ratios = {
         "ip_physics_limit_over_engine": v["ip_physics_limit_steps_per_s"] / v["ip_engine_mixture_steps_per_s"],
         "ip_engine_over_naive": v["ip_engine_mixture_steps_per_s"] / v["ip_naive_steps_per_s"],
