@@ -12,9 +12,10 @@ from flair_lib.artifact.studies import figure8_scalability as f8
 TRUTH = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.5, 0.5, 0], [0.2, 0.3, 0.5]], float)
 
 
-def _learner(order, pure, weights, decisions):
+def _learner(order, pure, weights, decisions, new_kl=None):
+    new_kl = new_kl or [None] * len(decisions)
     return SimpleNamespace(demo_ids=order, pure=pure, weights=[np.asarray(w, float) for w in weights],
-                           records=[{"decision": d} for d in decisions])
+                           records=[{"decision": d, "new_kl": k} for d, k in zip(decisions, new_kl, strict=True)])
 
 
 def test_recovered_weights_map_each_strategy_to_its_source_demonstration():
@@ -38,8 +39,10 @@ def test_a_decision_is_right_when_it_matches_what_the_known_strategies_can_expla
     # bases 0 and 1 arrive, then mixture 3 (explainable: a mixture is right), then base 2 wrongly
     # taken as a mixture, then mixture 4 as a new strategy (skill 2 still unknown: right)
     lr = _learner([0, 1, 3, 2, 4], pure=[0, 1, 4], weights=[[1, 0, 0]] * 5,
-                  decisions=["new strategy", "new strategy", "mixture", "mixture", "new strategy"])
+                  decisions=["new strategy", "new strategy", "mixture", "mixture", "new strategy"],
+                  new_kl=[None, 3.0, None, 9.0, 2.0])  # arrival 3 trained a strategy and kept the mixture
     d = f8.decisions(lr, TRUTH, tol=0.1)
+    assert d["trained"].tolist() == [False, True, False, True, True]
     assert d["right decision"].tolist() == ["new strategy", "new strategy", "mixture", "new strategy", "new strategy"]
     assert d["correct"].tolist() == [True, True, True, False, True]
     assert d["base"].tolist() == [True, True, False, True, False]

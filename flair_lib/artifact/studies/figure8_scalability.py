@@ -57,7 +57,9 @@ def decisions(learner, truth: np.ndarray, tol: float) -> pd.DataFrame:
         right = "mixture" if gap <= tol else "new strategy"
         made = learner.records[pos]["decision"]
         rows.append({"position": pos, "demo": demo, "base": bool(truth[demo].max() == 1.0), "decision": made,
-                     "right decision": right, "correct": made == right, "closest mixture L1": gap})
+                     "right decision": right, "correct": made == right, "closest mixture L1": gap,
+                     # a new strategy trained, then dropped for a mixture that explained the demonstration better
+                     "trained": learner.records[pos].get("new_kl") is not None})
     return pd.DataFrame(rows)
 
 
@@ -112,6 +114,8 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
                 int(((rows.decision == "new strategy") & (rows["right decision"] == "mixture")).sum()))
         res.log(f"{short}.decisions.mixture_when_new_was_right",
                 int(((rows.decision == "mixture") & (rows["right decision"] == "new strategy")).sum()))
+        res.log(f"{short}.decisions.trained_new_strategy", int(rows["trained"].sum()))
+        res.log(f"{short}.decisions.trained_then_dropped", int((rows["trained"] & (rows.decision == "mixture")).sum()))
         res.log(f"{short}.wall_s", float(sum(r["wall_s"] for r in learner.records)))
         refs[domain] = ref = reference(P, domain, test)
         for m, vals in ref.items():
