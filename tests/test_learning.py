@@ -242,3 +242,29 @@ def test_figure9_declares_one_training_per_demonstration_once(monkeypatch):
     cfg = study.experiments.config_from_profile(study.DOMAIN, P.name)
     _, _, built = train_airl(study.DOMAIN, *ds.transitions(2), cfg.airl, seed=P.seed, progress=False)
     assert not built
+
+
+def test_figure9_cases_are_cached_once_and_come_back_as_they_were_made(monkeypatch):
+    from conftest import make_demoset
+
+    from flair_lib.artifact.profiles import get_profile
+    from flair_lib.artifact.studies import figure9_threshold_roc as study
+
+    P = get_profile("smoke")
+    ds = make_demoset(n_demos=3, per_demo=1, domain=study.DOMAIN)
+    monkeypatch.setattr(study.experiments, "load_demos", lambda *a, **k: ds)
+    made = [{"demo": 0, "pool": [1, 2], "best mixture KL": 1.25, "new strategy KL": float("inf"),
+             "new is better": False, "episodes": 6},
+            {"demo": 1, "pool": [0], "best mixture KL": 3.5, "new strategy KL": 0.1, "new is better": True,
+             "episodes": 1}]
+    calls = []
+
+    def fake_cases(*a, checkpoint=None):
+        calls.append(checkpoint)
+        return made
+
+    monkeypatch.setattr(study, "threshold_cases", fake_cases)
+    first = study._cases(P, None, None)
+    second = study._cases(P, None, None)
+    assert len(calls) == 1 and calls[0].name == "cases.pt"  # the build checkpoints into its work folder
+    assert first.to_dict(orient="records") == made == second.to_dict(orient="records")

@@ -20,7 +20,7 @@ def test_reference_returns_are_the_random_and_expert_means_of_their_own_streams(
     assert exp != rnd
 
 
-def test_threshold_cases_search_every_pool_of_the_other_strategies():
+def test_threshold_cases_search_every_pool_of_the_other_strategies(tmp_path, monkeypatch):
     from flair_lib.data import DemoSet
     from flair_lib.flair import FlairConfig
     from flair_lib.flair.mixture import SearchConfig
@@ -46,6 +46,26 @@ def test_threshold_cases_search_every_pool_of_the_other_strategies():
     assert rows == threshold_cases("inverted_pendulum", [ds.transitions(i) for i in range(3)], pols, cfg, 2, 2, 0)
     with pytest.raises(ValueError, match="one per demonstration"):
         threshold_cases("inverted_pendulum", [ds.transitions(0)], pols, cfg, 1, 1, 0)
+    # interrupted in its fourth search, then resumed: the three cases saved are not searched again
+    from flair_lib.flair import threshold
+
+    real, calls, dying = threshold.search, [], [True]
+
+    def dies_on_fourth(*a, **k):
+        calls.append(1)
+        if dying[0] and len(calls) == 4:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    ck = tmp_path / "cases.pt"
+    monkeypatch.setattr(threshold, "search", dies_on_fourth)
+    with pytest.raises(KeyboardInterrupt):
+        threshold_cases("inverted_pendulum", [ds.transitions(i) for i in range(3)], pols, cfg, 2, 2, 0, checkpoint=ck)
+    calls.clear()
+    dying[0] = False
+    assert threshold_cases("inverted_pendulum", [ds.transitions(i) for i in range(3)], pols, cfg, 2, 2, 0,
+                           checkpoint=ck) == rows
+    assert len(calls) == 3  # only the three cases after the saved ones were searched
 
 
 def test_the_questionnaire_rates_every_policy_repeats_times_in_a_shuffled_order():

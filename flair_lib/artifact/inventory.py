@@ -11,6 +11,7 @@ from flair_lib import flair
 from flair_lib.artifact import demo_sets, experiments
 from flair_lib.artifact.demo_sets import StaleDataset
 from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.studies import figure9_threshold_roc as figure9
 from flair_lib.base.cache import Entry
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.data import DataFormatError
@@ -33,7 +34,7 @@ def current_version(kind: str) -> int:
                 "strike_mix": mixing.MIXING_VERSION,
                 "scratch": user_study.SCRATCH_VERSION, "tt_airl": robot_airl.TT_AIRL_VERSION,
                 "baseline": baselines.BASELINE_VERSION, "infogail": infogail.INFOGAIL_VERSION,
-                "selection": SELECTION_VERSION,
+                "selection": SELECTION_VERSION, "figure9_cases": figure9.CASES_VERSION,
                 **{f"set-{w}": v for w, v in diayn.SET_VERSIONS.items()}}
     if kind not in versions:
         raise KeyError(f"unknown artefact kind {kind!r}; expected one of {sorted(versions)}")
@@ -130,6 +131,10 @@ def artefacts(profile: str) -> list[dict]:
     rows += [_entry("strike", name, key) for name, key in zip(STRIKES, keys, strict=True)]
     rows.append(_entry("strike_mix", "all four, mixing phase",
                        mixing.mixing_key(keys, t.warm_start(), t.mixing(), p.seed)))
+    try:
+        rows.append(_entry("figure9_cases", "Figure 9's cases (IP)", figure9.cases_key(p)))
+    except DataFormatError:
+        rows.append(_row("figure9_cases", "Figure 9's cases (IP)", None, "waits for the IP demonstrations (make data)"))
     waits = {"scratch": ("per participant", "the participants' demonstrations"),
              "tt_airl": ("per participant", "the participants' demonstrations"),
              "baseline": ("AIRL / MSRD at FLAIR's budget", "FLAIR's runs (their episode count)"),

@@ -8,8 +8,11 @@ explains the demonstration better than any mixture of the pool.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
+from flair_lib.base.cache import load_checkpoint, save_checkpoint
 from flair_lib.base.seeding import int_seed, rng
 from flair_lib.flair.lifelong import FlairConfig
 from flair_lib.flair.mixture import MixtureObjective, SearchConfig, make_optimiser, search
@@ -17,10 +20,14 @@ from flair_lib.rl.policies import GaussianMLPPolicy
 
 
 def threshold_cases(domain: str, demos: list[tuple[np.ndarray, np.ndarray]], strategies: list[GaussianMLPPolicy],
-                    cfg: FlairConfig, pools: int, max_pool: int, seed: int) -> list[dict]:
+                    cfg: FlairConfig, pools: int, max_pool: int, seed: int,
+                    checkpoint: Path | None = None) -> list[dict]:
     """One row per (demonstration, pool): ``demo``, ``pool`` (strategy indices), ``best mixture
     KL``, ``new strategy KL``, ``new is better``, ``episodes``. ``demos[i]`` is demonstration i's
-    ``(states (N, T + 1, d), actions)`` and ``strategies[i]`` the AIRL policy trained on it."""
+    ``(states (N, T + 1, d), actions)`` and ``strategies[i]`` the AIRL policy trained on it.
+
+    With ``checkpoint`` (a file), the rows are saved after each case, and a call that finds them
+    searches only the cases after the last one saved (at paper, 40 searches of 2,000 candidates)."""
     n = len(demos)
     if len(strategies) != n or n < 2:
         raise ValueError(f"strategies: expected one per demonstration (at least 2), got {len(strategies)} for {n}")
@@ -32,15 +39,23 @@ def threshold_cases(domain: str, demos: list[tuple[np.ndarray, np.ndarray]], str
     new_kl = [float(objective(i, [strategies[i]], "new")(np.ones((1, 1)))[0]) for i in range(n)]
     no_stop = SearchConfig(batch=cfg.search.batch, cap=cfg.search.cap, epsilon=float("-inf"))
     pick = rng(seed, "figure9", "pools")
-    rows = []
+    state = load_checkpoint(checkpoint) if checkpoint is not None else None
+    rows = list(state["rows"]) if state is not None else []
     for i in range(n):
         others = [j for j in range(n) if j != i]
         for p in range(pools):
             size = int(pick.integers(1, min(max_pool, len(others)) + 1))
             pool = sorted(int(j) for j in pick.choice(others, size=size, replace=False))
+            if i * pools + p < len(rows):  # done before: the pool draws above still keep the stream in step
+                if rows[i * pools + p]["pool"] != pool:
+                    raise ValueError(f"{checkpoint}: field 'rows': case {i * pools + p} has pool "
+                                     f"{rows[i * pools + p]['pool']}, expected {pool}; delete the file")
+                continue
             res = search(objective(i, [strategies[j] for j in pool], "pool", p),
                          make_optimiser(cfg.optimiser, size, int_seed(seed, "figure9", "opt", i, p),
                                         batch=cfg.search.batch), no_stop)
             rows.append({"demo": i, "pool": pool, "best mixture KL": res.best_kl, "new strategy KL": new_kl[i],
-                         "new is better": new_kl[i] < res.best_kl, "episodes": res.episodes})
+                         "new is better": bool(new_kl[i] < res.best_kl), "episodes": int(res.episodes)})
+            if checkpoint is not None:
+                save_checkpoint(checkpoint, {"rows": rows})
     return rows

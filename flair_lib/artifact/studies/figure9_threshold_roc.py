@@ -4,17 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import torch
 from sklearn.metrics import roc_auc_score, roc_curve
 
 from flair_lib.artifact import experiments, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import Result
-from flair_lib.base.cache import Entry
+from flair_lib.base.cache import Entry, artefact_key, load_or_build
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair.threshold import threshold_cases
 from flair_lib.irl.train import airl_key, train_airl
 
 DOMAIN = "inverted_pendulum"
+# the version of what ``_cases`` computes (its cache entries: kind "figure9_cases")
+CASES_VERSION = 1
 
 
 def _auc(y: np.ndarray, score: np.ndarray) -> float:
@@ -54,17 +57,49 @@ def prepare(P: Profile) -> None:
     parallel.runner(P.comparison.parallel)(_train_task, tasks, "AIRL trainings")
 
 
+def cases_key(P: Profile) -> str:
+    """The key of the cases: the search settings, the pools and seed, and every strategy's AIRL key
+    (which holds its demonstration's content)."""
+    cfg = experiments.config_from_profile(DOMAIN, P.name)
+    ds = experiments.load_demos(DOMAIN, "diayn", P.name)
+    airl = [airl_key(DOMAIN, *ds.transitions(i), cfg.airl, P.seed) for i in range(ds.n_demonstrations)]
+    return artefact_key("figure9_cases", CASES_VERSION,
+                        {"domain": DOMAIN, "search": cfg.search, "optimiser": cfg.optimiser, "rollouts": cfg.rollouts,
+                         "pools": P.lifelong.roc_pools, "max_pool": P.lifelong.roc_max_pool, "seed": P.seed}, airl)
+
+
+def _cases(P: Profile, demos, strategies) -> pd.DataFrame:
+    """``threshold_cases`` of the profile, cached, and checkpointed by case while it is built."""
+    cfg, L = experiments.config_from_profile(DOMAIN, P.name), P.lifelong
+
+    def build(work):
+        rows = threshold_cases(DOMAIN, demos, strategies, cfg, L.roc_pools, L.roc_max_pool, P.seed,
+                               checkpoint=work / "cases.pt")
+        pools = torch.full((len(rows), L.roc_max_pool), -1, dtype=torch.int64)
+        for r, row in enumerate(rows):
+            pools[r, : len(row["pool"])] = torch.tensor(row["pool"])
+        col = {k: torch.tensor([row[k] for row in rows], dtype=dt) for k, dt in
+               (("demo", torch.int64), ("best mixture KL", torch.float64), ("new strategy KL", torch.float64),
+                ("new is better", torch.bool), ("episodes", torch.int64))}
+        return {"cases": {**col, "pool": pools}}, {"domain": DOMAIN}
+
+    tensors, _, _ = load_or_build(Entry("figure9_cases", cases_key(P)), build)
+    t = {k: v.tolist() for k, v in tensors["cases"].items()}
+    return pd.DataFrame({"demo": t["demo"], "pool": [[j for j in r if j >= 0] for r in t["pool"]],
+                         **{k: t[k] for k in ("best mixture KL", "new strategy KL", "new is better", "episodes")}})
+
+
 def compute(P: Profile) -> Result:
     """The cases (``flair.threshold``) on Inverted Pendulum's demonstrations with their own AIRL
     strategies, and the ROC of the best mixture's KL as the score (with a bootstrap interval of
     its AUC and the paper's epsilon as an operating point). Tables: ``cases``, ``roc``."""
-    res, L = Result(), P.lifelong
+    res = Result()
     cfg = experiments.config_from_profile(DOMAIN, P.name)
     ds = experiments.load_demos(DOMAIN, "diayn", P.name)
     demos = [ds.transitions(i) for i in range(ds.n_demonstrations)]
     prepare(P)
     strategies = [_strategy(P, i) for i in range(len(demos))]
-    cases = pd.DataFrame(threshold_cases(DOMAIN, demos, strategies, cfg, L.roc_pools, L.roc_max_pool, P.seed))
+    cases = _cases(P, demos, strategies)
     res.log("cases", cases.to_dict(orient="records"))
     res.log("n_cases", len(cases))
     res.log("n_positive", int(cases["new is better"].sum()))
