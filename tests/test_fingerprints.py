@@ -63,6 +63,8 @@ FINGERPRINTS = {
         "0eb652862f2112f6f433c46a2fa276b126e6df36289f48cbbca4d39d8988d985"),
     "infogail": ("flair_lib.irl.infogail.INFOGAIL_VERSION", 1,
         "494f186e50bdb590fd68dfce4637e3cd23a8c7ed6d9fd83fe1a7dbeb85dfeb25"),
+    "figure9_cases": ("flair_lib.artifact.studies.figure9_threshold_roc.CASES_VERSION", 1,
+        "1f3630968cf90ea723867a34c2f9e9bc5d56ab07a70d1e957669035342f6bb76"),
     "tt_airl": ("flair_lib.tabletennis.robot_airl.TT_AIRL_VERSION", 1,
         "2e17f4b4b9df392465ea10d0cd7b07d6dd3adb0c06eac94bcce3baa1f6990323"),
 }
@@ -135,6 +137,20 @@ def test_airl():
                "shaping": model.disc.shaping.state_dict(), "value": model.trpo.value.state_dict(),
                "fusion": model.fusion.tensors()[0]}
     check("airl", airl_train.AIRL_VERSION, cache.tensors_sha256(tensors))
+
+
+def test_figure9_cases():
+    from flair_lib.artifact.studies import figure9_threshold_roc as f9
+    from flair_lib.flair.threshold import threshold_cases
+
+    ds = experts.expert_demonstrations("inverted_pendulum", _ip_expert(), 3, 1, seed=0, name="tiny")
+    demos = [ds.transitions([i]) for i in range(3)]
+    pols = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(k)) for k in range(3)]
+    cfg = flair.FlairConfig(airl=TINY_AIRL, msrd=MSRDConfig(), search=SearchConfig(batch=2, cap=4, epsilon=1.0))
+    rows = threshold_cases("inverted_pendulum", demos, pols, cfg, pools=2, max_pool=2, seed=0)
+    flat = [[r["demo"], *r["pool"], r["best mixture KL"], r["new strategy KL"], r["new is better"], r["episodes"]]
+            for r in rows]
+    check("figure9_cases", f9.CASES_VERSION, cache.arrays_sha256(np.array(sum(flat, []), dtype=np.float64)))
 
 
 def test_msrd():
