@@ -36,15 +36,15 @@ def _auc_interval(y: np.ndarray, score: np.ndarray, seed: int, n: int = 1000) ->
     return float(lo), float(hi)
 
 
-def _strategy(P: Profile, i: int, progress: bool = True):
-    """The AIRL strategy of demonstration ``i`` (cached training)."""
+def _strategy(P: Profile, demo: tuple[np.ndarray, np.ndarray], i: int, progress: bool = True):
+    """The AIRL strategy of demonstration ``i``, ``demo`` its ``(states, actions)`` (cached training)."""
     cfg = experiments.config_from_profile(DOMAIN, P.name)
-    states, actions = experiments.load_demos(DOMAIN, "diayn", P.name).transitions(i)
-    return train_airl(DOMAIN, states, actions, cfg.airl, P.seed, progress=progress, label=f"AIRL demo {i}")[0].policy
+    return train_airl(DOMAIN, *demo, cfg.airl, P.seed, progress=progress, label=f"AIRL demo {i}")[0].policy
 
 
 def _train_task(profile: str, i: int) -> None:
-    _strategy(get_profile(profile), i, progress=False)
+    P = get_profile(profile)
+    _strategy(P, experiments.load_demos(DOMAIN, "diayn", P.name).transitions(i), i, progress=False)
 
 
 def prepare(P: Profile) -> None:
@@ -98,7 +98,7 @@ def compute(P: Profile) -> Result:
     ds = experiments.load_demos(DOMAIN, "diayn", P.name)
     demos = [ds.transitions(i) for i in range(ds.n_demonstrations)]
     prepare(P)
-    strategies = [_strategy(P, i) for i in range(len(demos))]
+    strategies = [_strategy(P, d, i) for i, d in enumerate(demos)]
     cases = _cases(P, demos, strategies)
     res.log("cases", cases.to_dict(orient="records"))
     res.log("n_cases", len(cases))
