@@ -179,6 +179,20 @@ def test_a_result_goes_stale_only_when_a_profile_section_its_notebook_reads_chan
     assert stale_reasons({**doc, "notebook": "unlisted_nb", "settings": other})  # unlisted: every section
 
 
+def test_a_field_only_table6_reads_leaves_the_other_readers_of_its_section_current():
+    from dataclasses import fields
+
+    from flair_lib.artifact import profiles
+
+    settings = profiles.get_profile("paper").to_dict()
+    for (section, name), readers in profiles.FIELD_READERS.items():
+        assert name in {f.name for f in fields(type(getattr(profiles.get_profile("paper"), section)))}
+        changed = {**settings, section: {**settings[section], name: "another value"}}
+        for nb in ("figure9_threshold_roc", *readers):
+            same = profiles.settings_read_by(nb, changed) == profiles.settings_read_by(nb, settings)
+            assert same == (nb not in readers), (section, name, nb)
+
+
 def test_claims_json_has_a_stale_field(tmp_path, monkeypatch, capsys):
     import json
 

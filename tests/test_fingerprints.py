@@ -65,6 +65,8 @@ FINGERPRINTS = {
         "494f186e50bdb590fd68dfce4637e3cd23a8c7ed6d9fd83fe1a7dbeb85dfeb25"),
     "figure9_cases": ("flair_lib.artifact.studies.figure9_threshold_roc.CASES_VERSION", 1,
         "1f3630968cf90ea723867a34c2f9e9bc5d56ab07a70d1e957669035342f6bb76"),
+    "table6_known_weights": ("flair_lib.artifact.studies.table6_bcd_ablation.KNOWN_WEIGHTS_VERSION", 1,
+        "8e90c8369fa8b6184a0c0e47590115776a042449a02c9097fa75be51d41e4a3c"),
     "tt_airl": ("flair_lib.tabletennis.robot_airl.TT_AIRL_VERSION", 1,
         "2e17f4b4b9df392465ea10d0cd7b07d6dd3adb0c06eac94bcce3baa1f6990323"),
 }
@@ -151,6 +153,16 @@ def test_figure9_cases():
     flat = [[r["demo"], *r["pool"], r["best mixture KL"], r["new strategy KL"], r["new is better"], r["episodes"]]
             for r in rows]
     check("figure9_cases", f9.CASES_VERSION, cache.arrays_sha256(np.array(sum(flat, []), dtype=np.float64)))
+
+
+def test_table6_known_weights():
+    from flair_lib.artifact.studies import table6_bcd_ablation as t6
+
+    ds = _ip_demos()
+    pols = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(k)) for k in range(2)]
+    out = t6.known_weights_arm("inverted_pendulum", MSRDConfig(episodes_per_iteration=1, fusion_size=20, fusion_steps=10),
+                               pols, [ds.transitions([i]) for i in range(2)], np.eye(2), 2, seed=0)
+    check("table6_known_weights", t6.KNOWN_WEIGHTS_VERSION, cache.arrays_sha256(out["r_S"], out["r_T + r_S"]))
 
 
 def test_msrd():

@@ -12,6 +12,7 @@ from flair_lib.artifact import demo_sets, experiments
 from flair_lib.artifact.demo_sets import StaleDataset
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.artifact.studies import figure9_threshold_roc as figure9
+from flair_lib.artifact.studies import table6_bcd_ablation as table6
 from flair_lib.base.cache import Entry
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.data import DataFormatError
@@ -26,6 +27,8 @@ from flair_lib.tabletennis import mixing, robot_airl, strike_policies, user_stud
 from flair_lib.tabletennis.strike_policies import strike_key
 from flair_lib.tabletennis.strikes import STRIKES
 
+IP = "inverted_pendulum"
+
 
 def current_version(kind: str) -> int:
     """The version the code declares for artefacts of ``kind``."""
@@ -35,6 +38,7 @@ def current_version(kind: str) -> int:
                 "scratch": user_study.SCRATCH_VERSION, "tt_airl": robot_airl.TT_AIRL_VERSION,
                 "baseline": baselines.BASELINE_VERSION, "infogail": infogail.INFOGAIL_VERSION,
                 "selection": SELECTION_VERSION, "figure9_cases": figure9.CASES_VERSION,
+                "table6_known_weights": table6.KNOWN_WEIGHTS_VERSION,
                 **{f"set-{w}": v for w, v in diayn.SET_VERSIONS.items()}}
     if kind not in versions:
         raise KeyError(f"unknown artefact kind {kind!r}; expected one of {sorted(versions)}")
@@ -135,6 +139,17 @@ def artefacts(profile: str) -> list[dict]:
         rows.append(_entry("figure9_cases", "Figure 9's cases (IP)", figure9.cases_key(p)))
     except DataFormatError:
         rows.append(_row("figure9_cases", "Figure 9's cases (IP)", None, "waits for the IP demonstrations (make data)"))
+    # its key holds the skills' weights: computed only where they are cached (else it would train them)
+    ip_made = all(Entry(kind, key(IP, profile)).exists()
+                  for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key)))
+    for bcd, arm in table6.ARMS.items():
+        name = f"Table 6's known-weights check (IP), {arm}"
+        try:
+            if not ip_made:
+                raise DataFormatError("the IP skills are not made")
+            rows.append(_entry("table6_known_weights", name, table6.known_weights_key(p, IP, bcd)))
+        except (DataFormatError, StaleDataset):
+            rows.append(_row("table6_known_weights", name, None, "waits for the IP skills and scalability set (make data)"))
     waits = {"scratch": ("per participant", "the participants' demonstrations"),
              "tt_airl": ("per participant", "the participants' demonstrations"),
              "baseline": ("AIRL / MSRD at FLAIR's budget", "FLAIR's runs (their episode count)"),

@@ -153,8 +153,8 @@ class Lifelong:
     # pure demonstrations and this many mixtures, MSRD for this many iterations per arm
     check_mixtures: int = 10
     check_iterations: int = 100
-    # the lifelong runs Table 6 scores in both arms (short names of table6_bcd_ablation.RUNS); the
-    # paper's Table 6 is Inverted Pendulum only
+    # the lifelong runs Table 6 scores in both arms (short names of table6_bcd_ablation.RUNS); every
+    # profile scores the paper's, Inverted Pendulum only; the notebook's ``runs`` parameter adds the others
     table6_runs: tuple[str, ...] = ("ip", "ll", "bw", "ll_reference")
 
     def __post_init__(self):
@@ -315,13 +315,25 @@ NOTEBOOK_SECTIONS: dict[str, tuple[str, ...]] = {
 }
 
 
+# fields of a shared section that only these notebooks read: the section's other readers stay current
+# when one changes (Table 6's runs and known-weights check live in ``lifelong`` beside Figure 9's pools)
+FIELD_READERS: dict[tuple[str, str], tuple[str, ...]] = {
+    ("lifelong", "table6_runs"): ("table6_bcd_ablation",),
+    ("lifelong", "check_mixtures"): ("table6_bcd_ablation",),
+    ("lifelong", "check_iterations"): ("table6_bcd_ablation",),
+}
+
+
 def settings_read_by(notebook: str, settings: dict) -> dict:
     """The part of a profile's ``settings`` (``Profile.to_dict()``) that ``notebook`` depends on:
-    its seed and the sections ``NOTEBOOK_SECTIONS`` lists (all of them for a notebook not listed)."""
+    its seed and the sections ``NOTEBOOK_SECTIONS`` lists (all of them for a notebook not listed),
+    without the fields ``FIELD_READERS`` gives to other notebooks."""
     keep = NOTEBOOK_SECTIONS.get(notebook)
-    if keep is None:
-        return settings
-    return {k: v for k, v in settings.items() if k in ("name", "seed") or k in keep}
+    out = {k: v for k, v in settings.items() if keep is None or k in ("name", "seed") or k in keep}
+    for (section, name), readers in FIELD_READERS.items():
+        if notebook not in readers and isinstance(out.get(section), dict) and name in out[section]:
+            out[section] = {k: v for k, v in out[section].items() if k != name}
+    return out
 
 
 def _per_domain(ip: int, ll: int, bw: int) -> dict:
@@ -420,7 +432,7 @@ PROFILES: dict[str, Profile] = {
                     test_snapshots=500),
         mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
         lifelong=Lifelong(airl_iterations=_per_domain(600, 1000, 1800), msrd_iterations=_per_domain(400, 100, 100),
-                          cap=_per_domain(2000, 900, 900), check_iterations=400),
+                          cap=_per_domain(2000, 900, 900), check_iterations=400, table6_runs=("ip",)),
         comparison=Comparison(seeds=5),
         table_tennis=TableTennis(vision_launches=100, dagger_iterations=20, dagger_episodes=10, eval_episodes=10,
                                  strike_launches=100),

@@ -8,14 +8,17 @@ from dataclasses import replace
 
 import numpy as np
 import pandas as pd
+import torch
 
-from flair_lib.artifact import demo_sets, experiments
-from flair_lib.artifact.profiles import Profile
+from flair_lib.artifact import demo_sets, experiments, parallel
+from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import Result
+from flair_lib.base.cache import (Entry, arrays_sha256, artefact_key, load_checkpoint, load_or_build, save_checkpoint,
+                                  tensors_sha256)
 from flair_lib.base.seeding import int_seed
 from flair_lib.data.domains import get_domain
 from flair_lib.flair import metrics
-from flair_lib.irl.msrd import MSRD
+from flair_lib.irl.msrd import MSRD, MSRD_VERSION
 
 TIMING = ("*.wall_s", "known_weights.*.wall_s")  # wall-clock values: they differ from run to run
 
@@ -27,38 +30,127 @@ PER_DEMO = ["run", "arm", "position", "demo", "pure", "weights", "return", "log_
 METRICS = ["return", "log_likelihood", "kl", "cosine_distance", "cosine_distance_combined", "task_reward_correlation"]
 
 
+# the known-weights check's trained arms (kind table6_known_weights): bump when their numbers change
+KNOWN_WEIGHTS_VERSION = 1
+CHECK_EVERY = 25  # MSRD iterations between a check arm's checkpoints
+
+
+def _check_inputs(P: Profile, domain: str):
+    """The check's strategies (the scalability set's base skills), demonstrations (their pure ones,
+    then ``Lifelong.check_mixtures`` mixtures) as ``(states, actions)``, and their weights (n, K)."""
+    ds = demo_sets.load(domain, "scalability", P.name)
+    base = ds.mixture_weights.shape[1]
+    skills = demo_sets.skills(domain, P.name, progress=False).policies[:base]
+    which = list(range(base)) + list(range(base, base + P.lifelong.check_mixtures))
+    return skills, [ds.transitions([i]) for i in which], np.asarray(ds.mixture_weights, dtype=np.float64)[which]
+
+
+def _check_cfg(P: Profile, domain: str, bcd: bool):
+    return replace(experiments.config_from_profile(domain, P.name).msrd, bcd=bcd)
+
+
+def known_weights_key(P: Profile, domain: str, bcd: bool) -> str:
+    """The key of one trained arm of the check: MSRD's settings and iterations, the seed, and the
+    content of its strategies and demonstrations."""
+    skills, demos, w = _check_inputs(P, domain)
+    return artefact_key("table6_known_weights", KNOWN_WEIGHTS_VERSION,
+                        {"domain": domain, "msrd": _check_cfg(P, domain, bcd), "iterations": P.lifelong.check_iterations,
+                         "seed": P.seed, "msrd_version": MSRD_VERSION},
+                        [arrays_sha256(w, *[a for pair in demos for a in pair]),
+                         tensors_sha256({str(k): p.state_dict() for k, p in enumerate(skills)})])
+
+
+def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations: int, seed: int,
+                      checkpoint=None) -> dict:
+    """MSRD (``cfg``) for ``iterations`` on fresh strategy nets over copies of ``skills`` (K), with
+    ``demos`` (n) of known weights ``w`` (n, K), the first K pure; resumes from ``checkpoint`` (saved
+    every ``CHECK_EVERY`` iterations). Returns Equation 3's cosine distance per strategy from r_S
+    (``r_S``, K) and from r_T + r_S (``r_T + r_S``, K), and ``wall_s``."""
+    d, base = get_domain(domain), len(skills)
+    pols = [copy.deepcopy(p) for p in skills]
+    m = MSRD(domain, d.obs_dim, d.act_dim, cfg, seed)
+    done, wall, meta = 0, 0.0, {"iterations": iterations, "cfg": repr(cfg), "seed": seed, "every": CHECK_EVERY}
+    ck = None if checkpoint is None else load_checkpoint(checkpoint)
+    if ck is not None and ck["meta"] == meta:
+        for p, sd in zip(pols, ck["policies"], strict=True):
+            p.load_state_dict(sd)
+        m.load_state(ck["msrd"], pols)
+        done, wall = int(ck["done"]), float(ck["wall_s"])
+    else:
+        for p in pols:
+            m.add_strategy(p)
+    m.set_demonstrations(demos, w, list(range(base)))
+    while done < iterations:
+        t0, stop = time.perf_counter(), min(done + CHECK_EVERY, iterations)
+        for i in range(done, stop):
+            m.iteration(i)
+        done, wall = stop, wall + time.perf_counter() - t0
+        if checkpoint is not None and done < iterations:
+            save_checkpoint(checkpoint, {"meta": meta, "done": done, "wall_s": wall, "msrd": m.state(),
+                                         "policies": [p.state_dict() for p in pols]})
+    out = {"wall_s": wall}
+    for name, combined in (("r_S", False), ("r_T + r_S", True)):
+        means = np.stack([m.strategy_rewards(s[:, :-1], combined).mean(axis=(1, 2)) for s, _ in demos], 1)
+        out[name] = metrics.strategy_cosine_distances(w, metrics.predicted_weights(means))
+    return out
+
+
+def _known_weights(P: Profile, domain: str, bcd: bool) -> dict:
+    """One trained arm of the check at the profile's settings, cached (checkpointed while it trains)."""
+    def build(work):
+        skills, demos, w = _check_inputs(P, domain)
+        out = known_weights_arm(domain, _check_cfg(P, domain, bcd), skills, demos, w, P.lifelong.check_iterations,
+                                int_seed(P.seed, "table6-known-weights"), checkpoint=work / "msrd.pt")
+        return ({"cosine": {k: torch.as_tensor(out[k], dtype=torch.float64) for k in ("r_S", "r_T + r_S")}},
+                {"wall_s": out["wall_s"]})
+
+    tensors, meta, _ = load_or_build(Entry("table6_known_weights", known_weights_key(P, domain, bcd)), build)
+    return {"r_S": tensors["cosine"]["r_S"].numpy(), "r_T + r_S": tensors["cosine"]["r_T + r_S"].numpy(),
+            "wall_s": float(meta["wall_s"])}
+
+
 def known_weights_check(P: Profile, domain: str = "inverted_pendulum") -> tuple[pd.DataFrame, dict]:
     """MSRD with and without BCD where the mixture weights are *known*: the scalability set's base
     skills as the strategies (fresh strategy nets: no AIRL ran), their pure demonstrations and the
     first ``Lifelong.check_mixtures`` mixtures with their true weights, ``check_iterations`` MSRD
-    iterations per arm. Rows: arm (``untrained``: before any MSRD step), Equation 3's cosine
-    distance per strategy from r_S and from r_T + r_S, and the wall time."""
-    L, profile = P.lifelong, P.name
-    ds = demo_sets.load(domain, "scalability", profile)
-    base = ds.mixture_weights.shape[1]
-    skills = demo_sets.skills(domain, profile, progress=False).policies[:base]
-    which = list(range(base)) + list(range(base, base + L.check_mixtures))
-    demos = [ds.transitions([i]) for i in which]
-    w = np.asarray(ds.mixture_weights, dtype=np.float64)[which]
-    cfg = experiments.config_from_profile(domain, profile).msrd
-    rows, d = [], get_domain(domain)
-    for arm, bcd, its in (("untrained", True, 0), ("without_bcd", False, L.check_iterations),
-                          ("with_bcd", True, L.check_iterations)):
-        m = MSRD(domain, d.obs_dim, d.act_dim, replace(cfg, bcd=bcd), int_seed(P.seed, "table6-known-weights"))
-        for pol in skills:
-            m.add_strategy(copy.deepcopy(pol))
-        m.set_demonstrations(demos, w, list(range(base)))
-        t0 = time.perf_counter()
-        m.train(its)
-        row = {"arm": arm, "iterations": its, "wall s": time.perf_counter() - t0}
-        for name, combined in (("r_S", False), ("r_T + r_S", True)):
-            means = np.stack([m.strategy_rewards(s[:, :-1], combined).mean(axis=(1, 2)) for s, _ in demos], 1)
-            per = metrics.strategy_cosine_distances(w, metrics.predicted_weights(means))
-            row[f"cosine distance ({name})"] = float(per.mean())
-            row[f"per strategy ({name})"] = np.round(per, 3).tolist()
+    iterations per arm (cached). Rows: arm (``untrained``: before any MSRD step), Equation 3's cosine
+    distance per strategy from r_S and from r_T + r_S, and the wall time of the training."""
+    L = P.lifelong
+    skills, demos, w = _check_inputs(P, domain)
+    arms = {"untrained": known_weights_arm(domain, _check_cfg(P, domain, True), skills, demos, w, 0,
+                                           int_seed(P.seed, "table6-known-weights")),
+            **{ARMS[bcd]: _known_weights(P, domain, bcd) for bcd in (False, True)}}
+    rows = []
+    for arm, out in arms.items():
+        row = {"arm": arm, "iterations": 0 if arm == "untrained" else L.check_iterations, "wall s": out["wall_s"]}
+        for name in ("r_S", "r_T + r_S"):
+            row[f"cosine distance ({name})"] = float(np.mean(out[name]))
+            row[f"per strategy ({name})"] = np.round(out[name], 3).tolist()
         rows.append(row)
-    info = {"domain": domain, "strategies": base, "mixtures": L.check_mixtures, "iterations": L.check_iterations}
+    info = {"domain": domain, "strategies": len(skills), "mixtures": L.check_mixtures, "iterations": L.check_iterations}
     return pd.DataFrame(rows).set_index("arm"), info
+
+
+def _task(profile: str, bcd: bool, run: str | None) -> None:
+    """One of Table 6's trainings: the lifelong run ``run`` (a short name of ``RUNS``) in one arm, or
+    (``run`` None) the known-weights check's arm."""
+    P = get_profile(profile)
+    if run is None:
+        _known_weights(P, "inverted_pendulum", bcd)
+        return
+    domain, demos, _ = next(r for r in RUNS if r[2] == run)
+    experiments.lifelong(domain, profile, bcd=bcd, demos=demos, progress=False)
+
+
+def prepare(P: Profile, runs: list[str]) -> None:
+    """Every training of Table 6 not cached yet, side by side (``Comparison.parallel``): each run in
+    both arms, then the known-weights check's two arms."""
+    tasks = {f"FLAIR {short} {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": short}
+             for domain, demos, short in RUNS if short in runs for bcd in ARMS
+             if not experiments.lifelong_finished(domain, P.name, bcd=bcd, demos=demos)}
+    tasks.update({f"known weights {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": None} for bcd in ARMS
+                  if not Entry("table6_known_weights", known_weights_key(P, "inverted_pendulum", bcd)).exists()})
+    parallel.runner(P.comparison.parallel)(_task, tasks, "Table 6 trainings")
 
 
 def compute(P: Profile, runs: list[str] | None = None) -> Result:
@@ -72,6 +164,7 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
     chosen = [r for r in RUNS if r[2] in runs]
     if not chosen:
         raise ValueError(f"parameter runs: expected some of {[r[2] for r in RUNS]}, got {runs!r}")
+    prepare(P, [r[2] for r in chosen])
     learners, frames, scalars, floors = {}, [], [], []
     for domain, demos, short in chosen:
         test = demo_sets.load(domain, "test_set", profile)

@@ -1,0 +1,79 @@
+"""Table 6's trainings: declared as tasks once, and the known-weights check's arms cached and resumable."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from conftest import make_demoset
+
+from flair_lib.artifact import parallel
+from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.studies import table6_bcd_ablation as study
+from flair_lib.base.cache import tensors_sha256
+from flair_lib.irl.msrd import MSRD, MSRDConfig
+from flair_lib.rl.policies import GaussianMLPPolicy
+
+DOMAIN = "inverted_pendulum"
+TINY = MSRDConfig(iterations=4, episodes_per_iteration=1, fusion_size=20, fusion_steps=10)
+
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
+
+
+def _inputs():
+    """Two strategies, their pure demonstrations and one mixture of them (weights known)."""
+    ds = make_demoset(n_demos=3, per_demo=1, domain=DOMAIN)
+    pols = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(k)) for k in range(2)]
+    return pols, [ds.transitions([i]) for i in range(3)], np.array([[1.0, 0.0], [0.0, 1.0], [0.3, 0.7]])
+
+
+def test_known_weights_arm_resumes_from_its_checkpoint_with_the_same_numbers(tmp_path, monkeypatch):
+    monkeypatch.setattr(study, "CHECK_EVERY", 2)
+    pols, demos, w = _inputs()
+    whole = study.known_weights_arm(DOMAIN, TINY, pols, demos, w, 4, seed=3)
+    ck, calls, iteration = tmp_path / "arm.pt", [], MSRD.iteration
+
+    def stopping(self, i, tag=0):
+        calls.append(i)
+        if i == 3 and len(calls) == 4:  # the first attempt dies in its second stretch
+            raise KeyboardInterrupt
+        return iteration(self, i, tag)
+
+    monkeypatch.setattr(MSRD, "iteration", stopping)
+    with pytest.raises(KeyboardInterrupt):
+        study.known_weights_arm(DOMAIN, TINY, pols, demos, w, 4, seed=3, checkpoint=ck)
+    resumed = study.known_weights_arm(DOMAIN, TINY, pols, demos, w, 4, seed=3, checkpoint=ck)
+    assert calls == [0, 1, 2, 3, 2, 3]  # the resume ran only the iterations after the checkpoint
+    for name in ("r_S", "r_T + r_S"):
+        np.testing.assert_array_equal(resumed[name], whole[name])
+    fresh = _inputs()[0]
+    assert all(tensors_sha256(a.state_dict()) == tensors_sha256(b.state_dict()) for a, b in zip(pols, fresh))
+
+
+def test_table6_declares_its_trainings_once(monkeypatch):
+    """Both arms of every run and both trained arms of the check are tasks before they are made, none
+    after; the check's arms then load from the cache."""
+    P, declared, run_serially, finished = get_profile("smoke"), [], parallel.run_serially, set()
+    monkeypatch.setattr(study, "_check_inputs", lambda P, domain: _inputs())
+
+    def serially(fn, tasks, desc="tasks"):
+        declared.append(sorted(tasks))
+        run_serially(fn, tasks, desc)
+
+    monkeypatch.setattr(study.parallel, "run_tasks", serially)
+    monkeypatch.setattr(study.parallel, "run_serially", serially)
+    monkeypatch.setattr(study.experiments, "lifelong_finished", lambda d, p, bcd, demos: (d, bcd, demos) in finished)
+    monkeypatch.setattr(study.experiments, "lifelong", lambda d, p, bcd, demos, progress: finished.add((d, bcd, demos)))
+    study.prepare(P, ["ip"])
+    study.prepare(P, ["ip"])
+    assert declared == [["FLAIR ip with_bcd", "FLAIR ip without_bcd", "known weights with_bcd",
+                         "known weights without_bcd"], []]
+    built = []
+    zeros = {"r_S": np.zeros(2), "r_T + r_S": np.zeros(2), "wall_s": 0.0}
+    monkeypatch.setattr(study, "known_weights_arm", lambda *a, **k: built.append(a) or zeros)
+    table, info = study.known_weights_check(P)
+    assert len(built) == 1  # only the untrained arm is computed; the trained ones load
+    assert list(table.index) == ["untrained", "without_bcd", "with_bcd"] and info["strategies"] == 2
