@@ -32,3 +32,10 @@ def tiny_expert(seed: int) -> None:
     from flair_lib.rl.experts import ExpertConfig, train_expert
 
     train_expert("inverted_pendulum", ExpertConfig(iterations=3, episodes_per_iteration=2), seed=seed, progress=False)
+
+
+def environment(name: str, out: str) -> None:
+    """Write the worker's value of the environment variable ``name`` (or ``-``) to ``out``."""
+    import os
+
+    Path(out).write_text(os.environ.get(name, "-"))

@@ -177,3 +177,18 @@ def test_tasks_on_two_processes_make_what_one_makes(tmp_path, monkeypatch):
     monkeypatch.setenv(parallel.VARIABLE, "zero")
     with pytest.raises(ValueError, match="FLAIR_TASK_WORKERS"):
         parallel.task_workers()
+
+
+def test_a_later_pool_sees_the_environment_of_its_own_time(tmp_path, monkeypatch):
+    """The workers of a forkserver are forked from a server started with the first pool: each pool's
+    workers must still get the parent's environment as it is when the pool starts."""
+    from parallel_tasks import environment
+
+    from flair_lib.artifact import parallel
+
+    monkeypatch.setenv(parallel.VARIABLE, "2")
+    for value in ("first", "second"):
+        monkeypatch.setenv("FLAIR_TEST_VALUE", value)
+        parallel.run_tasks(environment, {f"env {k}": {"name": "FLAIR_TEST_VALUE", "out": str(tmp_path / f"{value}{k}")}
+                                         for k in range(2)})
+        assert [(tmp_path / f"{value}{k}").read_text() for k in range(2)] == [value, value]

@@ -42,9 +42,28 @@ def task_workers() -> int:
     return positive_int_from_env(VARIABLE, os.cpu_count() or 1)
 
 
-def _init_worker() -> None:
+# what every task worker imports first, imported once by the forkserver: a pool after a process's
+# first then starts in under a second, where each spawned worker imported torch and MuJoCo again
+# (about 6 s; book/reproducing.md)
+PRELOAD = ["torch", "mujoco", "gymnasium", "Box2D"]
+
+
+def _context():
+    """forkserver (with ``PRELOAD``) where the platform has it, else spawn; never fork, whose child
+    would inherit torch's threads."""
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(PRELOAD)
+    return ctx
+
+
+def _init_worker(env: dict[str, str] | None = None) -> None:
     import signal
 
+    if env is not None:  # a forkserver's child has the server's environment, not its parent's now
+        os.environ.clear()
+        os.environ.update(env)
     from flair_lib.sim import rollout
 
     rollout.DEFAULT_WORKERS = 1  # one core per task: a task's rollouts stay in its own process
@@ -76,7 +95,8 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "task
     if workers <= 1:
         run_serially(fn, tasks, desc)
         return
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
+    with ProcessPoolExecutor(workers, mp_context=_context(), initializer=_init_worker,
+                             initargs=(dict(os.environ),)) as pool:
         futures = {pool.submit(fn, **kw): name for name, kw in tasks.items()}
         try:
             for fut in tqdm(as_completed(futures), total=len(futures), desc=f"{desc} ({workers} processes)"):
