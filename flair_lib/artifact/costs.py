@@ -12,7 +12,9 @@ kept after each arrival from ``start_msrd`` on: all of them on the ten distinct 
 one per base skill on a scalability set (Figure 8's claim, which bounds the MSRD it costs). An MSRD
 iteration over k strategies counts as k AIRL iterations, a skill iteration as its episodes over an AIRL
 iteration's, a TRPO expert iteration as one.
-Left out: scoring finished runs, recording demonstrations, the notebooks' own statistics.
+Left out: scoring finished runs, recording demonstrations, the notebooks' own statistics, and the
+Gaussian process's own cost in Table 2's GPO, which grows faster than the points it has seen and
+at the paper's cap exceeds its rollouts by far (measured: book/reproducing.md).
 """
 
 from __future__ import annotations
