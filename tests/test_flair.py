@@ -83,6 +83,39 @@ def test_resume_after_interruption_gives_the_same_record(tmp_path, monkeypatch):
         flair.run("inverted_pendulum", ds, [2, 1, 0], _cfg(), seed=1, checkpoint=ck, progress=False)
 
 
+def test_an_arrival_interrupted_in_its_msrd_resumes_after_its_last_chunk(tmp_path, monkeypatch):
+    """MSRD inside one arrival checkpoints every ``MSRD_CHECKPOINT_EVERY`` iterations: a run killed in the
+    third arrival's second chunk resumes there and ends with the uninterrupted run's record and nets."""
+    from flair_lib.flair import lifelong
+
+    monkeypatch.setattr(lifelong, "MSRD_CHECKPOINT_EVERY", 2)
+    ds, order = _demos(), [0, 1, 2]
+    cfg = replace(_cfg(start_msrd=1), msrd=MSRDConfig(iterations=4, episodes_per_iteration=1))
+    full = flair.run("inverted_pendulum", ds, order, cfg, seed=1, progress=False)
+    ck, calls, real, died = tmp_path / "flair.pt", [], MSRD.iteration, []
+
+    def dies(self, i, tag=0):
+        calls.append((tag, i))
+        if tag == 2 and i == 3 and not died:
+            died.append(True)
+            raise KeyboardInterrupt
+        return real(self, i, tag)
+
+    monkeypatch.setattr(MSRD, "iteration", dies)
+    with pytest.raises(KeyboardInterrupt):
+        flair.run("inverted_pendulum", ds, order, cfg, seed=1, checkpoint=ck, progress=False)
+    calls.clear()
+    resumed = flair.run("inverted_pendulum", ds, order, cfg, seed=1, checkpoint=ck, progress=False)
+    assert calls == [(2, 2), (2, 3)]  # only the iterations after the arrival's last chunk
+    strip = lambda recs: [{k: v for k, v in r.items() if k != "wall_s"} for r in recs]  # noqa: E731
+    assert strip(resumed.records) == strip(full.records) and resumed.records[2]["wall_s"] > 0
+    for a, b in zip(resumed.msrd.strategy, full.msrd.strategy, strict=True):
+        for x, y in zip(a.parameters(), b.parameters(), strict=True):
+            torch.testing.assert_close(x, y, rtol=0, atol=0)
+    assert flair.run("inverted_pendulum", ds, order, cfg, seed=1, checkpoint=ck, progress=False).records[2][
+        "wall_s"] == resumed.records[2]["wall_s"]  # finished: loads, trains nothing
+
+
 def _msrd(pols, demos, weights, pure, cfg):
     m = MSRD("inverted_pendulum", 4, 1, cfg, 0)
     for p in pols:

@@ -13,12 +13,14 @@ For each new demonstration:
 5. from ``start_msrd`` strategies on, MSRD + BCD over all strategies after every demonstration.
 
 Every decision is recorded with every candidate tried, the episodes spent and the wall time; the
-learner checkpoints after each demonstration and resumes from there.
+learner checkpoints after each demonstration, and within one every ``MSRD_CHECKPOINT_EVERY`` MSRD
+iterations (at paper an arrival's 400 IP iterations take about half an hour); it resumes from there.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -37,6 +39,7 @@ from flair_lib.rl.policies import GaussianMLPPolicy
 # Bump when the same config, seed, order and demonstrations would make another lifelong record;
 # tests/test_fingerprints.py fails until it is bumped.
 LIFELONG_VERSION = 2  # 2: strategies carry their AIRL into MSRD, which persists
+MSRD_CHECKPOINT_EVERY = 25  # MSRD iterations between checkpoints inside one arrival
 
 
 @dataclass(frozen=True)
@@ -80,10 +83,11 @@ class Flair:
                                          label=f"AIRL demo {demo_id}")
         return model
 
-    def observe(self, demo_id: int, states: np.ndarray, actions: np.ndarray) -> dict:
-        """Process one demonstration: ``states`` (N, H + 1, d), ``actions`` (N, H, a)."""
+    def observe(self, demo_id: int, states: np.ndarray, actions: np.ndarray,
+                save: Callable[[dict], None] | None = None) -> dict:
+        """Process one demonstration: ``states`` (N, H + 1, d), ``actions`` (N, H, a); ``save``: see
+        ``_finish``."""
         cfg, t0 = self.cfg, time.perf_counter()
-        h = get_domain(self.domain).horizon
         rec = {"demo": int(demo_id), "strategies_before": len(self.strategies), "candidates": [], "kl": [],
                "mixture_episodes": 0, "airl_episodes": 0}
         self.demos.append((states, actions))
@@ -117,11 +121,26 @@ class Flair:
                     rec.update(decision="mixture",
                                reason=f"best mixture KL {res.best_kl:.3g} >= epsilon but new policy's {new_kl:.3g} "
                                       "is no lower")
+        return self._finish(rec, t0, 0, save)
+
+    def resume(self, pending: dict, save: Callable[[dict], None] | None = None) -> dict:
+        """Finish the arrival a checkpoint left in MSRD (``pending``: its record so far, the MSRD
+        iterations done and the seconds spent)."""
+        return self._finish(dict(pending["rec"]), time.perf_counter() - pending["wall_s"], pending["msrd_done"], save)
+
+    def _finish(self, rec: dict, t0: float, done: int, save) -> dict:
+        """MSRD + BCD from iteration ``done`` (after every ``MSRD_CHECKPOINT_EVERY``, ``save`` gets
+        what ``resume`` needs), then the arrival's record."""
+        cfg = self.cfg
         if len(self.strategies) >= cfg.start_msrd:
-            self._run_msrd(demo_id)
+            def chunk(d):
+                if save is not None:
+                    save({"rec": rec, "msrd_done": d, "wall_s": time.perf_counter() - t0})
+
+            self._run_msrd(rec["demo"], done, chunk)
             rec["msrd_episodes"] = cfg.msrd.iterations * cfg.msrd.episodes_per_iteration * len(self.strategies)
         rec.update(weights=self.weights[-1].tolist(), strategies_after=len(self.strategies),
-                   wall_s=time.perf_counter() - t0, horizon=h)
+                   wall_s=time.perf_counter() - t0, horizon=get_domain(self.domain).horizon)
         self.records.append(rec)
         return rec
 
@@ -136,9 +155,17 @@ class Flair:
         self.pure.append(len(self.demos) - 1)
         self.weights.append(np.eye(len(self.strategies))[-1])
 
-    def _run_msrd(self, demo_id: int) -> None:
+    def _run_msrd(self, demo_id: int, done: int, after_chunk: Callable[[int], None]) -> None:
+        """``msrd.train(iterations, tag=demo_id)`` from iteration ``done``, in chunks."""
         self.msrd.set_demonstrations(self.demos, np.stack(self.weights), self.pure)
-        self.msrd.train(self.cfg.msrd.iterations, tag=demo_id)
+        its = self.cfg.msrd.iterations
+        while done < its:
+            stop = min(done + MSRD_CHECKPOINT_EVERY, its)
+            for i in range(done, stop):
+                self.msrd.iteration(i, tag=demo_id)
+            done = stop
+            if done < its:
+                after_chunk(done)
 
     # -- checkpoints: tensors and plain containers only (read back with weights_only=True) --
     def state(self) -> dict:
@@ -184,13 +211,22 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
             raise ValueError(f"{checkpoint}: a checkpoint of another run (order, configuration, seed or thread "
                              "count differ); delete it or pass another path")
         learner.load_state(ck["learner"], [ds.transitions(i) for i in ck["learner"]["demo_ids"]])
+    pending = None if checkpoint is None or ck is None else ck["learner"].get("pending")
+
+    def save(p: dict | None = None) -> None:
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, {"learner": {**learner.state(), "pending": p}, "meta": meta})
+
     bar = tqdm(order, desc=f"FLAIR {domain}", disable=not progress, initial=len(learner.records), total=len(order))
+    if pending is not None:  # an arrival interrupted in its MSRD
+        learner.resume(pending, save)
+        save()
+        bar.update(1)
     for i in order[len(learner.records):]:
-        rec = learner.observe(i, *ds.transitions(i))
+        rec = learner.observe(i, *ds.transitions(i), save)
         bar.update(1)
         bar.set_postfix({"K": len(learner.strategies), "last": rec["decision"]}, refresh=False)
-        if checkpoint is not None:
-            save_checkpoint(checkpoint, {"learner": learner.state(), "meta": meta})
+        save()
     bar.close()
     return learner
 

@@ -116,9 +116,14 @@ class FusionBuffer:
 
     def state(self) -> dict:
         return {"s": torch.from_numpy(self.s[: self.size].copy()), "a": torch.from_numpy(self.a[: self.size].copy()),
-                "s2": torch.from_numpy(self.s2[: self.size].copy()), "cursor": self.cursor}
+                "s2": torch.from_numpy(self.s2[: self.size].copy()), "cursor": self.cursor,
+                "capacity": self.capacity, "steps": self.steps}
 
     def load_state(self, st: dict) -> None:
+        """Restore a ``state()``, with its capacity and steps (a strategy's buffer comes from its AIRL,
+        whose sizes may differ from MSRD's; states saved before they were recorded keep this buffer's)."""
+        if "capacity" in st and (st["capacity"], st["steps"]) != (self.capacity, self.steps):
+            self.__init__(int(st["capacity"]), int(st["steps"]), self.s.shape[1], self.a.shape[1])
         n = st["s"].shape[0]
         self.s[:n], self.a[:n], self.s2[:n] = st["s"].numpy(), st["a"].numpy(), st["s2"].numpy()
         self.size, self.cursor = n, int(st["cursor"])
