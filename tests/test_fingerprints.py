@@ -160,8 +160,9 @@ def test_table6_known_weights():
 
     ds = _ip_demos()
     pols = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(k)) for k in range(2)]
-    out = t6.known_weights_arm("inverted_pendulum", MSRDConfig(episodes_per_iteration=1, fusion_size=20, fusion_steps=10),
-                               pols, [ds.transitions([i]) for i in range(2)], np.eye(2), 2, seed=0)
+    cfg = MSRDConfig(episodes_per_iteration=1, fusion_size=20, fusion_steps=10)
+    demos = [ds.transitions([i]) for i in range(2)]
+    out = t6.known_weights_arm("inverted_pendulum", cfg, pols, demos, np.eye(2), 2, seed=0)
     check("table6_known_weights", t6.KNOWN_WEIGHTS_VERSION, cache.arrays_sha256(out["r_S"], out["r_T + r_S"]))
 
 

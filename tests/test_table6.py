@@ -50,7 +50,8 @@ def test_known_weights_arm_resumes_from_its_checkpoint_with_the_same_numbers(tmp
     for name in ("r_S", "r_T + r_S"):
         np.testing.assert_array_equal(resumed[name], whole[name])
     fresh = _inputs()[0]
-    assert all(tensors_sha256(a.state_dict()) == tensors_sha256(b.state_dict()) for a, b in zip(pols, fresh))
+    same = [tensors_sha256(a.state_dict()) == tensors_sha256(b.state_dict()) for a, b in zip(pols, fresh, strict=True)]
+    assert all(same)  # the callers' policies are untouched
 
 
 def test_table6_declares_its_trainings_once(monkeypatch):

@@ -149,7 +149,8 @@ def artefacts(profile: str) -> list[dict]:
                 raise DataFormatError("the IP skills are not made")
             rows.append(_entry("table6_known_weights", name, table6.known_weights_key(p, IP, bcd)))
         except (DataFormatError, StaleDataset):
-            rows.append(_row("table6_known_weights", name, None, "waits for the IP skills and scalability set (make data)"))
+            rows.append(_row("table6_known_weights", name, None,
+                             "waits for the IP skills and scalability set (make data)"))
     waits = {"scratch": ("per participant", "the participants' demonstrations"),
              "tt_airl": ("per participant", "the participants' demonstrations"),
              "baseline": ("AIRL / MSRD at FLAIR's budget", "FLAIR's runs (their episode count)"),

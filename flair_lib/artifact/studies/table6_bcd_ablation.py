@@ -13,8 +13,15 @@ import torch
 from flair_lib.artifact import demo_sets, experiments, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import Result
-from flair_lib.base.cache import (Entry, arrays_sha256, artefact_key, load_checkpoint, load_or_build, save_checkpoint,
-                                  tensors_sha256)
+from flair_lib.base.cache import (
+    Entry,
+    arrays_sha256,
+    artefact_key,
+    load_checkpoint,
+    load_or_build,
+    save_checkpoint,
+    tensors_sha256,
+)
 from flair_lib.base.seeding import int_seed
 from flair_lib.data.domains import get_domain
 from flair_lib.flair import metrics
@@ -54,8 +61,8 @@ def known_weights_key(P: Profile, domain: str, bcd: bool) -> str:
     content of its strategies and demonstrations."""
     skills, demos, w = _check_inputs(P, domain)
     return artefact_key("table6_known_weights", KNOWN_WEIGHTS_VERSION,
-                        {"domain": domain, "msrd": _check_cfg(P, domain, bcd), "iterations": P.lifelong.check_iterations,
-                         "seed": P.seed, "msrd_version": MSRD_VERSION},
+                        {"domain": domain, "msrd": _check_cfg(P, domain, bcd),
+                         "iterations": P.lifelong.check_iterations, "seed": P.seed, "msrd_version": MSRD_VERSION},
                         [arrays_sha256(w, *[a for pair in demos for a in pair]),
                          tensors_sha256({str(k): p.state_dict() for k, p in enumerate(skills)})])
 
