@@ -58,7 +58,7 @@ def test_table6_declares_its_trainings_once(monkeypatch):
     """Both arms of every run and both trained arms of the check are tasks before they are made, none
     after; the check's arms then load from the cache."""
     P, declared, run_serially, finished = get_profile("smoke"), [], parallel.run_serially, set()
-    monkeypatch.setattr(study, "_check_inputs", lambda P, domain: _inputs())
+    monkeypatch.setattr(study, "check_inputs", lambda P, domain: _inputs())
 
     def serially(fn, tasks, desc="tasks"):
         declared.append(sorted(tasks))

@@ -140,17 +140,20 @@ def artefacts(profile: str) -> list[dict]:
     except DataFormatError:
         rows.append(_row("figure9_cases", "Figure 9's cases (IP)", None, "waits for the IP demonstrations (make data)"))
     # its key holds the skills' weights: computed only where they are cached (else it would train them)
-    ip_made = all(Entry(kind, key(IP, profile)).exists()
-                  for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key)))
+    inputs = None
+    if all(Entry(kind, key(IP, profile)).exists()
+           for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key))):
+        try:
+            inputs = table6.check_inputs(p, IP)
+        except (DataFormatError, StaleDataset):
+            pass
     for bcd, arm in table6.ARMS.items():
         name = f"Table 6's known-weights check (IP), {arm}"
-        try:
-            if not ip_made:
-                raise DataFormatError("the IP skills are not made")
-            rows.append(_entry("table6_known_weights", name, table6.known_weights_key(p, IP, bcd)))
-        except (DataFormatError, StaleDataset):
+        if inputs is None:
             rows.append(_row("table6_known_weights", name, None,
                              "waits for the IP skills and scalability set (make data)"))
+        else:
+            rows.append(_entry("table6_known_weights", name, table6.known_weights_key(p, IP, bcd, inputs)))
     waits = {"scratch": ("per participant", "the participants' demonstrations"),
              "tt_airl": ("per participant", "the participants' demonstrations"),
              "baseline": ("AIRL / MSRD at FLAIR's budget", "FLAIR's runs (their episode count)"),

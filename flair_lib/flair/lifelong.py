@@ -137,7 +137,8 @@ class Flair:
                 if save is not None:
                     save({"rec": rec, "msrd_done": d, "wall_s": time.perf_counter() - t0})
 
-            self._run_msrd(rec["demo"], done, chunk)
+            self.msrd.set_demonstrations(self.demos, np.stack(self.weights), self.pure)
+            self.msrd.train(cfg.msrd.iterations, tag=rec["demo"], start=done, after=chunk, every=MSRD_CHECKPOINT_EVERY)
             rec["msrd_episodes"] = cfg.msrd.iterations * cfg.msrd.episodes_per_iteration * len(self.strategies)
         rec.update(weights=self.weights[-1].tolist(), strategies_after=len(self.strategies),
                    wall_s=time.perf_counter() - t0, horizon=get_domain(self.domain).horizon)
@@ -154,18 +155,6 @@ class Flair:
         self.msrd.add_strategy(model.policy, model)
         self.pure.append(len(self.demos) - 1)
         self.weights.append(np.eye(len(self.strategies))[-1])
-
-    def _run_msrd(self, demo_id: int, done: int, after_chunk: Callable[[int], None]) -> None:
-        """``msrd.train(iterations, tag=demo_id)`` from iteration ``done``, in chunks."""
-        self.msrd.set_demonstrations(self.demos, np.stack(self.weights), self.pure)
-        its = self.cfg.msrd.iterations
-        while done < its:
-            stop = min(done + MSRD_CHECKPOINT_EVERY, its)
-            for i in range(done, stop):
-                self.msrd.iteration(i, tag=demo_id)
-            done = stop
-            if done < its:
-                after_chunk(done)
 
     # -- checkpoints: tensors and plain containers only (read back with weights_only=True) --
     def state(self) -> dict:
@@ -204,14 +193,15 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
 
     learner = Flair(domain, cfg, seed)
     checkpoint = None if checkpoint is None else Path(checkpoint)
+    ck = None if checkpoint is None else load_checkpoint(checkpoint)
     meta = {"order": [int(i) for i in order], "config": repr(asdict(cfg)), "seed": seed,
             "torch_threads": torch.get_num_threads(), "version": LIFELONG_VERSION, "msrd_version": MSRD_VERSION}
-    if checkpoint is not None and (ck := load_checkpoint(checkpoint)) is not None:
+    if ck is not None:
         if ck["meta"] != meta:
             raise ValueError(f"{checkpoint}: a checkpoint of another run (order, configuration, seed or thread "
                              "count differ); delete it or pass another path")
         learner.load_state(ck["learner"], [ds.transitions(i) for i in ck["learner"]["demo_ids"]])
-    pending = None if checkpoint is None or ck is None else ck["learner"].get("pending")
+    pending = None if ck is None else ck["learner"].get("pending")
 
     def save(p: dict | None = None) -> None:
         if checkpoint is not None:

@@ -23,6 +23,7 @@ every strategy j:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -209,8 +210,16 @@ class MSRD:
         return {"return": float(np.mean(returns)), "disc_acc": float(np.mean(accs)),
                 "bcd_loss": float(np.mean(bcd)) if bcd else 0.0}
 
-    def train(self, iterations: int, tag: int = 0) -> list[dict[str, float]]:
-        return [self.iteration(i, tag) for i in range(iterations)]
+    def train(self, iterations: int, tag: int = 0, start: int = 0, after: Callable[[int], None] | None = None,
+              every: int = 25) -> list[dict[str, float]]:
+        """Iterations ``start`` to ``iterations - 1`` of round ``tag``; ``after(done)`` follows every
+        ``every``-th but the last, where a caller checkpoints (``state()``) to resume from ``done``."""
+        out = []
+        for i in range(start, iterations):
+            out.append(self.iteration(i, tag))
+            if after is not None and (i + 1) % every == 0 and i + 1 < iterations:
+                after(i + 1)
+        return out
 
     # -- checkpoints: tensors and plain containers only (read back with weights_only=True) --
     def state(self) -> dict:

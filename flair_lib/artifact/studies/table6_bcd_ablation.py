@@ -33,6 +33,7 @@ TIMING = ("*.wall_s", "known_weights.*.wall_s")  # wall-clock values: they diffe
 RUNS = [("inverted_pendulum", "diayn", "ip"), ("lunar_lander", "diayn", "ll"), ("bipedal_walker", "diayn", "bw"),
         ("lunar_lander", "reference", "ll_reference")]
 ARMS = {True: "with_bcd", False: "without_bcd"}
+IP = "inverted_pendulum"  # the known-weights check's domain
 PER_DEMO = ["run", "arm", "position", "demo", "pure", "weights", "return", "log_likelihood", "kl"]
 METRICS = ["return", "log_likelihood", "kl", "cosine_distance", "cosine_distance_combined", "task_reward_correlation"]
 
@@ -42,7 +43,7 @@ KNOWN_WEIGHTS_VERSION = 1
 CHECK_EVERY = 25  # MSRD iterations between a check arm's checkpoints
 
 
-def _check_inputs(P: Profile, domain: str):
+def check_inputs(P: Profile, domain: str):
     """The check's strategies (the scalability set's base skills), demonstrations (their pure ones,
     then ``Lifelong.check_mixtures`` mixtures) as ``(states, actions)``, and their weights (n, K)."""
     ds = demo_sets.load(domain, "scalability", P.name)
@@ -56,10 +57,10 @@ def _check_cfg(P: Profile, domain: str, bcd: bool):
     return replace(experiments.config_from_profile(domain, P.name).msrd, bcd=bcd)
 
 
-def known_weights_key(P: Profile, domain: str, bcd: bool) -> str:
+def known_weights_key(P: Profile, domain: str, bcd: bool, inputs) -> str:
     """The key of one trained arm of the check: MSRD's settings and iterations, the seed, and the
-    content of its strategies and demonstrations."""
-    skills, demos, w = _check_inputs(P, domain)
+    content of its ``inputs`` (``check_inputs``: strategies, demonstrations, weights)."""
+    skills, demos, w = inputs
     return artefact_key("table6_known_weights", KNOWN_WEIGHTS_VERSION,
                         {"domain": domain, "msrd": _check_cfg(P, domain, bcd),
                          "iterations": P.lifelong.check_iterations, "seed": P.seed, "msrd_version": MSRD_VERSION},
@@ -76,7 +77,7 @@ def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations
     d, base = get_domain(domain), len(skills)
     pols = [copy.deepcopy(p) for p in skills]
     m = MSRD(domain, d.obs_dim, d.act_dim, cfg, seed)
-    done, wall, meta = 0, 0.0, {"iterations": iterations, "cfg": repr(cfg), "seed": seed, "every": CHECK_EVERY}
+    done, wall, meta = 0, 0.0, {"iterations": iterations, "cfg": repr(cfg), "seed": seed}
     ck = None if checkpoint is None else load_checkpoint(checkpoint)
     if ck is not None and ck["meta"] == meta:
         for p, sd in zip(pols, ck["policies"], strict=True):
@@ -87,46 +88,46 @@ def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations
         for p in pols:
             m.add_strategy(p)
     m.set_demonstrations(demos, w, list(range(base)))
-    while done < iterations:
-        t0, stop = time.perf_counter(), min(done + CHECK_EVERY, iterations)
-        for i in range(done, stop):
-            m.iteration(i)
-        done, wall = stop, wall + time.perf_counter() - t0
-        if checkpoint is not None and done < iterations:
-            save_checkpoint(checkpoint, {"meta": meta, "done": done, "wall_s": wall, "msrd": m.state(),
-                                         "policies": [p.state_dict() for p in pols]})
-    out = {"wall_s": wall}
+    t0 = time.perf_counter() - wall
+
+    def save(d: int) -> None:
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, {"meta": meta, "done": d, "wall_s": time.perf_counter() - t0,
+                                         "msrd": m.state(), "policies": [p.state_dict() for p in pols]})
+
+    m.train(iterations, start=done, after=save, every=CHECK_EVERY)
+    out = {"wall_s": time.perf_counter() - t0}
     for name, combined in (("r_S", False), ("r_T + r_S", True)):
         means = np.stack([m.strategy_rewards(s[:, :-1], combined).mean(axis=(1, 2)) for s, _ in demos], 1)
         out[name] = metrics.strategy_cosine_distances(w, metrics.predicted_weights(means))
     return out
 
 
-def _known_weights(P: Profile, domain: str, bcd: bool) -> dict:
-    """One trained arm of the check at the profile's settings, cached (checkpointed while it trains)."""
+def _known_weights(P: Profile, domain: str, bcd: bool, inputs) -> dict:
+    """One trained arm of the check at the profile's settings on ``inputs`` (``check_inputs``), cached
+    (checkpointed while it trains)."""
     def build(work):
-        skills, demos, w = _check_inputs(P, domain)
-        out = known_weights_arm(domain, _check_cfg(P, domain, bcd), skills, demos, w, P.lifelong.check_iterations,
+        out = known_weights_arm(domain, _check_cfg(P, domain, bcd), *inputs, P.lifelong.check_iterations,
                                 int_seed(P.seed, "table6-known-weights"), checkpoint=work / "msrd.pt")
         return ({"cosine": {k: torch.as_tensor(out[k], dtype=torch.float64) for k in ("r_S", "r_T + r_S")}},
                 {"wall_s": out["wall_s"]})
 
-    tensors, meta, _ = load_or_build(Entry("table6_known_weights", known_weights_key(P, domain, bcd)), build)
+    tensors, meta, _ = load_or_build(Entry("table6_known_weights", known_weights_key(P, domain, bcd, inputs)), build)
     return {"r_S": tensors["cosine"]["r_S"].numpy(), "r_T + r_S": tensors["cosine"]["r_T + r_S"].numpy(),
             "wall_s": float(meta["wall_s"])}
 
 
-def known_weights_check(P: Profile, domain: str = "inverted_pendulum") -> tuple[pd.DataFrame, dict]:
+def known_weights_check(P: Profile, domain: str = IP) -> tuple[pd.DataFrame, dict]:
     """MSRD with and without BCD where the mixture weights are *known*: the scalability set's base
     skills as the strategies (fresh strategy nets: no AIRL ran), their pure demonstrations and the
     first ``Lifelong.check_mixtures`` mixtures with their true weights, ``check_iterations`` MSRD
     iterations per arm (cached). Rows: arm (``untrained``: before any MSRD step), Equation 3's cosine
     distance per strategy from r_S and from r_T + r_S, and the wall time of the training."""
     L = P.lifelong
-    skills, demos, w = _check_inputs(P, domain)
-    arms = {"untrained": known_weights_arm(domain, _check_cfg(P, domain, True), skills, demos, w, 0,
+    inputs = check_inputs(P, domain)
+    arms = {"untrained": known_weights_arm(domain, _check_cfg(P, domain, True), *inputs, 0,
                                            int_seed(P.seed, "table6-known-weights")),
-            **{ARMS[bcd]: _known_weights(P, domain, bcd) for bcd in (False, True)}}
+            **{ARMS[bcd]: _known_weights(P, domain, bcd, inputs) for bcd in (False, True)}}
     rows = []
     for arm, out in arms.items():
         row = {"arm": arm, "iterations": 0 if arm == "untrained" else L.check_iterations, "wall s": out["wall_s"]}
@@ -134,7 +135,8 @@ def known_weights_check(P: Profile, domain: str = "inverted_pendulum") -> tuple[
             row[f"cosine distance ({name})"] = float(np.mean(out[name]))
             row[f"per strategy ({name})"] = np.round(out[name], 3).tolist()
         rows.append(row)
-    info = {"domain": domain, "strategies": len(skills), "mixtures": L.check_mixtures, "iterations": L.check_iterations}
+    info = {"domain": domain, "strategies": len(inputs[0]), "mixtures": L.check_mixtures,
+            "iterations": L.check_iterations}
     return pd.DataFrame(rows).set_index("arm"), info
 
 
@@ -143,7 +145,7 @@ def _task(profile: str, bcd: bool, run: str | None) -> None:
     (``run`` None) the known-weights check's arm."""
     P = get_profile(profile)
     if run is None:
-        _known_weights(P, "inverted_pendulum", bcd)
+        _known_weights(P, IP, bcd, check_inputs(P, IP))
         return
     domain, demos, _ = next(r for r in RUNS if r[2] == run)
     experiments.lifelong(domain, profile, bcd=bcd, demos=demos, progress=False)
@@ -155,8 +157,9 @@ def prepare(P: Profile, runs: list[str]) -> None:
     tasks = {f"FLAIR {short} {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": short}
              for domain, demos, short in RUNS if short in runs for bcd in ARMS
              if not experiments.lifelong_finished(domain, P.name, bcd=bcd, demos=demos)}
+    inputs = check_inputs(P, IP)
     tasks.update({f"known weights {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": None} for bcd in ARMS
-                  if not Entry("table6_known_weights", known_weights_key(P, "inverted_pendulum", bcd)).exists()})
+                  if not Entry("table6_known_weights", known_weights_key(P, IP, bcd, inputs)).exists()})
     parallel.runner(P.comparison.parallel)(_task, tasks, "Table 6 trainings")
 
 
