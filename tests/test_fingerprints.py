@@ -67,6 +67,8 @@ FINGERPRINTS = {
         "1f3630968cf90ea723867a34c2f9e9bc5d56ab07a70d1e957669035342f6bb76"),
     "table6_known_weights": ("flair_lib.artifact.studies.table6_bcd_ablation.KNOWN_WEIGHTS_VERSION", 1,
         "8e90c8369fa8b6184a0c0e47590115776a042449a02c9097fa75be51d41e4a3c"),
+    "table2_search": ("flair_lib.artifact.studies.table2_mixture_optimisers.SEARCH_VERSION", 1,
+        "eb1e5e71a032f971139c62015317949b18079a87a71ceb0159f3ae6ebbc9e15f"),
     "tt_airl": ("flair_lib.tabletennis.robot_airl.TT_AIRL_VERSION", 1,
         "2e17f4b4b9df392465ea10d0cd7b07d6dd3adb0c06eac94bcce3baa1f6990323"),
 }
@@ -164,6 +166,19 @@ def test_table6_known_weights():
     demos = [ds.transitions([i]) for i in range(2)]
     out = t6.known_weights_arm("inverted_pendulum", cfg, pols, demos, np.eye(2), 2, seed=0)
     check("table6_known_weights", t6.KNOWN_WEIGHTS_VERSION, cache.arrays_sha256(out["r_S"], out["r_T + r_S"]))
+
+
+def test_table2_search():
+    from dataclasses import replace
+
+    from flair_lib.artifact.profiles import MixtureOptimisers, get_profile
+    from flair_lib.artifact.studies import table2_mixture_optimisers as t2
+
+    P = replace(get_profile("smoke"), mixture_optimisers=MixtureOptimisers(cap=6, seeds=1, batch=3))
+    pols = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(k)) for k in range(2)]
+    states = np.random.default_rng(0).normal(size=(50, 4))
+    outs = [t2._search(P, name, 0, 0, pols, states) for name in t2.OPTIMISERS]
+    check("table2_search", t2.SEARCH_VERSION, cache.arrays_sha256(*[a for o in outs for a in (o.weights, o.kl)]))
 
 
 def test_msrd():

@@ -12,6 +12,7 @@ from flair_lib.artifact import demo_sets, experiments
 from flair_lib.artifact.demo_sets import StaleDataset
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.artifact.studies import figure9_threshold_roc as figure9
+from flair_lib.artifact.studies import table2_mixture_optimisers as table2
 from flair_lib.artifact.studies import table6_bcd_ablation as table6
 from flair_lib.base.cache import Entry
 from flair_lib.base.paths import cache_dir, repo_root
@@ -38,7 +39,7 @@ def current_version(kind: str) -> int:
                 "scratch": user_study.SCRATCH_VERSION, "tt_airl": robot_airl.TT_AIRL_VERSION,
                 "baseline": baselines.BASELINE_VERSION, "infogail": infogail.INFOGAIL_VERSION,
                 "selection": SELECTION_VERSION, "figure9_cases": figure9.CASES_VERSION,
-                "table6_known_weights": table6.KNOWN_WEIGHTS_VERSION,
+                "table6_known_weights": table6.KNOWN_WEIGHTS_VERSION, "table2_search": table2.SEARCH_VERSION,
                 **{f"set-{w}": v for w, v in diayn.SET_VERSIONS.items()}}
     if kind not in versions:
         raise KeyError(f"unknown artefact kind {kind!r}; expected one of {sorted(versions)}")
@@ -154,6 +155,7 @@ def artefacts(profile: str) -> list[dict]:
                              "waits for the IP skills and scalability set (make data)"))
         else:
             rows.append(_entry("table6_known_weights", name, table6.known_weights_key(p, IP, bcd, inputs)))
+    rows += _table2_searches(p, inputs is not None)
     waits = {"scratch": ("per participant", "the participants' demonstrations"),
              "tt_airl": ("per participant", "the participants' demonstrations"),
              "baseline": ("AIRL / MSRD at FLAIR's budget", "FLAIR's runs (their episode count)"),
@@ -163,6 +165,22 @@ def artefacts(profile: str) -> list[dict]:
         rows.append(_row(kind, name, None, f"waits for {what} ({n} entries of this kind cached)",
                          _where(cache_dir() / kind)))
     return rows
+
+
+def _table2_searches(p, skills_cached: bool) -> list[dict]:
+    """One row per search of Table 2 (its key holds the pool's weights: computed only where the skills
+    are cached)."""
+    try:
+        pool, tests = table2.inputs(p) if skills_cached else (None, None)
+    except (DataFormatError, StaleDataset):
+        pool = None
+    if pool is None:
+        return [_row("table2_search", "Table 2's searches (IP)", None,
+                     "waits for the IP skills, demonstrations and scalability set (make data)")]
+    return [_entry("table2_search", f"Table 2: {name} seed {s}, {label}",
+                   table2.search_key(p, name, s, d, pool, states))
+            for name in table2.OPTIMISERS for s in range(p.mixture_optimisers.seeds)
+            for d, (label, states, _) in enumerate(tests)]
 
 
 def _lifelong(domain: str, profile: str, bcd: bool, demos: str) -> dict:

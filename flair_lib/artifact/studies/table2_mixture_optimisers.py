@@ -2,16 +2,27 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pandas as pd
+import torch
 from scipy import stats
 
-from flair_lib.artifact import demo_sets
-from flair_lib.artifact.profiles import Profile
+from flair_lib.artifact import demo_sets, parallel
+from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import Result
+from flair_lib.base.cache import Entry, arrays_sha256, artefact_key, load_or_build, tensors_sha256
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair.metrics import cosine_distance
-from flair_lib.flair.mixture import OPTIMISERS, MixtureObjective, SearchConfig, make_optimiser, search
+from flair_lib.flair.mixture import (
+    OPTIMISERS,
+    MixtureObjective,
+    SearchConfig,
+    SearchResult,
+    make_optimiser,
+    search,
+)
 
 TIMING = ("*.wall_s",)  # wall-clock values: they differ from run to run
 
@@ -27,31 +38,97 @@ def bootstrap_ci(vals: np.ndarray, resamples: int, seed: int) -> list[float]:
     return [float(ci.confidence_interval.low), float(ci.confidence_interval.high)]
 
 
-def compute(P: Profile) -> Result:
-    """Each optimiser, ``seeds`` times, on mixtures of the pool (true weights known, from the
-    scalability set) and on skills outside it. Tables: ``runs`` (one row per search), ``tests``
-    (label, states, true weights), ``traces`` ((optimiser, seed, test) -> best KL by candidate)."""
-    T, res = P.mixture_optimisers, Result(timing=TIMING)
-    sk = demo_sets.skills(DOMAIN, P.name)
-    demos = demo_sets.load(DOMAIN, "diayn", P.name)
-    scal = demo_sets.load(DOMAIN, "scalability", P.name)
+# one search of the table (kind table2_search): bump when a search's candidates or KLs change
+SEARCH_VERSION = 1
+
+
+@functools.lru_cache(maxsize=2)
+def _inputs(profile: str, keys: tuple[str, ...]):
+    """``inputs`` of ``profile``, loaded once per process (a task worker runs many searches); ``keys``
+    (of the skills and sets) name the content, so that data made again is loaded again."""
+    P, T = get_profile(profile), get_profile(profile).mixture_optimisers
+    sk = demo_sets.skills(DOMAIN, profile, progress=False)
+    demos = demo_sets.load(DOMAIN, "diayn", profile)
+    scal = demo_sets.load(DOMAIN, "scalability", profile)
     base = P.demos.scalability_base
-    pool = sk.policies[:base]
     tests = [(f"mixture {i - base + 1}", scal.pooled_states(i), np.asarray(scal.mixture_weights)[i])
              for i in range(base, base + T.mixtures)]
     tests += [(f"skill {z} (outside the pool)", demos.pooled_states(z), None) for z in range(base, base + T.novel)]
-    cfg = SearchConfig(batch=T.batch, cap=T.cap, epsilon=T.epsilon)
+    return sk.policies[:base], tests
+
+
+def inputs(P: Profile):
+    """The pool (the scalability set's base skills) and the tests, ``(label, states (n, d), true
+    weights (K,) or None)``: the first ``mixtures`` mixtures of the pool (true weights known, from the
+    scalability set), then ``novel`` skills outside it."""
+    keys = (demo_sets.skills_key(DOMAIN, P.name), demo_sets.selection_key(DOMAIN, P.name),
+            *(demo_sets.set_key(DOMAIN, w, P.name) for w in ("diayn", "scalability")))
+    return _inputs(P.name, keys)
+
+
+def _seeds(P: Profile, name: str, s: int, d: int) -> tuple[int, int]:
+    return (int_seed(P.seed, "table2", "objective", name, s, d), int_seed(P.seed, "table2", "optimiser", name, s, d))
+
+
+def search_key(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) -> str:
+    """The key of optimiser ``name``'s search ``s`` on test ``d``: the search settings, its two seeds
+    and the content of the pool and of the test's states."""
+    T = P.mixture_optimisers
+    return artefact_key("table2_search", SEARCH_VERSION,
+                        {"domain": DOMAIN, "optimiser": name, "search": SearchConfig(T.batch, T.cap, T.epsilon),
+                         "rollouts": T.rollouts, "seeds": list(_seeds(P, name, s, d))},
+                        [arrays_sha256(states), tensors_sha256({str(k): p.state_dict() for k, p in enumerate(pool)})])
+
+
+def _search(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) -> SearchResult:
+    """One search of the table, cached."""
+    T = P.mixture_optimisers
+    obj_seed, opt_seed = _seeds(P, name, s, d)
+
+    def build(_work):
+        obj = MixtureObjective(DOMAIN, pool, states, rollouts=T.rollouts, seed=obj_seed)
+        out = search(obj, make_optimiser(name, len(pool), opt_seed, batch=T.batch),
+                     SearchConfig(T.batch, T.cap, T.epsilon))
+        return ({"search": {"weights": torch.as_tensor(out.weights), "kl": torch.as_tensor(out.kl)}},
+                {"episodes": out.episodes, "stopped_early": out.stopped_early, "wall_s": out.wall_s})
+
+    tensors, meta, _ = load_or_build(Entry("table2_search", search_key(P, name, s, d, pool, states)), build)
+    return SearchResult(tensors["search"]["weights"].numpy(), tensors["search"]["kl"].numpy(),
+                        int(meta["episodes"]), bool(meta["stopped_early"]), float(meta["wall_s"]))
+
+
+def _task(profile: str, name: str, s: int, d: int) -> None:
+    P = get_profile(profile)
+    pool, tests = inputs(P)
+    _search(P, name, s, d, pool, tests[d][1])
+
+
+def prepare(P: Profile) -> None:
+    """Every search not cached yet, side by side (``Comparison.parallel``); ``compute`` then loads them."""
+    pool, tests = inputs(P)
+    tasks = {f"{name} seed {s} {label}": {"profile": P.name, "name": name, "s": s, "d": d}
+             for name in OPTIMISERS for s in range(P.mixture_optimisers.seeds)
+             for d, (label, states, _) in enumerate(tests)
+             if not Entry("table2_search", search_key(P, name, s, d, pool, states)).exists()}
+    parallel.runner(P.comparison.parallel)(_task, tasks, "Table 2 searches")
+
+
+def compute(P: Profile) -> Result:
+    """Each optimiser, ``seeds`` times, on mixtures of the pool (true weights known, from the
+    scalability set) and on skills outside it; every search cached (``prepare``). Tables: ``runs``
+    (one row per search), ``tests`` (label, states, true weights), ``traces`` ((optimiser, seed, test)
+    -> best KL by candidate)."""
+    T, res = P.mixture_optimisers, Result(timing=TIMING)
+    prepare(P)
+    pool, tests = inputs(P)
     rows, traces = [], {}
     for name in OPTIMISERS:
         for s in range(T.seeds):
             for d, (label, states, true_w) in enumerate(tests):
-                obj = MixtureObjective(DOMAIN, pool, states, rollouts=T.rollouts,
-                                       seed=int_seed(P.seed, "table2", "objective", name, s, d))
-                out = search(obj, make_optimiser(name, len(pool), int_seed(P.seed, "table2", "optimiser", name, s, d),
-                                                 batch=T.batch), cfg)
+                out = _search(P, name, s, d, pool, states)
                 cos = float(cosine_distance(out.best_weights, true_w)[0]) if true_w is not None else np.nan
                 rows.append({"optimiser": name, "seed": s, "demonstration": label, "best KL": out.best_kl,
-                             "candidates": len(out.kl), "episodes": out.episodes, "stopped early": out.stopped_early,
+                             "candidates": len(out.kl), "episodes": out.episodes, "stopped_early": out.stopped_early,
                              "wall s": out.wall_s, "cosine distance to true w": cos})
                 traces[name, s, d] = out.best_kl_by_candidate
     runs = pd.DataFrame(rows)

@@ -1,0 +1,68 @@
+"""Table 2's searches: declared as tasks once, cached, and the same whichever order they are built in."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from flair_lib.artifact import parallel
+from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.studies import table2_mixture_optimisers as study
+from flair_lib.rl.policies import GaussianMLPPolicy
+
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
+
+
+def _inputs():
+    """A pool of two untrained IP policies and two tests (one with true weights, one without)."""
+    r = np.random.default_rng(0)
+    pool = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(k)) for k in range(2)]
+    return pool, [("mixture 1", r.normal(size=(60, 4)), np.array([0.3, 0.7])),
+                  ("skill 2 (outside the pool)", r.normal(size=(60, 4)), None)]
+
+
+@pytest.fixture
+def tiny(monkeypatch):
+    fixed = _inputs()
+    monkeypatch.setattr(study, "inputs", lambda P: fixed)
+    return get_profile("smoke"), fixed
+
+
+def test_table2_declares_its_searches_once_and_then_loads_them(tiny, monkeypatch):
+    P, (pool, tests) = tiny
+    declared, run_serially = [], parallel.run_serially
+
+    def serially(fn, tasks, desc="tasks"):
+        declared.append(sorted(tasks))
+        run_serially(fn, tasks, desc)
+
+    monkeypatch.setattr(study.parallel, "run_tasks", serially)
+    monkeypatch.setattr(study.parallel, "run_serially", serially)
+    study.prepare(P)
+    expected = len(study.OPTIMISERS) * P.mixture_optimisers.seeds * len(tests)
+    assert len(declared[0]) == expected and "gpo seed 0 mixture 1" in declared[0]
+    searched, search = [], study.search
+    monkeypatch.setattr(study, "search", lambda *a: searched.append(a) or search(*a))
+    res = study.compute(P)
+    assert declared[1:] == [[]] and searched == []  # nothing left to search: compute loaded every one
+    assert len(res.tables["runs"]) == expected
+
+
+def test_a_cached_search_is_the_search_and_order_does_not_matter(tiny):
+    P, (pool, tests) = tiny
+    order = [("cmaes", 1), ("random", 0), ("gpo", 1), ("pso", 0)]
+    first = {(n, d): study._search(P, n, 0, d, pool, tests[d][1]) for n, d in order}
+    again = {(n, d): study._search(P, n, 0, d, pool, tests[d][1]) for n, d in reversed(order)}
+    for k, out in first.items():
+        np.testing.assert_array_equal(again[k].weights, out.weights)
+        np.testing.assert_array_equal(again[k].kl, out.kl)
+        assert (again[k].episodes, again[k].stopped_early) == (out.episodes, out.stopped_early)
+    assert len({study.search_key(P, n, 0, d, pool, tests[d][1]) for n, d in order}) == len(order)
+    # the pool's weights are part of the key
+    other = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(9)), pool[1]]
+    assert study.search_key(P, "random", 0, 0, other, tests[0][1]) != study.search_key(P, "random", 0, 0, pool,
+                                                                                        tests[0][1])
