@@ -39,3 +39,12 @@ def environment(name: str, out: str) -> None:
     import os
 
     Path(out).write_text(os.environ.get(name, "-"))
+
+
+def burn(seconds: float) -> None:
+    """Use ``seconds`` of CPU time in this process."""
+    import time
+
+    t0 = time.process_time()
+    while time.process_time() - t0 < seconds:
+        pass

@@ -192,3 +192,17 @@ def test_a_later_pool_sees_the_environment_of_its_own_time(tmp_path, monkeypatch
         parallel.run_tasks(environment, {f"env {k}": {"name": "FLAIR_TEST_VALUE", "out": str(tmp_path / f"{value}{k}")}
                                          for k in range(2)})
         assert [(tmp_path / f"{value}{k}").read_text() for k in range(2)] == [value, value]
+
+
+def test_the_cpu_time_of_task_workers_is_counted(monkeypatch):
+    """Forkserver workers are not this process's children, so the operating system does not count
+    their CPU time for it; a results file's ``cpu_time_s`` must still hold the tasks'."""
+    from parallel_tasks import burn
+
+    from flair_lib.artifact import parallel
+    from flair_lib.base.cputime import cpu_seconds
+
+    monkeypatch.setenv(parallel.VARIABLE, "2")
+    before = cpu_seconds()
+    parallel.run_tasks(burn, {f"burn {k}": {"seconds": 0.75} for k in range(2)})
+    assert cpu_seconds() - before >= 1.5

@@ -71,3 +71,13 @@ def test_the_page_says_it_extrapolates_and_from_what(tmp_path):
 def test_units_missing_from_the_results_name_the_field():
     with pytest.raises(ValueError, match="field 'units'"):
         costs.units_from({"units": {IP: {"airl_iteration_s": 1.0}}})
+
+
+def test_a_run_that_missed_its_task_workers_cpu_says_so():
+    from flair_lib.artifact.book import WORKERS_MISSED_SINCE, _cpu_cells
+
+    counted = {"cpu_time_s": 7200.0, "started": WORKERS_MISSED_SINCE, "cpu_time_counts_task_workers": True}
+    assert _cpu_cells(counted) == ("2.00", "60.0 min / 7.5 min / 1.9 min")
+    assert _cpu_cells({**counted, "cpu_time_counts_task_workers": None}) == ("2.00, its task workers not counted", "—")
+    assert _cpu_cells({"cpu_time_s": 7200.0, "started": "2026-12-20T23:21:34+00:00"})[0] == "2.00"  # spawned: counted
+    assert _cpu_cells({"started": WORKERS_MISSED_SINCE}) == ("not recorded", "—")

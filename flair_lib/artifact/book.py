@@ -83,20 +83,36 @@ def verdict_figure(assessments, path: Path) -> None:
     plt.close(fig)
 
 
+# task workers came from a forkserver from this commit's time on, and until results recorded
+# ``cpu_time_counts_task_workers`` their CPU time was not counted (not the kernel's children)
+WORKERS_MISSED_SINCE = "2026-12-21T01:59:16+00:00"
+
+
+def _cpu_cells(doc: dict) -> tuple[str, str]:
+    """A results document's CPU hours and the wall time they imply on 2 / 16 / 64 cores."""
+    cpu = doc.get("cpu_time_s")
+    if not isinstance(cpu, (int, float)):
+        return "not recorded", "—"
+    if not doc.get("cpu_time_counts_task_workers") and str(doc.get("started", "")) >= WORKERS_MISSED_SINCE:
+        return f"{cpu / 3600:.2f}, its task workers not counted", "—"
+    return f"{cpu / 3600:.2f}", " / ".join(f"{cpu / 60 / n:.1f} min" for n in (2, 16, 64))
+
+
 def costs_markdown(names: list[str], results_root: Path) -> str:
     """The Reproducing page's cost table: per notebook and profile, what its last run recorded (wall
-    time and CPU time: the kernel's and its finished worker processes'), and the wall time that CPU time
+    time and CPU time: the kernel's, its finished worker processes' and its tasks'), and the wall time that CPU time
     implies on 2, 16 and 64 cores when its trainings spread perfectly (a lower bound)."""
     from flair_lib.artifact.results import load_results
 
     lines = ["", "## What each notebook costs", "",
              "Measured by each notebook's last run at each profile, as its results file records them (generated "
-             "when the book is built). CPU hours are the kernel's and its finished worker processes'; a run "
-             "recorded before CPU time was recorded shows its wall time only. *On n cores* divides the CPU "
-             "hours by n: a lower bound, reached only when the notebook's trainings spread evenly over "
-             "the cores. A run whose trainings came from the cache cost only what it computed itself; the cold "
-             "cost, training included, is what `make reproduce` measures. Where a profile has no row, the "
-             "notebook has not been run at it here yet.", "",
+             "when the book is built). CPU hours are the kernel's, its finished worker processes' and those of "
+             "the tasks it ran on other workers; a run recorded before CPU time was recorded shows its wall "
+             "time only, and one recorded from 2026-12-21 until task workers' CPU time was counted says so. "
+             "*On n cores* divides the CPU hours by n: a lower bound, reached only when the notebook's "
+             "trainings spread evenly over the cores. A run whose trainings came from the cache cost only what it "
+             "computed itself; the cold cost, training included, is what `make reproduce` measures. Where a "
+             "profile has no row, the notebook has not been run at it here yet.", "",
              "| notebook | profile | wall | CPU hours | on 2 / 16 / 64 cores (at least) | run |",
              "|---|---|---|---|---|---|"]
     for name in names:
@@ -107,10 +123,7 @@ def costs_markdown(names: list[str], results_root: Path) -> str:
                 doc = None
             if doc is None or not isinstance(doc.get("wall_time_s"), (int, float)):
                 continue
-            cpu = doc.get("cpu_time_s")
-            cpu_h = f"{cpu / 3600:.2f}" if isinstance(cpu, (int, float)) else "not recorded"
-            spread = " / ".join(f"{cpu / 60 / n:.1f} min" for n in (2, 16, 64)) if isinstance(cpu, (int, float)) \
-                else "—"
+            cpu_h, spread = _cpu_cells(doc)
             lines.append(f"| {name} | {prof} | {doc['wall_time_s'] / 60:.1f} min | {cpu_h} | {spread} | "
                          f"{doc.get('started', '?')} |")
     return "\n".join(lines) + "\n"

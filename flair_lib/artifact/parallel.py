@@ -18,6 +18,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from tqdm.auto import tqdm
 
+from flair_lib.base.cputime import add_task_cpu, timed
 from flair_lib.base.seeding import positive_int_from_env
 
 VARIABLE = "FLAIR_TASK_WORKERS"
@@ -95,13 +96,17 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "task
     if workers <= 1:
         run_serially(fn, tasks, desc)
         return
-    with ProcessPoolExecutor(workers, mp_context=_context(), initializer=_init_worker,
+    ctx = _context()
+    children = ctx.get_start_method() != "forkserver"  # spawned workers are counted when the pool ends
+    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(dict(os.environ),)) as pool:
-        futures = {pool.submit(fn, **kw): name for name, kw in tasks.items()}
+        futures = {pool.submit(timed, fn, kw): name for name, kw in tasks.items()}
         try:
             for fut in tqdm(as_completed(futures), total=len(futures), desc=f"{desc} ({workers} processes)"):
                 try:
-                    fut.result()
+                    used = fut.result()
+                    if not children:
+                        add_task_cpu(used)
                 except Exception as e:
                     e.add_note(f"in task {futures[fut]}")
                     raise

@@ -9,7 +9,8 @@ it runs. What travels:
   sets, unpacked on a worker only where its own cache lacks them; and the settings in ``ENV``;
 - *back to the driver*: the cache files of every artefact a task used or made, written into the driver's
   cache where missing (an entry's ``meta.json`` last, so that it counts as present only when whole), and
-  the task's printed output, kept in ``build/tasks/<sweep>/<task>.log``.
+  the task's printed output, kept in ``build/tasks/<sweep>/<task>.log``, and the CPU seconds it took
+  (counted in the driver's results, ``cputime.cpu_seconds``).
 
 A worker that sees the driver's own cache folder (one machine, or a shared file system: the same token
 file in it) skips both. Every node needs a checkout of the same commit set up with ``make setup``
@@ -30,6 +31,7 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
+from flair_lib.base.cputime import add_task_cpu, timed
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import used_since
 
@@ -125,9 +127,9 @@ def _task(fn: Callable[..., None], kwargs: dict, env: dict, token: str, bundle: 
     mark = len(used_since())
     log = io.StringIO()
     with redirect_stdout(log), redirect_stderr(log):
-        fn(**kwargs)
+        cpu = timed(fn, kwargs)
     made = {} if shared else pack([p for kind, key in used_since(mark) for p in _files_of(kind, key)])
-    return {"files": made, "log": log.getvalue()}
+    return {"files": made, "log": log.getvalue(), "cpu_s": cpu}
 
 
 def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str, address: str, workers: int,
@@ -161,6 +163,7 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str, addres
                 raise RuntimeError(f"task {name}: its worker died {RETRIES + 1} times: {type(e).__name__}: {e}") \
                     from None
             unpack(out["files"])
+            add_task_cpu(out["cpu_s"])
             logs.mkdir(parents=True, exist_ok=True)
             (logs / f"{_safe(name)}.log").write_text(out["log"])
             bar.update()

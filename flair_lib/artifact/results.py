@@ -19,6 +19,7 @@ from typing import Any
 from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import study_version
 from flair_lib.base import safe_read
+from flair_lib.base.cputime import cpu_seconds
 from flair_lib.base.files import to_jsonable, write_json_atomic
 from flair_lib.base.paths import results_dir
 from flair_lib.base.provenance import environment, git_commit, used_since
@@ -54,15 +55,6 @@ def execution_mode() -> str:
     return mode if mode in EXECUTIONS else "interactive"
 
 
-def _cpu_seconds() -> float:
-    """CPU seconds of this process and of its children that have ended (task workers, whose pools close
-    when their sweep ends; a persistent rollout pool's are missed until it ends)."""
-    import resource
-
-    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
-
-
 class Run:
     """One execution of one notebook at one profile."""
 
@@ -72,7 +64,7 @@ class Run:
         self.dir = Path(root) if root is not None else results_dir(profile.name)
         self.values: dict[str, Any] = {}
         self.figures: list[dict] = []
-        self._t0, self._cpu0 = time.perf_counter(), _cpu_seconds()
+        self._t0, self._cpu0 = time.perf_counter(), cpu_seconds()
         self._uses = 0  # a notebook is one kernel: every artefact the process used counts
         self.started = datetime.now(UTC).isoformat(timespec="seconds")
         self.environment = environment()  # the code's commit when the run starts, not when it saves
@@ -178,7 +170,8 @@ class Run:
             "settings": self.profile.to_dict(),
             "started": self.started,
             "wall_time_s": round(time.perf_counter() - self._t0, 3),
-            "cpu_time_s": round(_cpu_seconds() - self._cpu0, 3),
+            "cpu_time_s": round(cpu_seconds() - self._cpu0, 3),
+            "cpu_time_counts_task_workers": True,
             "study_version": study_version(self.notebook),
             "environment": self._environment(),
             "artefacts": self.artefacts(),
