@@ -141,9 +141,10 @@ def artefacts(profile: str) -> list[dict]:
     except DataFormatError:
         rows.append(_row("figure9_cases", "Figure 9's cases (IP)", None, "waits for the IP demonstrations (make data)"))
     # its key holds the skills' weights: computed only where they are cached (else it would train them)
-    inputs = None
-    if all(Entry(kind, key(IP, profile)).exists()
-           for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key))):
+    inputs, ip_skills = None, all(Entry(kind, key(IP, profile)).exists()
+                                  for kind, key in (("skills", demo_sets.skills_key),
+                                                    ("selection", demo_sets.selection_key)))
+    if ip_skills:
         try:
             inputs = table6.check_inputs(p, IP)
         except (DataFormatError, StaleDataset):
@@ -155,7 +156,7 @@ def artefacts(profile: str) -> list[dict]:
                              "waits for the IP skills and scalability set (make data)"))
         else:
             rows.append(_entry("table6_known_weights", name, table6.known_weights_key(p, IP, bcd, inputs)))
-    rows += _table2_searches(p, inputs is not None)
+    rows += _table2_searches(p, ip_skills)
     waits = {"scratch": ("per participant", "the participants' demonstrations"),
              "tt_airl": ("per participant", "the participants' demonstrations"),
              "baseline": ("AIRL / MSRD at FLAIR's budget", "FLAIR's runs (their episode count)"),

@@ -1,7 +1,8 @@
 """CPU time of a run, its task workers included.
 
 The operating system counts a process's ended children for it, but forkserver and Ray workers are not
-its children: what a task took there is returned by the worker and added here.
+its children: what a task took there is returned by the worker and added here. A persistent spawned
+pool (the Box2D engine's) is counted only once it ends.
 """
 
 from __future__ import annotations

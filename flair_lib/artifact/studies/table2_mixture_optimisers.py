@@ -46,7 +46,8 @@ SEARCH_VERSION = 1
 def _inputs(profile: str, keys: tuple[str, ...]):
     """``inputs`` of ``profile``, loaded once per process (a task worker runs many searches); ``keys``
     (of the skills and sets) name the content, so that data made again is loaded again."""
-    P, T = get_profile(profile), get_profile(profile).mixture_optimisers
+    P = get_profile(profile)
+    T = P.mixture_optimisers
     sk = demo_sets.skills(DOMAIN, profile, progress=False)
     demos = demo_sets.load(DOMAIN, "diayn", profile)
     scal = demo_sets.load(DOMAIN, "scalability", profile)
@@ -66,6 +67,11 @@ def inputs(P: Profile):
     return _inputs(P.name, keys)
 
 
+def _config(P: Profile) -> SearchConfig:
+    T = P.mixture_optimisers
+    return SearchConfig(batch=T.batch, cap=T.cap, epsilon=T.epsilon)
+
+
 def _seeds(P: Profile, name: str, s: int, d: int) -> tuple[int, int]:
     return (int_seed(P.seed, "table2", "objective", name, s, d), int_seed(P.seed, "table2", "optimiser", name, s, d))
 
@@ -75,7 +81,7 @@ def search_key(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) 
     and the content of the pool and of the test's states."""
     T = P.mixture_optimisers
     return artefact_key("table2_search", SEARCH_VERSION,
-                        {"domain": DOMAIN, "optimiser": name, "search": SearchConfig(T.batch, T.cap, T.epsilon),
+                        {"domain": DOMAIN, "optimiser": name, "search": _config(P),
                          "rollouts": T.rollouts, "seeds": list(_seeds(P, name, s, d))},
                         [arrays_sha256(states), tensors_sha256({str(k): p.state_dict() for k, p in enumerate(pool)})])
 
@@ -87,8 +93,7 @@ def _search(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) -> 
 
     def build(_work):
         obj = MixtureObjective(DOMAIN, pool, states, rollouts=T.rollouts, seed=obj_seed)
-        out = search(obj, make_optimiser(name, len(pool), opt_seed, batch=T.batch),
-                     SearchConfig(T.batch, T.cap, T.epsilon))
+        out = search(obj, make_optimiser(name, len(pool), opt_seed, batch=T.batch), _config(P))
         return ({"search": {"weights": torch.as_tensor(out.weights), "kl": torch.as_tensor(out.kl)}},
                 {"episodes": out.episodes, "stopped_early": out.stopped_early, "wall_s": out.wall_s})
 
