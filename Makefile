@@ -23,6 +23,9 @@ ifneq ($(RAY),)
 export FLAIR_RAY := $(RAY)
 endif
 export PYTHONHASHSEED := 0
+# The numeric kernels pinned to AVX2 in every process make starts, before any library loads them: the same
+# numbers on any x86-64 machine (flair_lib/base/numerics.py; FLAIR_NUMERICS=native opts out)
+$(foreach v,$(shell $(PYTHON_BOOT) flair_lib/base/numerics.py --make),$(eval export $(v)))
 
 .PHONY: help setup test ray-check verify reproduce lint pytest notebooks book bench data lock lab fuzz clean
 

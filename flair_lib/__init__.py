@@ -9,7 +9,12 @@ results, claims ledger, notebooks, book, CLI). Each imports only from those belo
 
 __version__ = "0.1.0"
 
-from flair_lib.base.seeding import pin_threads
+from flair_lib.base.numerics import pin_environment
+
+# Before numpy, scipy or torch loads: they choose their SIMD kernels then (base.numerics).
+pin_environment()
+
+from flair_lib.base.seeding import pin_threads  # noqa: E402  (imports numpy: after the pin)
 
 # Before any torch or BLAS work: the thread count is part of what a seed means (base.seeding.torch_threads).
 pin_threads()

@@ -3,11 +3,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import flair_lib  # noqa: F401, I001  (first: it pins the numeric kernels before numpy loads, base.numerics)
+from flair_lib.base import numerics
 from flair_lib.base.paths import repo_root, shared_dir
 from flair_lib.data import DemoSet
 
 REFERENCE_PKL = shared_dir() / "reference" / "LunarLander10skills500.pkl"
 REFERENCE_DATASET = repo_root() / "data" / "reference" / "lunar_lander_flair_original"
+
+
+def pytest_configure(config) -> None:
+    """A test session whose libraries run other kernels than the environment asks for stops here, in one
+    line (for example numpy loaded by a plugin before this file pinned it)."""
+    numerics.check()
 
 
 def make_demoset(n_demos: int = 2, per_demo: int = 2, domain: str = "lunar_lander", seed: int = 0) -> DemoSet:

@@ -230,3 +230,26 @@ def test_results_say_how_they_were_made_and_the_ledger_marks_interactive_ones(tm
     monkeypatch.setenv("FLAIR_PROFILE", "fast")
     with pytest.raises(ValueError, match="FLAIR_PROFILE='fast'"):
         default_profile()
+
+
+def test_results_record_their_numerics_and_the_ledger_marks_unpinned_ones(tmp_path):
+    import json
+
+    run = Run("demo_nb", get_profile("quick"), root=tmp_path / "quick")
+    run.log("v", 10.2)
+    doc = json.loads(run.save().read_text())
+    rec = doc["environment"]["numerics"]
+    assert rec["mode"] == "pinned" and rec["kernels"]["torch_cpu_capability"] == "AVX2" and rec["cpu"]["simd"]
+    assert {"numpy", "scipy", "torch", "mujoco"} <= set(rec["versions"])
+    c = _claim(notebook="demo_nb", key="v")
+    (a,) = ledger([c], results_root=tmp_path)
+    assert a.numerics == "pinned" and "numerics" not in render_markdown([a]).split("| `x` |")[1]
+    rec["mode"] = "native"  # as a FLAIR_NUMERICS=native run records itself
+    (tmp_path / "quick" / "demo_nb.json").write_text(json.dumps(doc))
+    (a,) = ledger([c], results_root=tmp_path)
+    md = render_markdown([a])
+    assert a.numerics == "native" and "reproduced (native numerics)" in md
+    assert "results/quick/demo_nb.json` (native)" in md
+    del doc["environment"]["numerics"]  # a file from before numerics were recorded: made with the pin's kernels
+    (tmp_path / "quick" / "demo_nb.json").write_text(json.dumps(doc))
+    assert ledger([c], results_root=tmp_path)[0].numerics == "pinned"

@@ -6,9 +6,9 @@ change of behaviour that forgets its version bump would silently reuse stale cac
 tests catch that: the recorded sha256 no longer matches and the message names the constant to bump.
 After bumping it, record the new sha256 the failure prints. A fingerprint that moves only because
 an upstream artefact changed (its key is one of the inputs, so the cache cannot mix them up) is
-re-recorded at the same version. Fingerprints are exact float hashes,
-taken on this project's machines (2-core x86_64, one torch thread); another CPU may need them
-recorded anew.
+re-recorded at the same version. Fingerprints are exact float hashes of the pinned numerics
+(``flair_lib.base.numerics``: AVX2 kernels, one torch thread), the same on any x86-64 machine; under
+``FLAIR_NUMERICS=native`` or another pin they are not defined, and these tests skip.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import pytest
 import torch
 
 from flair_lib import flair
-from flair_lib.base import cache
+from flair_lib.base import cache, numerics
 from flair_lib.demos import diayn, selection
 from flair_lib.flair.mixture import SearchConfig
 from flair_lib.irl import train as airl_train
@@ -28,6 +28,9 @@ from flair_lib.rl import experts
 from flair_lib.rl.experts import ExpertConfig
 from flair_lib.rl.policies import GaussianMLPPolicy
 from flair_lib.tabletennis import mixing, robot_airl, strike_policies, strikes, user_study
+
+pytestmark = pytest.mark.skipif(numerics.mode() != "pinned",
+                                reason=f"fingerprints are of the pinned numerics; this run's are {numerics.mode()}")
 
 # kind -> (version constant, the version the fingerprint was recorded at, sha256)
 FINGERPRINTS = {

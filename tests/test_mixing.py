@@ -35,17 +35,23 @@ def test_the_blend_and_the_labels_are_each_prototypes_own_equation_1(prototypes)
 
 
 def test_a_50_50_mixture_tracks_the_blend_closer_after_the_mixing_phase(prototypes):
+    """The effect, not one seed's sign: over three training seeds the median tracking error of the 50/50
+    blend (12 balls) falls by at least 20%. Measured: 0.398 -> 0.207 / 0.278 / 0.208 with pinned kernels,
+    0.437 -> 0.596 / 0.227 / 0.223 with AVX-512 ones (one seed worse: a single seed's comparison flips with
+    the kernels' last bits); median ratio 0.52 under both."""
     env, protos = prototypes
     policies, demos, data = ([p[i] for p in protos] for i in range(3))
     obs = np.random.default_rng(0).normal(size=(3, 17))
     original = policies[0].act(obs)
-    mixed, hist = mixing.train_for_mixing(env, policies, demos, data, FIT,
-                                          mixing.Mixing(rounds=2, rollouts=6, eval_episodes=0, epochs=600), seed=5,
-                                          progress=False)
-    assert [h["round"] for h in hist] == [0, 1] and hist[1]["pairs"][0] > hist[0]["pairs"][0] > len(data[0][0])
-    half, balls = np.array([[0.5, 0.5]]), [300, 301, 302, 303]
+    half, balls = np.array([[0.5, 0.5]]), list(range(300, 312))
     before = np.mean([r["stray_rad"] for r in mixing.blend_tracking(env, policies, demos, half, balls)])
-    after = np.mean([r["stray_rad"] for r in mixing.blend_tracking(env, mixed, demos, half, balls)])
-    assert after < before
+    after = []
+    for seed in (5, 6, 7):
+        mixed, hist = mixing.train_for_mixing(env, policies, demos, data, FIT,
+                                              mixing.Mixing(rounds=2, rollouts=6, eval_episodes=0, epochs=600),
+                                              seed=seed, progress=False)
+        assert [h["round"] for h in hist] == [0, 1] and hist[1]["pairs"][0] > hist[0]["pairs"][0] > len(data[0][0])
+        after.append(np.mean([r["stray_rad"] for r in mixing.blend_tracking(env, mixed, demos, half, balls)]))
+        assert not np.allclose(mixed[0].act(obs), original)
+    assert np.median(after) < 0.8 * before, (before, after)
     np.testing.assert_array_equal(policies[0].act(obs), original)  # copies were refitted, not the originals
-    assert not np.allclose(mixed[0].act(obs), original)

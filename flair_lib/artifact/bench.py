@@ -35,6 +35,9 @@ class BenchSettings:
     selection_candidates: int = 256  # snapshot selection's chunk: this many one-hot candidates ...
     selection_repeats: int = 20  # ... of this many rollouts each
     selection_steps: int = 10  # timed policy calls (the dense path takes about 1 s each)
+    numerics_airl_iterations: int = 5  # IP AIRL iterations timed with pinned kernels, then native ones ...
+    numerics_batches: int = 4  # ... and mixture steps of 30 candidates; each arm in its own process
+    numerics_repeats: int = 2  # runs of each arm, alternating; the faster counts
     seed: int = 0
 
 
@@ -104,6 +107,15 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         for w in runs:
             runs[w].append(sweep_seconds(w, s.sweep_tasks, s.sweep_iterations, s.seed))
     v["sweep_one_worker_s"], v["sweep_two_workers_s"] = min(runs[1]), min(runs[2])
+    print(f"Numerics: one IP AIRL iteration and one mixture step with pinned kernels, then native ones, "
+          f"{s.numerics_repeats} times, each in a process of its own ...")
+    arms: dict[str, list[dict]] = {"pinned": [], "native": []}
+    for _ in range(s.numerics_repeats):
+        for mode in arms:
+            arms[mode].append(tp.numerics_seconds(mode, s.numerics_airl_iterations, s.numerics_batches, s.seed))
+    for mode, rows in arms.items():
+        for part in ("airl_iteration_s", "mixture_step_s"):
+            v[f"numerics_{mode}_{part}"] = min(r[part] for r in rows)
     ratios = {
         "ip_physics_limit_over_engine": v["ip_physics_limit_steps_per_s"] / v["ip_engine_mixture_steps_per_s"],
         "ip_engine_over_naive": v["ip_engine_mixture_steps_per_s"] / v["ip_naive_steps_per_s"],
@@ -119,6 +131,13 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         "ip_new_strategy_over_mixture_step_episodes": fast["new_strategy_episodes"] / fast["mixture_step_episodes"],
         "sweep_two_over_one_worker": v["sweep_one_worker_s"] / v["sweep_two_workers_s"],
         "selection_one_hot_over_dense_calls": v["selection_one_hot_calls_per_s"] / v["selection_dense_calls_per_s"],
+        # how much faster the libraries' own kernels are than the pinned AVX2 ones (1.0: pinning is free)
+        "numerics_native_over_pinned": (v["numerics_pinned_airl_iteration_s"] + v["numerics_pinned_mixture_step_s"])
+        / (v["numerics_native_airl_iteration_s"] + v["numerics_native_mixture_step_s"]),
+        "numerics_native_over_pinned_airl": v["numerics_pinned_airl_iteration_s"]
+        / v["numerics_native_airl_iteration_s"],
+        "numerics_native_over_pinned_mixture_step": v["numerics_pinned_mixture_step_s"]
+        / v["numerics_native_mixture_step_s"],
     }
     targets = {
         "ip_physics_limit_over_engine": ("<=", 1.5),
@@ -128,6 +147,7 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         "ip_airl_over_imitation_reference": (">=", 5.0),
         "sweep_two_over_one_worker": (">=", 1.7),
         "selection_one_hot_over_dense_calls": (">=", 20.0),
+        "numerics_native_over_pinned": ("<=", 1.1),  # pinning costs at most about 10%
     }
     met = {k: (ratios[k] <= t if op == "<=" else ratios[k] >= t) for k, (op, t) in targets.items()}
     return {"values": v, "ratios": ratios, "targets": {k: list(t) for k, t in targets.items()}, "met": met}

@@ -98,6 +98,48 @@ def _cpu_cells(doc: dict) -> tuple[str, str]:
     return f"{cpu / 3600:.2f}", " / ".join(f"{cpu / 60 / n:.1f} min" for n in (2, 16, 64))
 
 
+def numerics_markdown(names: list[str], results_root: Path) -> str:
+    """The Reproducing page's numerics section: how many results files were made with the pinned kernels
+    (and which were not), and what pinning cost in the last ``make bench`` (generated at build)."""
+    from flair_lib.artifact.results import ResultsFormatError, doc_numerics, load_results
+
+    modes: dict[str, list[str]] = {}
+    recorded = 0
+    for prof in ("quick", "paper"):
+        for name in names:
+            try:
+                doc = load_results(name, prof, root=results_root / prof)
+            except ResultsFormatError:
+                continue
+            if doc is not None:
+                modes.setdefault(doc_numerics(doc), []).append(f"`{prof}/{name}`")
+                recorded += bool((doc.get("environment") or {}).get("numerics"))
+    total = sum(len(v) for v in modes.values())
+    lines = ["", "## The numeric kernels of the committed results", "",
+             f"Of the {total} committed results files (quick and paper), {len(modes.get('pinned', []))} were made "
+             f"with the pinned AVX2 kernels ({recorded} record their kernels; the others predate the record and "
+             "were made with the same AVX2 kernels on the machines of that time)."]
+    for m in ("native", "custom"):
+        if modes.get(m):
+            lines.append(f" Made with {m} numerics: {', '.join(modes[m])}.")
+    bench = results_root / "bench.json"
+    try:
+        doc = json.loads(bench.read_text()) if bench.exists() else {}
+    except ValueError:
+        doc = {}
+    r, v = doc.get("ratios", {}), doc.get("values", {})
+    if "numerics_native_over_pinned" in r:
+        lines += ["", f"Pinning's cost, from the last `make bench` ({doc.get('created', '')[:10]}): the libraries' "
+                  f"own kernels ran one IP AIRL iteration and one mixture step {r['numerics_native_over_pinned']:.2f} "
+                  f"times as fast as the pinned ones (AIRL iteration {v['numerics_pinned_airl_iteration_s']:.2f} s "
+                  f"pinned, {v['numerics_native_airl_iteration_s']:.2f} s native; mixture step of 30 candidates "
+                  f"{v['numerics_pinned_mixture_step_s']:.2f} s pinned, {v['numerics_native_mixture_step_s']:.2f} s "
+                  "native; best of two runs each, each arm in a process of its own)."]
+    else:
+        lines += ["", "Pinning's cost has not been measured by `make bench` yet."]
+    return "\n".join(lines) + "\n"
+
+
 def costs_markdown(names: list[str], results_root: Path) -> str:
     """The Reproducing page's cost table: per notebook and profile, what its last run recorded (wall
     time and CPU time: the kernel's, its finished worker processes' and its tasks'), and the wall time that CPU time
@@ -213,6 +255,7 @@ def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
         shutil.copytree(res, st / "_extra" / "results", dirs_exist_ok=True,
                         ignore=shutil.ignore_patterns("*.tmp", ".*", "*.ipynb"))
     with open(st / "reproducing.md", "a") as f:
+        f.write(numerics_markdown(toc_notebooks(root), res))
         f.write(costs_markdown(toc_notebooks(root), res))
         f.write(estimates_markdown(toc_notebooks(root), res))
     assessments = ledger(results_root=res)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from flair_lib.artifact.results import get_path, load_results
+from flair_lib.artifact.results import doc_numerics, get_path, load_results
 from flair_lib.base import safe_read
 
 CLAIMS_FILE = Path(__file__).with_name("claims.toml")
@@ -59,6 +59,7 @@ class Assessment:
     stale: tuple[str, ...] = ()  # why the results file no longer matches what the code makes
     execution: str | None = None  # how the results file was made (results.EXECUTIONS)
     bound: bool = False  # ``ours`` is only a lower bound (``Claim.lower_bound``)
+    numerics: str = "pinned"  # the kernels its results file was made with (results.doc_numerics)
 
 
 class ClaimsError(ValueError):
@@ -188,7 +189,8 @@ def ledger(claims: list[Claim] | None = None, results_root: Path | None = None) 
                 continue
             a = assess(claim, doc.get("values", {}), prof)
             if a.verdict != "not yet run":
-                best = dataclasses.replace(a, stale=stale[ck], execution=doc.get("execution"))
+                best = dataclasses.replace(a, stale=stale[ck], execution=doc.get("execution"),
+                                           numerics=doc_numerics(doc))
                 break
         out.append(best)
     return out
@@ -230,6 +232,12 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True, fi
     if by_hand:
         lines += ["Made interactively (in JupyterLab, not by `make book` or `flair run`), possibly with edited "
                   "cells: " + ", ".join(f"`results/{p}/{nb}.json`" for nb, p in by_hand) + ".", ""]
+    unpinned = sorted({(a.claim.notebook, a.profile, a.numerics) for a in assessments if a.numerics != "pinned"})
+    if unpinned:
+        lines += ["```{note}",
+                  "Made with numeric kernels other than the pinned AVX2 ones (`FLAIR_NUMERICS=native` or another "
+                  "pin), so their values need not match another machine's to the last bit: "
+                  + ", ".join(f"`results/{p}/{nb}.json` ({m})" for nb, p, m in unpinned) + ".", "```", ""]
     stale = sorted({(a.claim.notebook, a.profile, a.stale) for a in assessments if a.stale})
     if stale:
         lines += ["```{warning}",
@@ -270,6 +278,8 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True, fi
             if a.execution == "interactive":
                 prof += " (interactive)"
             verdict = a.verdict + (" **(stale)**" if a.stale else "")
+            if a.numerics != "pinned":
+                verdict += f" ({a.numerics} numerics)"
             if c.direction and a.direction_holds is not None:
                 verdict += " (direction holds)" if a.direction_holds else " (direction fails)"
             ours = ("> " if a.bound else "") + _fmt(a.ours)

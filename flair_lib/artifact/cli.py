@@ -18,6 +18,7 @@
     flair results verify NOTEBOOK...|--all [--profile P] [--empty-cache DIR] [--jobs 2]
                                                   re-run notebooks, compare value by value with results/
     flair cache keys [--profile P] [--json]       every artefact of a profile, its key and whether it is made
+    flair numerics [--json]                       the numeric kernels this process runs (exit 1 if not as pinned)
 """
 
 from __future__ import annotations
@@ -169,6 +170,23 @@ def _cmd_run(args) -> int:
     return 1 if failed else 0
 
 
+def _cmd_numerics(args) -> int:
+    from flair_lib.base import numerics
+
+    rec = numerics.numerics_record()
+    if args.json:
+        print(json.dumps(rec, indent=1))
+    else:
+        k = rec["kernels"]
+        print(f"numerics: {rec['mode']} on {rec['cpu']['model'] or 'an unknown processor'} ({rec['cpu']['simd']})")
+        for b in k["openblas"]:
+            print(f"  OpenBLAS {b['version']} ({b['library']}): {b['architecture']}")
+        print(f"  torch: {k['torch_cpu_capability']}")
+        print(f"  numpy {k['numpy']}: dispatches {', '.join(k['numpy_dispatch']) or 'baseline only'}")
+    numerics.check()
+    return 0
+
+
 def _cmd_lab(args) -> int:
     from flair_lib.artifact.lab import run_lab
 
@@ -210,12 +228,13 @@ def _cmd_claims(args) -> int:
     if args.json:
         print(json.dumps([{"id": a.claim.id, "paper": a.claim.paper, "ours": a.ours, "profile": a.profile,
                            "verdict": a.verdict, "stale": bool(a.stale), "stale_because": list(a.stale),
-                           "execution": a.execution}
+                           "execution": a.execution, "numerics": a.numerics}
                           for a in rows], indent=1))
     else:
         for a in rows:
             print(f"{a.claim.id:40s} paper {a.claim.paper:>10.4g}  ours {a.ours if a.ours is not None else '—'!s:>10}"
-                  f"  {a.profile or '':6s} {a.verdict}{' (stale)' if a.stale else ''}")
+                  f"  {a.profile or '':6s} {a.verdict}{' (stale)' if a.stale else ''}"
+                  f"{f' ({a.numerics} numerics)' if a.numerics != 'pinned' else ''}")
     return 0
 
 
@@ -268,8 +287,16 @@ def _cmd_results_verify(args) -> int:
     if args.all == bool(args.notebook):
         raise SystemExit("error: name the notebooks to verify, or --all (every notebook with committed results)")
     names = args.notebook or [n for n in toc_notebooks() if (results_dir(args.profile) / f"{n}.json").exists()]
+    from flair_lib.artifact.results import doc_numerics, load_results
+    from flair_lib.base import numerics
+
+    here = numerics.mode()
+    made = {n: doc_numerics(load_results(n, args.profile) or {}) for n in names}
     diffs = verify(names, args.profile, empty_cache=args.empty_cache, jobs=args.jobs)
     for name, ds in diffs.items():
+        if here != "pinned" or made[name] != "pinned":
+            print(f"note: {name}: committed with {made[name]} numerics, re-run with {here} numerics: values can "
+                  "differ in their last bits, and training grows such differences")
         for d in ds:
             print(f"differs: {name}: {d['key']}: committed {d['old']!r}, now {d['new']!r}")
         print(f"{name} at {args.profile}: {len(ds)} values differ from the committed results (timings left out)")
@@ -387,6 +414,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", choices=PROFILE_NAMES, default=None,
                    help="the notebooks' profile (default: FLAIR_PROFILE when set, else quick)")
     p.set_defaults(fn=_cmd_lab)
+    p = sub.add_parser("numerics", help="the numeric kernels in use (exit 1 if a library runs others than pinned)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=_cmd_numerics)
     p = sub.add_parser("bench", help="speed benchmarks (ratios measured in one process)")
     p.add_argument("--out", default="results/bench.json")
     p.set_defaults(fn=_cmd_bench)
@@ -396,6 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     from flair_lib.artifact.claims import ClaimsError
     from flair_lib.artifact.results import ResultsFormatError
+    from flair_lib.base.numerics import NumericsError
     from flair_lib.data import DataFormatError
 
     args = build_parser().parse_args(argv)
@@ -405,7 +436,7 @@ def main(argv: list[str] | None = None) -> int:
         os.environ[RAY_VARIABLE] = args.ray  # the notebooks' kernels and lanes inherit it
     try:
         return args.fn(args)
-    except (DataFormatError, ResultsFormatError, ClaimsError) as e:  # a bad file: one line, exit status 1
+    except (DataFormatError, ResultsFormatError, ClaimsError, NumericsError) as e:  # one line, exit status 1
         print(f"error: {e}", file=sys.stderr)
         return 1
 

@@ -29,13 +29,31 @@ def lab_command(port: int, token: str | None = None, root: Path | None = None) -
     return argv
 
 
+def write_kernel_spec(data: Path) -> Path:
+    """The ``python3`` kernel of ``data/kernels``: this venv's Python with the numeric pin in the spec's
+    ``env`` (base.numerics), so a kernel computes with the pinned kernels even if the server's environment
+    were to lack them."""
+    import json
+
+    from flair_lib.base import numerics
+
+    spec = data / "kernels" / "python3"
+    spec.mkdir(parents=True, exist_ok=True)
+    (spec / "kernel.json").write_text(json.dumps({
+        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+        "display_name": "Python 3 (flair_lib, pinned numerics)", "language": "python",
+        "env": numerics.pinned_env(), "metadata": {"debugger": True}}, indent=1))
+    return spec
+
+
 def lab_environment(profile: str | None = None) -> dict[str, str]:
     """The server's environment (its kernels inherit it): ``FLAIR_PROFILE`` when given, no runner
     mark (so results say "interactive"), and a project-local Jupyter data folder."""
     env = {k: v for k, v in os.environ.items() if k != "FLAIR_EXECUTION"}
     data = repo_root() / ".cache" / "jupyter"
-    data.mkdir(parents=True, exist_ok=True)
+    write_kernel_spec(data)
     env["JUPYTER_DATA_DIR"] = str(data)
+    env["JUPYTER_PREFER_ENV_PATH"] = "0"  # else, in a venv, the venv's own python3 spec comes before ours
     env.setdefault("MUJOCO_GL", "egl")
     if profile is not None:
         env["FLAIR_PROFILE"] = profile

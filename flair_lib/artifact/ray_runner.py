@@ -31,6 +31,7 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
+from flair_lib.base import numerics
 from flair_lib.base.cputime import add_task_cpu, timed
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import used_since
@@ -119,6 +120,8 @@ def _task(fn: Callable[..., None], kwargs: dict, env: dict, token: str, bundle: 
     from flair_lib.base.seeding import pin_threads
     from flair_lib.sim import rollout
 
+    numerics.check()  # the kernels came with the worker's start (its runtime_env): refuse others
+
     pin_threads()  # the driver's thread count, not the node's: part of what a seed means
     rollout.DEFAULT_WORKERS = 1  # one core per task, as on the local runner
     shared = _token() == token
@@ -142,8 +145,8 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str, addres
     env = {k: os.environ[k] for k in ENV if k in os.environ}
     token, bundle = _driver_token(), [ray.put(_bundle())]
     remote = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(_task)
-    if worker_env:
-        remote = remote.options(runtime_env={"env_vars": worker_env})
+    # the numeric pin in the workers' environment from their start, before they load numpy (base.numerics)
+    remote = remote.options(runtime_env={"env_vars": {**numerics.pinned_env(), **(worker_env or {})}})
     refs = {remote.remote(fn, kw, env, token, bundle): name for name, kw in tasks.items()}
     logs = repo_root() / "build" / "tasks" / _safe(desc)
     pending = list(refs)

@@ -18,7 +18,7 @@ from typing import Any
 
 from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import study_version
-from flair_lib.base import safe_read
+from flair_lib.base import numerics, safe_read
 from flair_lib.base.cputime import cpu_seconds
 from flair_lib.base.files import to_jsonable, write_json_atomic
 from flair_lib.base.paths import results_dir
@@ -67,6 +67,7 @@ class Run:
         self._t0, self._cpu0 = time.perf_counter(), cpu_seconds()
         self._uses = 0  # a notebook is one kernel: every artefact the process used counts
         self.started = datetime.now(UTC).isoformat(timespec="seconds")
+        numerics.check()  # a results-writing run: refuse kernels other than those asked for
         self.environment = environment()  # the code's commit when the run starts, not when it saves
         self.execution = execution or execution_mode()
         if self.execution == "interactive":
@@ -180,6 +181,15 @@ class Run:
         }
         write_json_atomic(self.path, doc)
         return self.path
+
+
+def doc_numerics(doc: dict) -> str:
+    """The numerics a results document was made with: ``pinned``, ``native`` or ``custom``
+    (``base.numerics``). Files from before numerics were recorded count as pinned: they were made with
+    the AVX2 kernels the pin chose then (NOTES.md, round 3)."""
+    rec = (doc.get("environment") or {}).get("numerics") if isinstance(doc, dict) else None
+    mode = rec.get("mode") if isinstance(rec, dict) else None
+    return mode if mode in ("pinned", "native", "custom") else "pinned"
 
 
 def load_results(notebook: str, profile: str, root: Path | None = None) -> dict | None:

@@ -209,3 +209,28 @@ def mixture_step_vs_new_strategy(seed: int, candidates: int = 2000, batch: int =
     _, airl_s = _timed_airl(ip, demo, airl_iterations, seed, episodes, warm_up=False)
     return {"mixture_step_s": res.wall_s, "mixture_step_episodes": float(res.episodes),
             "new_strategy_s": airl_s, "new_strategy_episodes": float(airl_iterations * episodes)}
+
+
+def numerics_timing(iterations: int = 5, batches: int = 4, seed: int = 0) -> dict[str, float]:
+    """Wall seconds of one IP AIRL iteration and of one IP mixture step (a batch of 30 candidates, one
+    rollout each, k-NN KL included) with this process's numerics: ``numerics_seconds`` runs it under the
+    pinned kernels and under native ones, each in a process of its own (kernels are chosen at load)."""
+    return {"airl_iteration_s": airl_iteration_seconds("inverted_pendulum", iterations, seed),
+            "mixture_step_s": 30 * candidate_seconds("inverted_pendulum", 30, 1, batches, seed)}
+
+
+def numerics_seconds(mode: str, iterations: int = 5, batches: int = 4, seed: int = 0) -> dict[str, float]:
+    """``numerics_timing`` in a fresh process whose numerics are ``mode`` (``pinned`` or ``native``)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from flair_lib.base import numerics
+
+    env = {k: v for k, v in os.environ.items() if k not in numerics.PIN}
+    env[numerics.VARIABLE] = mode
+    code = ("import json; from flair_lib.artifact.throughput import numerics_timing; "
+            f"print(json.dumps(numerics_timing({iterations}, {batches}, {seed})))")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])

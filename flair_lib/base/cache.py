@@ -29,7 +29,7 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
-from flair_lib.base import safe_read
+from flair_lib.base import numerics, safe_read
 from flair_lib.base.files import sha256_file, to_jsonable
 from flair_lib.base.paths import cache_dir
 from flair_lib.base.provenance import note_use
@@ -38,11 +38,13 @@ from flair_lib.base.provenance import note_use
 def artefact_key(kind: str, version: int, config: Any, inputs: Iterable[str] = ()) -> str:
     """The name of an artefact: a hash of ``kind``, its producer's declared ``version``, its
     ``config`` (dataclasses and plain values), the sha256 or keys of its ``inputs`` and the thread
-    count torch computes with (the same seed trains other weights at another count)."""
+    count torch computes with (the same seed trains other weights at another count); and, only when the
+    process's numerics are not the pinned ones (``base.numerics``), their mode, so that pinned keys stay as
+    they were and a native run never reuses a pinned artefact or the reverse."""
     if not isinstance(version, int) or version < 1:
         raise ValueError(f"{kind}: version: expected a positive int, got {version!r}")
     blob = json.dumps({"kind": kind, "version": version, "config": _plain(config), "inputs": list(inputs),
-                       "torch_threads": torch.get_num_threads()}, sort_keys=True)
+                       "torch_threads": torch.get_num_threads(), **numerics.key_material()}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 
@@ -165,7 +167,8 @@ class Entry:
                 f = tmp / f"{name}.safetensors"
                 save_file({k: v.detach().contiguous() for k, v in tdict.items()}, f)
                 files[name] = sha256_file(f)
-            (tmp / "meta.json").write_text(json.dumps(to_jsonable({**meta, "files": files}), indent=1))
+            meta = {**meta, "numerics": numerics.numerics_record(), "files": files}
+            (tmp / "meta.json").write_text(json.dumps(to_jsonable(meta), indent=1))
             shutil.rmtree(self.path, ignore_errors=True)
             os.replace(tmp, self.path)
         finally:
@@ -193,6 +196,7 @@ def _load_or_build_locked(entry: Entry, build):
         except CorruptEntry as e:
             quarantine([entry.path], cache_dir() / "quarantine" / entry.kind,
                        f"cache entry {entry.kind}/{entry.key} is corrupt, rebuilding it: {e}")
+    numerics.check()  # training starts here: refuse kernels other than those asked for
     entry.checkpoint_dir.mkdir(parents=True, exist_ok=True)
     tensors, meta = build(entry.checkpoint_dir)
     entry.save(tensors, meta)

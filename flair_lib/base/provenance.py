@@ -9,6 +9,7 @@ from importlib import metadata
 
 import torch
 
+from flair_lib.base import numerics
 from flair_lib.base.paths import repo_root
 
 _PACKAGES = (
@@ -66,4 +67,5 @@ def environment() -> dict:
         "packages": package_versions(),
         "git": git_commit(),
         "torch_threads": torch.get_num_threads(),  # pinned by ``import flair_lib`` (seeding.torch_threads)
+        "numerics": numerics.numerics_record(),  # mode, processor, kernels in use, numeric libraries' versions
     }
