@@ -34,24 +34,34 @@ def test_the_blend_and_the_labels_are_each_prototypes_own_equation_1(prototypes)
     assert mixing.stray(ep, demos[0].q) < mixing.stray(ep, demos[1].q)
 
 
-def test_a_50_50_mixture_tracks_the_blend_closer_after_the_mixing_phase(prototypes):
-    """The effect, not one seed's sign: over three training seeds the median tracking error of the 50/50
-    blend (12 balls) falls by at least 20%. Measured: 0.398 -> 0.207 / 0.278 / 0.208 with pinned kernels,
-    0.437 -> 0.596 / 0.227 / 0.223 with AVX-512 ones (one seed worse: a single seed's comparison flips with
-    the kernels' last bits); median ratio 0.52 under both."""
+def test_the_mixing_phase_fits_each_prototype_to_its_labels_on_a_mixtures_states(prototypes):
+    """What the mixing phase does (DAgger on Equation 1's labels at the states mixtures visit), as an effect
+    with a margin over two training seeds: on the states a 50/50 mixture of the original prototypes visits
+    (6 balls), each refitted prototype's mean absolute error to its own labels falls below two thirds of the
+    original's. Measured (ratios, seeds 5 and 6): 0.49 / 0.38 and 0.27 / 0.23 with pinned kernels, 0.38 / 0.42
+    and 0.30 / 0.27 with AVX-512 ones.
+
+    Not the end-to-end claim at this budget: the 50/50 blend's tracking error after the phase is not
+    reliably lower (pinned, 12 balls: 0.269 before, 0.207 to 0.474 after over six seeds, median ratio 1.00;
+    with AVX-512 kernels the one seed the old test used came out worse, 0.550 against 0.471). Table 1's
+    notebook measures that effect at the study's budget."""
     env, protos = prototypes
     policies, demos, data = ([p[i] for p in protos] for i in range(3))
     obs = np.random.default_rng(0).normal(size=(3, 17))
     original = policies[0].act(obs)
-    half, balls = np.array([[0.5, 0.5]]), list(range(300, 312))
-    before = np.mean([r["stray_rad"] for r in mixing.blend_tracking(env, policies, demos, half, balls)])
-    after = []
-    for seed in (5, 6, 7):
+    eps = [strikes.play(env, mixing.mixture(policies, np.array([0.5, 0.5])), b) for b in range(300, 306)]
+    states = np.concatenate([e["obs"] for e in eps])
+    labels = [np.concatenate([mixing.relabel(e, demos, env.robot.max_delta)[k] for e in eps]) for k in range(2)]
+
+    def error(pols):
+        return np.array([np.mean(np.abs(p.act(states) - labels[k])) for k, p in enumerate(pols)])
+
+    before = error(policies)
+    for seed in (5, 6):
         mixed, hist = mixing.train_for_mixing(env, policies, demos, data, FIT,
                                               mixing.Mixing(rounds=2, rollouts=6, eval_episodes=0, epochs=600),
                                               seed=seed, progress=False)
         assert [h["round"] for h in hist] == [0, 1] and hist[1]["pairs"][0] > hist[0]["pairs"][0] > len(data[0][0])
-        after.append(np.mean([r["stray_rad"] for r in mixing.blend_tracking(env, mixed, demos, half, balls)]))
+        assert np.all(error(mixed) < 2 / 3 * before), (seed, error(mixed) / before)
         assert not np.allclose(mixed[0].act(obs), original)
-    assert np.median(after) < 0.8 * before, (before, after)
     np.testing.assert_array_equal(policies[0].act(obs), original)  # copies were refitted, not the originals
