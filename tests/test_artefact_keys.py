@@ -72,6 +72,25 @@ def test_a_version_bump_config_or_asset_change_does_change_the_key(monkeypatch):
     assert strike_key(STRIKES["push"], WarmStart(), 0) != strike
 
 
+def test_a_variant_field_at_its_default_leaves_the_key_as_it_was():
+    from dataclasses import dataclass
+
+    from flair_lib.base.cache import artefact_key, variant
+
+    @dataclass(frozen=True)
+    class Before:
+        x: int = 1
+
+    @dataclass(frozen=True)
+    class After:
+        x: int = 1
+        form: str = variant("ours")
+
+    assert artefact_key("k", 1, After()) == artefact_key("k", 1, Before())
+    assert artefact_key("k", 1, {"c": After(x=2)}) == artefact_key("k", 1, {"c": Before(x=2)})
+    assert artefact_key("k", 1, After(form="authors")) != artefact_key("k", 1, Before())
+
+
 def test_a_config_value_without_a_json_form_is_refused():
     with pytest.raises(TypeError, match="no JSON form"):
         cache.artefact_key("k", 1, {"f": object()})

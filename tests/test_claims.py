@@ -243,12 +243,16 @@ def test_results_record_their_numerics_and_the_ledger_marks_unpinned_ones(tmp_pa
     assert {"numpy", "scipy", "torch", "mujoco"} <= set(rec["versions"])
     c = _claim(notebook="demo_nb", key="v")
     (a,) = ledger([c], results_root=tmp_path)
-    assert a.numerics == "pinned" and "numerics" not in render_markdown([a]).split("| `x` |")[1]
+
+    def row(md: str) -> str:  # the claim's row (its verdict may also say stale: under xdist the worker's
+        return next(line for line in md.splitlines() if line.startswith("| `x` |"))  # other artefacts count)
+
+    assert a.numerics == "pinned" and "numerics" not in row(render_markdown([a]))
     rec["mode"] = "native"  # as a FLAIR_NUMERICS=native run records itself
     (tmp_path / "quick" / "demo_nb.json").write_text(json.dumps(doc))
     (a,) = ledger([c], results_root=tmp_path)
     md = render_markdown([a])
-    assert a.numerics == "native" and "reproduced (native numerics)" in md
+    assert a.numerics == "native" and row(md).startswith("| `x` |") and "(native numerics) |" in row(md)
     assert "results/quick/demo_nb.json` (native)" in md
     del doc["environment"]["numerics"]  # a file from before numerics were recorded: made with the pin's kernels
     (tmp_path / "quick" / "demo_nb.json").write_text(json.dumps(doc))

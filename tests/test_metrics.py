@@ -60,3 +60,54 @@ def test_evaluate_learner_gives_one_row_per_demonstration():
     assert -1 <= scalars["task_reward_correlation"] <= 1
     again, _ = metrics.evaluate_learner(learner, episodes=2, seed=0, test=test)
     np.testing.assert_array_equal(df["return"], again["return"])  # seeded
+
+
+def test_the_authors_density_mixture_uses_each_strategys_learned_std():
+    a = GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(0), init_log_std=-1.0)
+    b = GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(1), init_log_std=0.5)
+    r = np.random.default_rng(2)
+    states, actions = r.normal(size=(2, 6, 4)), r.normal(size=(2, 5, 1))
+    obs = torch.as_tensor(states[:, :5].reshape(-1, 4), dtype=torch.float32)
+    with torch.no_grad():
+        mu = [p(obs).numpy().ravel() for p in (a, b)]
+    dens = 0.3 * stats.norm.pdf(actions.ravel(), mu[0], np.exp(-1.0)) + 0.7 * stats.norm.pdf(actions.ravel(), mu[1],
+                                                                                             np.exp(0.5))
+    got = metrics.log_likelihood([a, b], np.array([0.3, 0.7]), states, actions, form="density_mixture")
+    assert got == pytest.approx(np.log(dens).sum(), rel=1e-6)
+    ours = metrics.log_likelihood([a, b], np.array([0.3, 0.7]), states, actions)
+    assert ours != pytest.approx(got)  # fixed std and a moment-matched Gaussian: another number
+    with pytest.raises(ValueError, match="form: expected one of moment_matched, density_mixture"):
+        metrics.log_likelihood([a], np.array([1.0]), states, actions, form="mixture")
+
+
+def test_the_evaluation_paths_score_the_same_learner_three_ways():
+    ds = _demos()
+    learner = flair.run("inverted_pendulum", ds, [2, 0, 1], _cfg(start_msrd=1), seed=1, progress=False)
+    ours, _ = metrics.evaluate_learner(learner, episodes=2, seed=0)
+    same, _ = metrics.evaluate_learner(learner, episodes=2, seed=0, how=metrics.EVALUATIONS["ours"])
+    pd_ = pytest.importorskip("pandas")
+    pd_.testing.assert_frame_equal(ours, same)  # the learner decided by ours: its default evaluation is ours
+    base, _ = metrics.evaluate_learner(learner, episodes=2, seed=0, how=metrics.EVALUATIONS["authors_baselines"])
+    theirs, _ = metrics.evaluate_learner(learner, episodes=2, seed=0, how=metrics.EVALUATIONS["authors_flair"])
+    np.testing.assert_array_equal(ours["return"], base["return"])  # the same rollouts, scored otherwise
+    assert not np.allclose(ours["kl"], base["kl"]) and not np.allclose(base["kl"], theirs["kl"])
+    np.testing.assert_array_equal(ours["log_likelihood"], base["log_likelihood"])
+    assert not np.allclose(ours["log_likelihood"], theirs["log_likelihood"])
+    # the authors' FLAIR path sums the likelihood over the first recording's first 100 steps only
+    states, actions = learner.demos[0]
+    w = learner.weights[0]
+    want = metrics.log_likelihood(learner.strategies, w, states[:1, :101], actions[:1, :100], "density_mixture")
+    assert theirs["log_likelihood"][0] == pytest.approx(want)
+
+
+def test_the_decisions_estimator_is_a_variant_that_leaves_lifelong_keys_as_they_were():
+    from flair_lib.base.cache import artefact_key
+    from flair_lib.flair.divergence import AUTHORS_IP, OURS
+
+    cfg = _cfg()
+    assert cfg.kl == OURS
+    plain = {k: getattr(cfg, k) for k in ("airl", "msrd", "search", "rollouts", "optimiser", "start_msrd")}
+    assert artefact_key("lifelong", 1, cfg) == artefact_key("lifelong", 1, plain)
+    import dataclasses
+
+    assert artefact_key("lifelong", 1, dataclasses.replace(cfg, kl=AUTHORS_IP)) != artefact_key("lifelong", 1, cfg)

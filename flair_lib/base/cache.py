@@ -48,10 +48,36 @@ def artefact_key(kind: str, version: int, config: Any, inputs: Iterable[str] = (
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 
-def _plain(x: Any) -> Any:
-    """``x`` as JSON values; a value with no faithful JSON form is an error, not its repr."""
+def variant(default: Any) -> Any:
+    """A configuration field that names a variant added after artefacts were cached (for example the authors'
+    choice beside ours): at ``default``, which must be the behaviour from before the field existed, it is left
+    out of the key, so every existing key (and every committed result that lists one) stays as it was; set
+    to anything else, it is part of the key. ``default`` must be immutable (a frozen dataclass or a plain
+    value)."""
+    return dataclasses.field(default=default, metadata={"variant": True})
+
+
+def _default_variant(x: Any, f: dataclasses.Field) -> bool:
+    return bool(f.metadata.get("variant")) and getattr(x, f.name) == f.default
+
+
+def keyed_asdict(x: Any) -> Any:
+    """``dataclasses.asdict`` without ``variant`` fields at their default: the same dict as before such a
+    field existed (for checkpoint metadata that compares configurations)."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
+        return {f.name: keyed_asdict(getattr(x, f.name)) for f in dataclasses.fields(x) if not _default_variant(x, f)}
+    if isinstance(x, (list, tuple)):
+        return type(x)(keyed_asdict(v) for v in x)
+    if isinstance(x, dict):
+        return {k: keyed_asdict(v) for k, v in x.items()}
+    return x
+
+
+def _plain(x: Any) -> Any:
+    """``x`` as JSON values; a value with no faithful JSON form is an error, not its repr. A ``variant``
+    field at its default is left out (see ``variant``)."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x) if not _default_variant(x, f)}
     if isinstance(x, Mapping):
         return {str(k): _plain(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):

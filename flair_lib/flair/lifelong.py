@@ -21,15 +21,16 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from flair_lib.base.cache import arrays_sha256, artefact_key, load_checkpoint, save_checkpoint
+from flair_lib.base.cache import arrays_sha256, artefact_key, keyed_asdict, load_checkpoint, save_checkpoint, variant
 from flair_lib.base.seeding import int_seed, rng
 from flair_lib.data.domains import get_domain
+from flair_lib.flair.divergence import OURS, KLEstimator
 from flair_lib.flair.mixture import MixtureObjective, SearchConfig, make_optimiser, search
 from flair_lib.irl import train as airl_train
 from flair_lib.irl.airl import AIRLConfig
@@ -50,6 +51,8 @@ class FlairConfig:
     rollouts: int = 1  # per candidate mixture (the paper: 1 for IP, 3 for LL / BW)
     optimiser: str = "random"
     start_msrd: int = 3
+    # the KL of the decision: ours (forward, every recording) or the authors' IP form (``divergence``)
+    kl: KLEstimator = variant(OURS)
 
 
 @dataclass
@@ -75,7 +78,7 @@ class Flair:
 
     def _kl_objective(self, states: np.ndarray, policies, tag) -> MixtureObjective:
         return MixtureObjective.for_trajectories(self.domain, policies, states, self.cfg.rollouts,
-                                                 int_seed(self.seed, "flair-kl", *tag))
+                                                 int_seed(self.seed, "flair-kl", *tag), self.cfg.kl)
 
     def _new_strategy(self, demo_id: int, states, actions):
         """A new strategy's AIRL model, trained on this demonstration alone (cached)."""
@@ -194,7 +197,7 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
     learner = Flair(domain, cfg, seed)
     checkpoint = None if checkpoint is None else Path(checkpoint)
     ck = None if checkpoint is None else load_checkpoint(checkpoint)
-    meta = {"order": [int(i) for i in order], "config": repr(asdict(cfg)), "seed": seed,
+    meta = {"order": [int(i) for i in order], "config": repr(keyed_asdict(cfg)), "seed": seed,
             "torch_threads": torch.get_num_threads(), "version": LIFELONG_VERSION, "msrd_version": MSRD_VERSION}
     if ck is not None:
         if ck["meta"] != meta:

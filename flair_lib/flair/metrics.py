@@ -11,44 +11,96 @@ Per demonstration, with the policy a method uses for it (a strategy, or a mixtur
 
 Per method: ``task_reward_correlation``, Pearson's r between a learned reward summed over each test
 trajectory and the trajectory's ground-truth return.
+
+``EVALUATIONS`` names the three ways the return/KL/log-likelihood rows are computed: ours (one for every
+method), and the authors' two IP paths, which differed by method: their baselines' (``tests/test_airl_single.py``:
+their KL form on the first recording, ten rollouts scored one by one, the fixed-std likelihood) and their
+FLAIR's (``tests/test_dmsrd.py`` 41 and 393: 100-step chunks, the 13th neighbour; the Table 6 script's
+learned-std density mixture, ``scripts/inverted_pendulum_dmsrd_ablation.py`` 327-337).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 from scipy import stats
 
 from flair_lib.base.seeding import int_seed, seed_sequence
-from flair_lib.flair.divergence import kl_knn
-from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy, mixture_log_likelihood
+from flair_lib.flair.divergence import AUTHORS_FLAIR_EVAL, AUTHORS_IP, OURS, KLEstimator, kl_knn
+from flair_lib.rl.policies import (
+    GaussianMLPPolicy,
+    MixturePolicy,
+    density_mixture_log_likelihood,
+    mixture_log_likelihood,
+)
 from flair_lib.sim.rollout import rollout
+
+LIKELIHOODS = ("moment_matched", "density_mixture")
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """How a policy is scored on a demonstration: the KL estimate, the log-likelihood (``moment_matched``,
+    ours, fixed std; ``density_mixture``, the authors' Table 6, learned std) and on which steps of the
+    demonstration the likelihood is summed (those ``kl`` samples when ``kl_steps_only``, as their FLAIR
+    evaluation loads 100-step chunks; else every step)."""
+
+    kl: KLEstimator = OURS
+    likelihood: str = "moment_matched"
+    kl_steps_only: bool = False
+
+    def __post_init__(self):
+        if self.likelihood not in LIKELIHOODS:
+            raise ValueError(f"Evaluation.likelihood: expected one of {', '.join(LIKELIHOODS)}, got "
+                             f"{self.likelihood!r}")
+
+
+EVALUATIONS = {
+    "ours": Evaluation(),
+    "authors_baselines": Evaluation(kl=AUTHORS_IP),
+    "authors_flair": Evaluation(kl=AUTHORS_FLAIR_EVAL, likelihood="density_mixture", kl_steps_only=True),
+}
 
 
 def log_likelihood(policies: Sequence[GaussianMLPPolicy], weights: np.ndarray, states: np.ndarray,
-                   actions: np.ndarray) -> float:
+                   actions: np.ndarray, form: str = "moment_matched") -> float:
     """Log-likelihood of a demonstration, ``states`` (N, H + 1, d) and ``actions`` (N, H, a), under
-    the mixture ``weights`` (K,) of ``policies``; summed over its N * H steps."""
+    the mixture ``weights`` (K,) of ``policies``; summed over its N * H steps. ``form``: ours
+    (``moment_matched``) or the authors' Table 6 (``density_mixture``)."""
+    if form not in LIKELIHOODS:
+        raise ValueError(f"form: expected one of {', '.join(LIKELIHOODS)}, got {form!r}")
     obs = states[:, :actions.shape[1]].reshape(-1, states.shape[-1])
-    return mixture_log_likelihood(policies, weights, obs, actions.reshape(-1, actions.shape[-1]))
+    fn = mixture_log_likelihood if form == "moment_matched" else density_mixture_log_likelihood
+    return fn(policies, weights, obs, actions.reshape(-1, actions.shape[-1]))
+
+
+def evaluation_log_likelihood(policies: Sequence[GaussianMLPPolicy], weights: np.ndarray, states: np.ndarray,
+                              actions: np.ndarray, how: Evaluation) -> float:
+    """``log_likelihood`` as ``how`` computes it (its form, and its steps)."""
+    if how.kl_steps_only:
+        n, t = (how.kl.recordings or None), (how.kl.steps or None)
+        actions = actions[:n, :t]
+        states = states[:n, : actions.shape[1] + 1]
+    return log_likelihood(policies, weights, states, actions, how.likelihood)
 
 
 def return_and_kl(domain: str, policies: Sequence[GaussianMLPPolicy], weights: np.ndarray, states: np.ndarray,
-                  episodes: int, seed: int) -> tuple[float, float]:
-    """Mean environment return of ``episodes`` rollouts of the mixture and ``kl_knn`` of the
+                  episodes: int, seed: int, estimator: KLEstimator = OURS) -> tuple[float, float]:
+    """Mean environment return of ``episodes`` rollouts of the mixture and the KL (``estimator``) of the
     demonstration's visited states (``states`` (N, H + 1, d)) against the rollouts'."""
     return policy_return_and_kl(domain, MixturePolicy(policies, np.asarray(weights, dtype=np.float64)), states,
-                                episodes, seed)
+                                episodes, seed, estimator)
 
 
-def policy_return_and_kl(domain: str, policy, states: np.ndarray, episodes: int, seed: int) -> tuple[float, float]:
+def policy_return_and_kl(domain: str, policy, states: np.ndarray, episodes: int, seed: int,
+                         estimator: KLEstimator = OURS) -> tuple[float, float]:
     """``return_and_kl`` of any policy the rollout engine takes (``act``/``select``), from the same
     rollout stream: the same seed gives every method the same episode starts."""
     traj = rollout(domain, policy, episodes, seed_sequence(seed, "metrics-rollout"))
-    demo = states[:, :-1].reshape(-1, states.shape[-1])
-    return float(traj.returns.mean()), kl_knn(demo, traj.state_samples())
+    return float(traj.returns.mean()), estimator.evaluate(states, traj)
 
 
 def task_reward_correlation(reward: Callable[[np.ndarray], np.ndarray], observations: np.ndarray,
@@ -103,18 +155,20 @@ def normalised_strategy_rewards(learner, combined: bool = False) -> np.ndarray |
     return predicted_weights(means)
 
 
-def evaluate_learner(learner, episodes: int, seed: int, test=None) -> tuple[pd.DataFrame, dict]:
+def evaluate_learner(learner, episodes: int, seed: int, test=None, how: Evaluation | None = None
+                     ) -> tuple[pd.DataFrame, dict]:
     """Every metric of a finished ``flair.Flair``: a tidy frame with one row per demonstration (its
     position in arrival order, id, weights, return, log-likelihood, KL) and the per-method scalars
     (the number of strategies; once MSRD has run, Equation 3's cosine distance averaged over the
     strategies, from r_S and from r_T + r_S, and the task-reward correlation on ``test``, a
-    ``DemoSet`` with returns)."""
+    ``DemoSet`` with returns). ``how``: the evaluation (default: ours, with the KL the learner decided by)."""
+    how = how if how is not None else Evaluation(kl=learner.cfg.kl)
     rows, strat = [], learner.strategies
     for pos, ((states, actions), w) in enumerate(zip(learner.demos, learner.weights, strict=True)):
-        ret, kl = return_and_kl(learner.domain, strat, w, states, episodes, int_seed(seed, "evaluate", pos))
+        ret, kl = return_and_kl(learner.domain, strat, w, states, episodes, int_seed(seed, "evaluate", pos), how.kl)
         rows.append({"position": pos, "demo": learner.demo_ids[pos], "weights": np.round(w, 3).tolist(),
                      "pure": pos in learner.pure, "return": ret,
-                     "log_likelihood": log_likelihood(strat, w, states, actions), "kl": kl})
+                     "log_likelihood": evaluation_log_likelihood(strat, w, states, actions, how), "kl": kl})
     scalars = {"strategies": len(strat), "task_reward_correlation": np.nan, "cosine_distance": np.nan,
                "cosine_distance_combined": np.nan, "cosine_distance_per_strategy": []}
     if learner.distilled:

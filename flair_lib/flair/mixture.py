@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flair_lib.base.seeding import seed_sequence
-from flair_lib.flair.divergence import KnnKL
+from flair_lib.flair.divergence import OURS, KLEstimator
 from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy
 from flair_lib.sim.rollout import rollout
 
@@ -49,20 +49,22 @@ class SearchConfig:
 
 class MixtureObjective:
     """KL of candidate mixtures to one demonstration. ``demo_states``: (n, d) states of the
-    demonstration; each call rolls out every candidate ``rollouts`` times in one engine call."""
+    demonstration; each call rolls out every candidate ``rollouts`` times in one engine call, whose states
+    are pooled into one estimate by ``estimator`` (ours by default; ``divergence.KLEstimator``)."""
 
     def __init__(self, domain: str, strategies: list[GaussianMLPPolicy], demo_states: np.ndarray,
-                 rollouts: int = 1, seed: int = 0):
+                 rollouts: int = 1, seed: int = 0, estimator: KLEstimator = OURS):
         self.domain, self.strategies, self.rollouts, self.seed = domain, list(strategies), rollouts, seed
-        self.kl = KnnKL(demo_states)
+        self.kl = estimator.of(demo_states)
         self.calls = 0
 
     @classmethod
     def for_trajectories(cls, domain: str, strategies: list[GaussianMLPPolicy], states: np.ndarray,
-                         rollouts: int = 1, seed: int = 0) -> MixtureObjective:
+                         rollouts: int = 1, seed: int = 0, estimator: KLEstimator = OURS) -> MixtureObjective:
         """The objective for a demonstration given as trajectories ``states`` (N, T + 1, d), as
-        ``DemoSet.transitions`` returns them: its N * T states before the last are the target."""
-        return cls(domain, strategies, states[:, :-1].reshape(-1, states.shape[-1]), rollouts, seed)
+        ``DemoSet.transitions`` returns them: the recordings and steps ``estimator`` uses (ours: its N * T
+        states before the last) are the target."""
+        return cls(domain, strategies, estimator.sample(states), rollouts, seed, estimator)
 
     def __call__(self, weights: np.ndarray) -> np.ndarray:
         """KL of each row of ``weights`` (M, K), shape (M,)."""

@@ -34,7 +34,7 @@ def threshold_cases(domain: str, demos: list[tuple[np.ndarray, np.ndarray]], str
 
     def objective(i: int, pols, *tag) -> MixtureObjective:
         return MixtureObjective.for_trajectories(domain, pols, demos[i][0], cfg.rollouts,
-                                                 int_seed(seed, "figure9", i, *tag))
+                                                 int_seed(seed, "figure9", i, *tag), cfg.kl)
 
     new_kl = [float(objective(i, [strategies[i]], "new")(np.ones((1, 1)))[0]) for i in range(n)]
     no_stop = SearchConfig(batch=cfg.search.batch, cap=cfg.search.cap, epsilon=float("-inf"))

@@ -229,6 +229,21 @@ def mixture_log_likelihood(policies: Sequence[GaussianMLPPolicy], weights: Seque
     return float(ll.sum())
 
 
+def density_mixture_log_likelihood(policies: Sequence[GaussianMLPPolicy], weights: Sequence[float], obs: np.ndarray,
+                                   actions: np.ndarray) -> float:
+    """The authors' Table 6 log-likelihood (``scripts/inverted_pendulum_dmsrd_ablation.py`` 327-337 with
+    ``eval_expert_probs(fix=False)`` and ``utils/likelihood_utils.grid_objective``): per step, the log of the
+    weighted sum of every strategy's density, each Gaussian with its own *learned* std, ``sum_t log sum_k
+    w_k N(a_t; mu_k, sigma_k)``; the density floored at 1e-37 as theirs. ``obs`` (T, d), ``actions`` (T, A)."""
+    w = torch.as_tensor(np.asarray(weights, dtype=np.float64), dtype=torch.float64)
+    obs_t = torch.as_tensor(obs, dtype=torch.float32)
+    a = torch.as_tensor(actions, dtype=torch.float64)
+    logp = torch.stack([torch.distributions.Normal(p(obs_t).double(), p.log_std.exp().double()).log_prob(a).sum(-1)
+                        for p in policies])  # (K, T)
+    dens = torch.einsum("k,kt->t", w, logp.exp())
+    return float(torch.log(dens.clamp_min(1e-37)).sum())
+
+
 class UniformRandomPolicy:
     """Actions uniform over the action box: the 'random policy' that normalised returns call 0."""
 
