@@ -257,3 +257,53 @@ def test_results_record_their_numerics_and_the_ledger_marks_unpinned_ones(tmp_pa
     del doc["environment"]["numerics"]  # a file from before numerics were recorded: made with the pin's kernels
     (tmp_path / "quick" / "demo_nb.json").write_text(json.dumps(doc))
     assert ledger([c], results_root=tmp_path)[0].numerics == "pinned"
+
+
+def _write(tmp_path, notebook: str, values: dict, profile: str = "quick") -> None:
+    run = Run(notebook, get_profile(profile), root=tmp_path / profile)
+    for k, v in values.items():
+        run.log(k, v)
+    run.save()
+
+
+def test_competence_rules_make_a_verdict_underpowered_and_cause_rules_say_why(tmp_path):
+    from flair_lib.artifact.claims import Cause, Competence
+
+    _write(tmp_path, "demo_nb", {"v": 20.0, "ip.flair.return": -1400.0, "w": 20.0})
+    _write(tmp_path, "demos_nb", {"inverted_pendulum.random_return": -1500.0, "inverted_pendulum.return_min": -2.0})
+    falls = Competence(claims=("T4.*",), notebook="demo_nb", returns=("ip.flair.return",),
+                       reference="demos_nb:inverted_pendulum", min_normalised=0.9, why="policies fall")
+    told = Cause(claims=("T6.*",), cause="training", why="BCD's optimiser", evidence="table6_bcd_ablation")
+    claims = [_claim(id="T4.a", notebook="demo_nb", key="v"), _claim(id="T6.a", notebook="demo_nb", key="w"),
+              _claim(id="F9.a", notebook="demo_nb", key="w"), _claim(id="T4.b", notebook="demo_nb", key="v",
+                                                                     paper=20.0)]
+    under, trained, unexplained, lucky = ledger(claims, results_root=tmp_path, rules=([falls], [told]))
+    assert under.verdict == "underpowered" and under.cause == "underpowered" and under.evidence == "demo_nb"
+    assert "policies fall: normalised return of ip.flair.return 0.07 < 0.9" in under.why
+    assert lucky.verdict == "underpowered"  # a value within tolerance from learners that do not work says nothing
+    assert (trained.verdict, trained.cause, trained.why) == ("not reproduced", "training", "BCD's optimiser")
+    assert (unexplained.cause, unexplained.why) == ("unexplained", None)
+    md = render_markdown([under, trained, unexplained])
+    assert "1 underpowered, 1 training, 1 unexplained" in md and "[training](notebooks/table6_bcd_ablation.ipynb)" in md
+    _write(tmp_path, "demo_nb", {"v": 20.0, "ip.flair.return": -2.5, "w": 20.0})  # now they balance
+    (a,) = ledger(claims[:1], results_root=tmp_path, rules=([falls], []))
+    assert (a.verdict, a.cause) == ("not reproduced", "unexplained")
+
+
+def test_every_committed_verdict_short_of_reproduced_has_a_cause():
+    rows = ledger()
+    assert [a.claim.id for a in rows if a.verdict not in ("reproduced", "not yet run") and not a.cause] == []
+    assert all(a.cause is None for a in rows if a.verdict == "reproduced")
+
+
+def test_bad_rules_are_clear_errors(tmp_path):
+    from flair_lib.artifact.claims import load_rules
+
+    p = tmp_path / "c.toml"
+    p.write_text('[[cause]]\nclaims = ["T6.*"]\ncause = "luck"\nwhy = "w"\nevidence = "e"\n')
+    with pytest.raises(ValueError, match="cause #1: field 'cause': expected one of underpowered, estimator"):
+        load_rules(p)
+    p.write_text('[[competence]]\nclaims = ["T4.*"]\nnotebook = "n"\nreturns = ["a"]\nreference = "demos"\n'
+                 'min_normalised = 0.9\nwhy = "w"\n')
+    with pytest.raises(ValueError, match="competence #1: field 'reference': expected 'notebook:prefix'"):
+        load_rules(p)

@@ -206,3 +206,18 @@ def test_the_cpu_time_of_task_workers_is_counted(monkeypatch):
     before = cpu_seconds()
     parallel.run_tasks(burn, {f"burn {k}": {"seconds": 0.75} for k in range(2)})
     assert cpu_seconds() - before >= 1.5
+
+
+def test_the_lifelong_experiment_decides_by_the_estimator_it_is_given():
+    from flair_lib.artifact import experiments
+    from flair_lib.flair.divergence import AUTHORS_IP, OURS
+
+    ours = experiments.config_from_profile("inverted_pendulum", "quick")
+    theirs = experiments.config_from_profile("inverted_pendulum", "quick", kl="authors_ip")
+    assert ours.kl == OURS and theirs.kl == AUTHORS_IP and theirs.search == ours.search
+    assert experiments.run_tag("inverted_pendulum") == "inverted_pendulum"
+    assert experiments.run_tag("inverted_pendulum", kl="authors_ip") == "inverted_pendulum_kl_authors_ip"
+    key, _ = experiments.lifelong_checkpoint("inverted_pendulum", "quick")
+    assert key != experiments.lifelong_checkpoint("inverted_pendulum", "quick", kl="authors_ip")[0]
+    with pytest.raises(ValueError, match="kl: expected one of ours, authors_ip, authors_flair_eval, got 'knn'"):
+        experiments.config_from_profile("inverted_pendulum", "quick", kl="knn")

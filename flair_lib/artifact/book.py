@@ -70,7 +70,7 @@ def verdict_figure(assessments, path: Path) -> None:
     counts = {v: [sum(a.claim.notebook == b and a.verdict == v for a in assessments) for b in books]
               for v in VERDICTS}
     colours = {"reproduced": "#2a9d55", "same direction": "#e9c46a", "not reproduced": "#d1495b",
-               "never reached": "#8ab6d6", "not yet run": "#c8c8c8"}
+               "never reached": "#8ab6d6", "underpowered": "#9d8ec7", "not yet run": "#c8c8c8"}
     fig, ax = plt.subplots(figsize=(8, 0.35 * len(books) + 1.2))
     left = [0] * len(books)
     for v in VERDICTS:

@@ -18,6 +18,7 @@ Smoke numbers only show that the wiring works, and the ledger says so.
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import math
 import operator
 import tomllib
@@ -30,7 +31,10 @@ from flair_lib.base import safe_read
 
 CLAIMS_FILE = Path(__file__).with_name("claims.toml")
 PROFILE_PREFERENCE = ("paper", "quick", "smoke")
-VERDICTS = ("reproduced", "same direction", "not reproduced", "never reached", "not yet run")
+VERDICTS = ("reproduced", "same direction", "not reproduced", "never reached", "underpowered", "not yet run")
+# why a verdict is not "reproduced" (claims.toml's [[competence]] and [[cause]] rules; "unexplained" otherwise)
+CAUSES = ("underpowered", "estimator", "evaluation", "training", "optimiser", "authors' code", "demonstrations",
+          "unexplained")
 _OPS = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge}
 
 
@@ -60,6 +64,35 @@ class Assessment:
     execution: str | None = None  # how the results file was made (results.EXECUTIONS)
     bound: bool = False  # ``ours`` is only a lower bound (``Claim.lower_bound``)
     numerics: str = "pinned"  # the kernels its results file was made with (results.doc_numerics)
+    cause: str | None = None  # why the verdict is not "reproduced" (CAUSES); None when it is, or not yet run
+    why: str | None = None  # the cause's evidence, one sentence
+    evidence: str | None = None  # the notebook page that shows it
+
+
+@dataclass(frozen=True)
+class Competence:
+    """A claim is tested at a profile only if its learners work there: every ``returns`` key (of
+    ``notebook``'s results at the claim's profile) normalised against ``reference`` ("notebook:prefix" whose
+    ``random_return`` and ``return_min`` are the random policy's and the weakest demonstration's) reaches
+    ``min_normalised``; otherwise the claim's verdict is ``underpowered``."""
+
+    claims: tuple[str, ...]
+    notebook: str
+    returns: tuple[str, ...]
+    reference: str
+    min_normalised: float
+    why: str
+
+
+@dataclass(frozen=True)
+class Cause:
+    """Why the matching claims are not reproduced (at ``profiles``, or at any), with its evidence."""
+
+    claims: tuple[str, ...]
+    cause: str
+    why: str
+    evidence: str
+    profiles: tuple[str, ...] = ()
 
 
 class ClaimsError(ValueError):
@@ -72,11 +105,7 @@ _TEXT_FIELDS = ("id", "source", "text", "notebook", "key", "origin", "lower_boun
 def load_claims(path: Path = CLAIMS_FILE) -> list[Claim]:
     """Parse and check the claims file; errors (``ClaimsError``) name the claim and the field."""
     path = Path(path)
-    data = safe_read.read_capped(path, ClaimsError)
-    try:
-        doc = tomllib.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError) as e:
-        raise ClaimsError(f"{path}: not valid TOML ({type(e).__name__}: {e})") from None
+    doc = _read_toml(path)
     table = doc.get("claim", [])
     if not isinstance(table, list) or not all(isinstance(r, dict) for r in table):
         raise ClaimsError(f"{path}: field 'claim': expected an array of tables ([[claim]])")
@@ -108,6 +137,54 @@ def load_claims(path: Path = CLAIMS_FILE) -> list[Claim]:
         claims.append(Claim(**{**raw, "direction": (tuple(d) if _is_condition(d) else tuple(map(tuple, d))) if d
                                else None}))
     return claims
+
+
+def _read_toml(path: Path) -> dict:
+    data = safe_read.read_capped(path, ClaimsError)
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError) as e:
+        raise ClaimsError(f"{path}: not valid TOML ({type(e).__name__}: {e})") from None
+
+
+def load_rules(path: Path = CLAIMS_FILE) -> tuple[list[Competence], list[Cause]]:
+    """The claims file's ``[[competence]]`` and ``[[cause]]`` rules; errors name the rule and the field."""
+    path = Path(path)
+    doc = _read_toml(path)
+    out: dict[str, list] = {"competence": [], "cause": []}
+    fields = {"competence": ({"claims": list, "notebook": str, "returns": list, "reference": str,
+                              "min_normalised": (int, float), "why": str}, {}),
+              "cause": ({"claims": list, "cause": str, "why": str, "evidence": str}, {"profiles": list})}
+    for kind, (need, optional) in fields.items():
+        table = doc.get(kind, [])
+        if not isinstance(table, list) or not all(isinstance(r, dict) for r in table):
+            raise ClaimsError(f"{path}: field '{kind}': expected an array of tables ([[{kind}]])")
+        for i, raw in enumerate(table):
+            where = f"{path}: {kind} #{i + 1}"
+            for f, typ in {**need, **optional}.items():
+                if f not in raw:
+                    if f in need:
+                        raise ClaimsError(f"{where}: field '{f}' is missing")
+                    continue
+                if not isinstance(raw[f], typ) or isinstance(raw[f], bool):
+                    raise ClaimsError(f"{where}: field '{f}': expected {getattr(typ, '__name__', 'a number')}, "
+                                      f"found {type(raw[f]).__name__}")
+                if typ is list and not all(isinstance(x, str) for x in raw[f]):
+                    raise ClaimsError(f"{where}: field '{f}': expected a list of strings")
+            if unknown := set(raw) - set(need) - set(optional):
+                raise ClaimsError(f"{where}: unknown fields {sorted(unknown)}")
+            if kind == "cause" and raw["cause"] not in CAUSES:
+                raise ClaimsError(f"{where}: field 'cause': expected one of {', '.join(CAUSES)}, found "
+                                  f"{raw['cause']!r}")
+            if kind == "competence" and ":" not in raw["reference"]:
+                raise ClaimsError(f"{where}: field 'reference': expected 'notebook:prefix', found {raw['reference']!r}")
+            vals = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
+            out[kind].append(Competence(**vals) if kind == "competence" else Cause(**vals))
+    return out["competence"], out["cause"]
+
+
+def _matches(claim_id: str, patterns: tuple[str, ...]) -> bool:
+    return any(fnmatch.fnmatchcase(claim_id, p) for p in patterns)
 
 
 def _value(values: dict, ref: Any) -> float | None:
@@ -167,33 +244,72 @@ def assess(claim: Claim, values: dict, profile: str) -> Assessment:
     return Assessment(claim, ours, profile, verdict, holds, bound=bound)
 
 
-def ledger(claims: list[Claim] | None = None, results_root: Path | None = None) -> list[Assessment]:
-    """Assess every claim against the most faithful profile whose results file holds its value."""
+def ledger(claims: list[Claim] | None = None, results_root: Path | None = None,
+           rules: tuple[list[Competence], list[Cause]] | None = None) -> list[Assessment]:
+    """Assess every claim against the most faithful profile whose results file holds its value, and give
+    each verdict short of "reproduced" its cause (``rules``: the claims file's by default)."""
     claims = claims if claims is not None else load_claims()
+    competence, causes = rules if rules is not None else load_rules()
     cache: dict[tuple[str, str], dict | None] = {}
     stale: dict[tuple[str, str], tuple[str, ...]] = {}
+
+    def doc_of(notebook: str, prof: str) -> dict | None:
+        ck = (notebook, prof)
+        if ck not in cache:
+            root = results_root / prof if results_root else None
+            cache[ck] = load_results(notebook, prof, root=root)
+            if cache[ck] is not None:
+                from flair_lib.artifact.inventory import stale_reasons
+
+                stale[ck] = tuple(stale_reasons(cache[ck]))
+        return cache[ck]
+
     out = []
     for claim in claims:
         best = Assessment(claim, None, None, "not yet run", None)
         for prof in PROFILE_PREFERENCE:
-            ck = (claim.notebook, prof)
-            if ck not in cache:
-                root = results_root / prof if results_root else None
-                cache[ck] = load_results(claim.notebook, prof, root=root)
-                if cache[ck] is not None:
-                    from flair_lib.artifact.inventory import stale_reasons
-
-                    stale[ck] = tuple(stale_reasons(cache[ck]))
-            doc = cache[ck]
+            doc = doc_of(claim.notebook, prof)
             if doc is None:
                 continue
             a = assess(claim, doc.get("values", {}), prof)
             if a.verdict != "not yet run":
-                best = dataclasses.replace(a, stale=stale[ck], execution=doc.get("execution"),
+                best = dataclasses.replace(a, stale=stale[(claim.notebook, prof)], execution=doc.get("execution"),
                                            numerics=doc_numerics(doc))
                 break
-        out.append(best)
+        out.append(_attribute(best, competence, causes, doc_of))
     return out
+
+
+def _attribute(a: Assessment, competence: list[Competence], causes: list[Cause], doc_of) -> Assessment:
+    """``a`` with its cause: ``underpowered`` (verdict too) where a competence rule fails at its profile,
+    else, unless reproduced, the first matching cause rule's, else ``unexplained``."""
+    if a.verdict == "not yet run":
+        return a
+    for rule in competence:
+        if not _matches(a.claim.id, rule.claims):
+            continue
+        ref_nb, prefix = rule.reference.split(":", 1)
+        docs, ref = doc_of(rule.notebook, a.profile), doc_of(ref_nb, a.profile)
+        if docs is None or ref is None:
+            continue  # competence cannot be judged at this profile
+        rnd = _value(ref.get("values", {}), f"{prefix}.random_return")
+        demo = _value(ref.get("values", {}), f"{prefix}.return_min")
+        if rnd is None or demo is None or demo == rnd:
+            continue
+        norm = {k: (v - rnd) / (demo - rnd) for k in rule.returns
+                if (v := _value(docs.get("values", {}), k)) is not None}
+        if norm and min(norm.values()) < rule.min_normalised:
+            k = min(norm, key=norm.get)
+            return dataclasses.replace(
+                a, verdict="underpowered", cause="underpowered", evidence=rule.notebook,
+                why=f"{rule.why}: normalised return of {k} {norm[k]:.2f} < {rule.min_normalised:g} (0: random "
+                    "policy, 1: the weakest demonstration)")
+    if a.verdict == "reproduced":
+        return a
+    for rule in causes:
+        if _matches(a.claim.id, rule.claims) and (not rule.profiles or a.profile in rule.profiles):
+            return dataclasses.replace(a, cause=rule.cause, why=rule.why, evidence=rule.evidence)
+    return dataclasses.replace(a, cause="unexplained", evidence=a.claim.notebook)
 
 
 def _fmt(x: float | None) -> str:
@@ -220,9 +336,15 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True, fi
         "Verdicts: **reproduced** (within the claim's tolerance, and its qualitative direction holds), "
         "**same direction** (the number differs but the qualitative claim holds), **not reproduced**, "
         "**never reached** (the method never reached the target within its budget, so ours is a lower bound, "
-        "shown as > x, that does not decide the verdict), **not yet run** (no notebook has produced the value yet).",
+        "shown as > x, that does not decide the verdict), **underpowered** (at this profile the learners do "
+        "not reach the competence the claim needs, so the value is not evidence either way), **not yet run** "
+        "(no notebook has produced the value yet).",
         "",
         f"**{len(assessments)} claims**: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS) + ".",
+        "",
+        "Every verdict short of *reproduced* has a cause (the *why* column; `claims.toml`'s `[[competence]]` and "
+        "`[[cause]]` rules): " + ", ".join(f"{n} {c}" for c in CAUSES if (n := sum(a.cause == c for a in assessments)))
+        + ". *Unexplained* means no measurement yet says why.",
         "",
     ]
     if figure:
@@ -264,8 +386,8 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True, fi
             f"{len(rows)} claims ({', '.join(sorted({a.claim.source for a in rows}))}); "
             f"{n_run} with a value of ours.",
             "",
-            "| id | claim | paper | ours | profile | tolerance | verdict |",
-            "|---|---|---|---|---|---|---|",
+            "| id | claim | paper | ours | profile | tolerance | verdict | why |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for a in rows:
             c = a.claim
@@ -283,7 +405,10 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True, fi
             if c.direction and a.direction_holds is not None:
                 verdict += " (direction holds)" if a.direction_holds else " (direction fails)"
             ours = ("> " if a.bound else "") + _fmt(a.ours)
-            lines.append(f"| `{c.id}` | {text} | {_fmt(c.paper)} | {ours} | {prof} | {tol} | {verdict} |")
+            why = "—" if a.cause is None else (f"[{a.cause}](notebooks/{a.evidence}.ipynb)" if a.evidence else a.cause)
+            if a.why:
+                why += ": " + a.why.replace("|", "\\|")
+            lines.append(f"| `{c.id}` | {text} | {_fmt(c.paper)} | {ours} | {prof} | {tol} | {verdict} | {why} |")
         lines.append("")
     lines += [
         "",

@@ -3,7 +3,7 @@
     flair data check PATH                         validate a dataset folder
     flair data import-flair-pickle PKL --domain lunar_lander --out DIR
     flair data list [--json]                      every dataset the project has
-    flair lifelong --domain D [--profile P] [--no-bcd] [--demos diayn|reference]
+    flair lifelong --domain D [--profile P] [--no-bcd] [--demos diayn|reference] [--kl ours|authors_ip]
                                                   FLAIR's lifelong loop on D's demonstrations
     flair data manifest [--check]                 sha256 sums of the committed files under data/
     flair notebooks run --profile P [--only N] [--set NAME=JSON] [--jobs 2] [--reuse] [--make-data]
@@ -228,13 +228,14 @@ def _cmd_claims(args) -> int:
     if args.json:
         print(json.dumps([{"id": a.claim.id, "paper": a.claim.paper, "ours": a.ours, "profile": a.profile,
                            "verdict": a.verdict, "stale": bool(a.stale), "stale_because": list(a.stale),
-                           "execution": a.execution, "numerics": a.numerics}
+                           "execution": a.execution, "numerics": a.numerics, "cause": a.cause, "why": a.why}
                           for a in rows], indent=1))
     else:
         for a in rows:
             print(f"{a.claim.id:40s} paper {a.claim.paper:>10.4g}  ours {a.ours if a.ours is not None else '—'!s:>10}"
                   f"  {a.profile or '':6s} {a.verdict}{' (stale)' if a.stale else ''}"
-                  f"{f' ({a.numerics} numerics)' if a.numerics != 'pinned' else ''}")
+                  f"{f' ({a.numerics} numerics)' if a.numerics != 'pinned' else ''}"
+                  f"{f' [{a.cause}]' if a.cause else ''}")
     return 0
 
 
@@ -243,10 +244,10 @@ def _cmd_lifelong(args) -> int:
     from flair_lib.artifact.profiles import get_profile
     from flair_lib.artifact.results import Run
 
-    tag = experiments.run_tag(args.domain, not args.no_bcd, args.demos)
+    tag = experiments.run_tag(args.domain, not args.no_bcd, args.demos, args.kl)
     # provenance (profile, seed, commit, versions)
     run = Run(f"lifelong_{tag}", get_profile(args.profile), execution="flair run")
-    learner = experiments.lifelong(args.domain, args.profile, bcd=not args.no_bcd, demos=args.demos)
+    learner = experiments.lifelong(args.domain, args.profile, bcd=not args.no_bcd, demos=args.demos, kl=args.kl)
     run.log("order", learner.demo_ids)
     run.log("strategies", len(learner.strategies))
     run.log("records", learner.records)
@@ -380,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-bcd", action="store_true", help="the ablation: MSRD without Between-Class Discrimination")
     p.add_argument("--demos", default="diayn", choices=["diayn", "scalability", "reference"],
                    help="ours (DIAYN), the scalability set (Figure 8) or, on lunar_lander, the original authors'")
+    p.add_argument("--kl", default="ours", choices=["ours", "authors_ip"],
+                   help="the decision's KL: ours (forward, every recording) or the authors' IP form")
     p.set_defaults(fn=_cmd_lifelong)
     p = sub.add_parser("run", help="regenerate a table or figure's results without its notebook")
     p.add_argument("notebook", nargs="*", help="one or more notebooks")

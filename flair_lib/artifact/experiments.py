@@ -34,16 +34,21 @@ def load_demos(domain: str, demos: str, profile: str, make: bool = False):
                      f"for {domain}")
 
 
-def run_tag(domain: str, bcd: bool = True, demos: str = "diayn") -> str:
+def run_tag(domain: str, bcd: bool = True, demos: str = "diayn", kl: str = "ours") -> str:
     """The name of a lifelong run: its checkpoint and its results file ``lifelong_<tag>.json``."""
-    return f"{domain}{'' if demos == 'diayn' else '_' + demos}{'' if bcd else '_no_bcd'}"
+    tag = f"{domain}{'' if demos == 'diayn' else '_' + demos}{'' if bcd else '_no_bcd'}"
+    return tag if kl == "ours" else f"{tag}_kl_{kl}"
 
 
 def config_from_profile(domain: str, profile: str, bcd: bool = True, comparison: bool = False,
-                        scalability: bool = False) -> FlairConfig:
+                        scalability: bool = False, kl: str = "ours") -> FlairConfig:
     """The loop's settings for ``domain`` at ``profile`` (``flair_lib.artifact.profiles.Lifelong``; with
     ``comparison``, ``Comparison.lifelong``, with ``scalability``, ``Scalability.lifelong``, where the
-    profile sets one)."""
+    profile sets one); ``kl``: the decision's estimator, a name of ``divergence.ESTIMATORS``."""
+    from flair_lib.flair.divergence import ESTIMATORS
+
+    if kl not in ESTIMATORS:
+        raise ValueError(f"kl: expected one of {', '.join(ESTIMATORS)}, got {kl!r}")
     p = get_profile(profile)
     own = p.comparison.lifelong if comparison else p.scalability.lifelong if scalability else None
     lf, lr = own or p.lifelong, p.learning
@@ -53,41 +58,43 @@ def config_from_profile(domain: str, profile: str, bcd: bool = True, comparison:
     airl = replace(lr.airl_config(domain, lf.airl_iterations[domain]), reward_l2=msrd.strategy_l2)
     return FlairConfig(airl=airl, msrd=msrd, search=SearchConfig(batch=lf.batch[domain], cap=lf.cap[domain],
                                                                  epsilon=lf.epsilon[domain]),
-                       rollouts=lf.rollouts[domain], start_msrd=lf.start_msrd)
+                       rollouts=lf.rollouts[domain], start_msrd=lf.start_msrd, kl=ESTIMATORS[kl])
 
 
 PROFILE = "profile"  # lifelong(max_demos=PROFILE): the profile's Lifelong.max_demos (Scalability's for that set)
 
 
 def _lifelong_run(domain: str, profile: str, bcd: bool, demos: str, max_demos: int | None | str, seed: int | None,
-                  comparison: bool = False):
+                  comparison: bool = False, kl: str = "ours"):
     p = get_profile(profile)
     seed = p.seed if seed is None else seed
     ds = load_demos(domain, demos, profile)
     if max_demos == PROFILE:
         max_demos = p.scalability.max_demos if demos == "scalability" else p.lifelong.max_demos
     order = arrival_order(ds.n_demonstrations, seed)[:max_demos]
-    cfg = config_from_profile(domain, profile, bcd, comparison, scalability=demos == "scalability")
+    cfg = config_from_profile(domain, profile, bcd, comparison, scalability=demos == "scalability", kl=kl)
     key = lifelong_key(domain, ds, order, cfg, seed)
     return ds, order, cfg, seed, key, cache_dir() / "lifelong" / f"{key}.pt"
 
 
 def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", progress: bool = True,
-             max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False) -> Flair:
+             max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False,
+             kl: str = "ours") -> Flair:
     """FLAIR at ``profile`` on a domain's demonstrations in the seeded order (``seed``: default the
     profile's; it also seeds every strategy's AIRL), its first ``max_demos`` arrivals (None: all;
     default the profile's ``Lifelong.max_demos``), with the comparison's settings when ``comparison``
     (``config_from_profile``), checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt`` (``lifelong_key``;
-    a finished run loads at once)."""
-    ds, order, cfg, seed, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison)
+    a finished run loads at once); ``kl``: the decision's estimator (``config_from_profile``)."""
+    ds, order, cfg, seed, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl)
     note_use("lifelong", key)
     return run(domain, ds, order, cfg, seed, checkpoint=ck, progress=progress)
 
 
 def lifelong_checkpoint(domain: str, profile: str, bcd: bool = True, demos: str = "diayn",
-                        max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False):
+                        max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False,
+                        kl: str = "ours"):
     """The cache key of ``lifelong`` with these arguments and the path of its checkpoint."""
-    *_, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison)
+    *_, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl)
     return key, ck
 
 
