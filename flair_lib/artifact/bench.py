@@ -37,7 +37,7 @@ class BenchSettings:
     selection_steps: int = 10  # timed policy calls (the dense path takes about 1 s each)
     numerics_airl_iterations: int = 5  # IP AIRL iterations timed with pinned kernels, then native ones ...
     numerics_batches: int = 4  # ... and mixture steps of 30 candidates; each arm in its own process
-    numerics_repeats: int = 2  # runs of each arm, alternating; the faster counts
+    numerics_repeats: int = 4  # runs of each arm, alternating; the fastest counts, the slowest is kept (spread)
     seed: int = 0
 
 
@@ -116,6 +116,8 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
     for mode, rows in arms.items():
         for part in ("airl_iteration_s", "mixture_step_s"):
             v[f"numerics_{mode}_{part}"] = min(r[part] for r in rows)
+            # this machine's speed drifts by up to 2x within minutes (measured 2026-12-21): keep the spread
+            v[f"numerics_{mode}_{part}_slowest"] = max(r[part] for r in rows)
     ratios = {
         "ip_physics_limit_over_engine": v["ip_physics_limit_steps_per_s"] / v["ip_engine_mixture_steps_per_s"],
         "ip_engine_over_naive": v["ip_engine_mixture_steps_per_s"] / v["ip_naive_steps_per_s"],

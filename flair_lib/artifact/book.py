@@ -129,12 +129,19 @@ def numerics_markdown(names: list[str], results_root: Path) -> str:
         doc = {}
     r, v = doc.get("ratios", {}), doc.get("values", {})
     if "numerics_native_over_pinned" in r:
-        lines += ["", f"Pinning's cost, from the last `make bench` ({doc.get('created', '')[:10]}): the libraries' "
-                  f"own kernels ran one IP AIRL iteration and one mixture step {r['numerics_native_over_pinned']:.2f} "
-                  f"times as fast as the pinned ones (AIRL iteration {v['numerics_pinned_airl_iteration_s']:.2f} s "
-                  f"pinned, {v['numerics_native_airl_iteration_s']:.2f} s native; mixture step of 30 candidates "
-                  f"{v['numerics_pinned_mixture_step_s']:.2f} s pinned, {v['numerics_native_mixture_step_s']:.2f} s "
-                  "native; best of two runs each, each arm in a process of its own)."]
+        def arm(mode: str, part: str) -> str:
+            best, slow = v[f"numerics_{mode}_{part}"], v.get(f"numerics_{mode}_{part}_slowest")
+            return f"{best:.2f} s" + (f" (slowest run {slow:.2f} s)" if slow is not None else "")
+
+        runs = doc.get("settings", {}).get("numerics_repeats", 2)
+        lines += ["", f"Pinning's cost, from the last `make bench` ({doc.get('created', '')[:10]}, best of {runs} "
+                  "alternating runs of each arm, each in a process of its own): one IP AIRL iteration "
+                  f"{arm('pinned', 'airl_iteration_s')} pinned against {arm('native', 'airl_iteration_s')} "
+                  f"native, one mixture step of 30 candidates {arm('pinned', 'mixture_step_s')} against "
+                  f"{arm('native', 'mixture_step_s')}; the libraries' own kernels ran "
+                  f"{r['numerics_native_over_pinned']:.2f} times as fast as the pinned ones. This machine's speed "
+                  "drifts by up to a factor of two within minutes (the same pinned arm measured 0.67 s and "
+                  "1.17 s on 2026-12-21), so a ratio within that drift says only that pinning costs no more."]
     else:
         lines += ["", "Pinning's cost has not been measured by `make bench` yet."]
     return "\n".join(lines) + "\n"
