@@ -162,8 +162,8 @@ def main(out: Path = Path("results/bench.json"), settings: BenchSettings = Bench
     write_json_atomic(out, doc)
     print(f"\n{'measurement':40s} {'value':>12s}")
     for k, val in res["values"].items():
-        unit = next((u for end, u in (("steps_per_s", "steps/s"), ("calls_per_s", "calls/s"), ("_s", "s"))
-                     if k.endswith(end)), "episodes")
+        unit = next((u for end, u in (("steps_per_s", "steps/s"), ("calls_per_s", "calls/s"), ("_s", "s"),
+                                      ("_s_slowest", "s")) if k.endswith(end)), "episodes")
         print(f"{k:40s} {val:12,.1f} {unit}")
     print(f"\n{'ratio':40s} {'value':>8s}  target")
     for k, val in res["ratios"].items():
