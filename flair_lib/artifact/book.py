@@ -139,11 +139,9 @@ def numerics_markdown(names: list[str], results_root: Path) -> str:
                   f"{arm('pinned', 'airl_iteration_s')} pinned against {arm('native', 'airl_iteration_s')} "
                   f"native, one mixture step of 30 candidates {arm('pinned', 'mixture_step_s')} against "
                   f"{arm('native', 'mixture_step_s')}; the libraries' own kernels ran "
-                  f"{r['numerics_native_over_pinned']:.2f} times as fast as the pinned ones. This machine's speed "
-                  "drifts by up to a factor of two within minutes (the same pinned arm measured 0.67 s and "
-                  "1.17 s on 2026-12-21), so a ratio inside that drift does not measure pinning: two idle benches "
-                  "that day gave 0.57 and 1.12, and the mixture step alone, three alternating rounds of each arm, "
-                  "gave 1.15 s at best both native and pinned."]
+                  f"{r['numerics_native_over_pinned']:.2f} times as fast as the pinned ones. Where an arm's "
+                  "slowest run is further from its best than the two arms' best runs are from each other, the "
+                  "ratio is inside this machine's drift and does not measure pinning (the story above)."]
     else:
         lines += ["", "Pinning's cost has not been measured by `make bench` yet."]
     return "\n".join(lines) + "\n"

@@ -82,9 +82,11 @@ def key_material(env: Mapping[str, str] = os.environ) -> dict:
     return {} if m == "pinned" else {"numerics": {"mode": m, **pinned_env(env)}}
 
 
+@functools.cache
 def loaded() -> dict:
     """The kernels this process runs: each OpenBLAS's architecture, torch's CPU capability, numpy's
-    enabled dispatch targets. Loads numpy, scipy.linalg and torch if they are not loaded yet."""
+    enabled dispatch targets. Loads numpy, scipy.linalg and torch if they are not loaded yet, so the
+    answer cannot change afterwards: computed once a process (every results file and cache entry asks)."""
     import numpy as np
     import scipy.linalg  # noqa: F401  (scipy's own OpenBLAS loads with its linalg)
     import torch
