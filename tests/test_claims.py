@@ -290,6 +290,31 @@ def test_competence_rules_make_a_verdict_underpowered_and_cause_rules_say_why(tm
     assert (a.verdict, a.cause) == ("not reproduced", "unexplained")
 
 
+def test_a_variant_that_reproduces_the_paper_is_the_cause_and_its_value_stands_beside_ours(tmp_path):
+    from flair_lib.artifact.claims import Cause, Variant
+
+    _write(tmp_path, "demo_nb", {"w": 20.0, "u": 1.0, "variants.theirs.w": 10.5, "variants.theirs.u": 2.0,
+                                 "variants.other.w": 30.0})
+    theirs = Variant(claims=("T6.*",), name="their evaluation", prefix="variants.theirs.", cause="evaluation",
+                     evidence="table6_bcd_ablation")
+    other = Variant(claims=("T6.*",), name="another", prefix="variants.other.", cause="estimator", evidence="e")
+    told = Cause(claims=("T6.*",), cause="training", why="BCD's optimiser", evidence="t")
+    claims = [_claim(id="T6.a", notebook="demo_nb", key="w"),  # paper 10: theirs reproduces it
+              _claim(id="T6.b", notebook="demo_nb", key="w", direction=("w", ">", "u")),  # theirs: 10.5 > 2
+              _claim(id="T6.c", notebook="demo_nb", key="w", direction=("w", "<", "u")),  # theirs: direction fails
+              _claim(id="F9.a", notebook="demo_nb", key="w")]  # no variant matches
+    a, b, c, d = ledger(claims, results_root=tmp_path, rules=([], [told], [other, theirs]))
+    assert (a.verdict, a.ours, a.cause, a.evidence) == ("not reproduced", 20.0, "evaluation", "table6_bcd_ablation")
+    assert a.variants == (("another", 30.0, "not reproduced"), ("their evaluation", 10.5, "reproduced"))
+    assert a.why.startswith("their evaluation gives 10.5, within the tolerance") and "another gives 30" in a.why
+    assert b.cause == "evaluation"
+    assert c.cause == "training" and "their evaluation gives 10.5 (not reproduced)" in c.why
+    assert (d.cause, d.variants) == ("unexplained", ())
+    _write(tmp_path, "demo_nb", {"w": 20.0})  # a results file without the variant's values: nothing to say
+    (a,) = ledger(claims[:1], results_root=tmp_path, rules=([], [], [theirs]))
+    assert (a.cause, a.variants, a.why) == ("unexplained", (), None)
+
+
 def test_every_committed_verdict_short_of_reproduced_has_a_cause():
     rows = ledger()
     assert [a.claim.id for a in rows if a.verdict not in ("reproduced", "not yet run") and not a.cause] == []

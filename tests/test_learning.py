@@ -259,8 +259,11 @@ def test_figure9_cases_are_cached_once_and_come_back_as_they_were_made(monkeypat
              "episodes": 1}]
     calls = []
 
+    forms = []
+
     def fake_cases(*a, checkpoint=None):
         calls.append(checkpoint)
+        forms.append(a[3].kl.form)  # the FlairConfig its searches and new-strategy KLs use
         return made
 
     monkeypatch.setattr(study, "threshold_cases", fake_cases)
@@ -268,3 +271,6 @@ def test_figure9_cases_are_cached_once_and_come_back_as_they_were_made(monkeypat
     second = study._cases(P, None, None)
     assert len(calls) == 1 and calls[0].name == "cases.pt"  # the build checkpoints into its work folder
     assert first.to_dict(orient="records") == made == second.to_dict(orient="records")
+    theirs = study._cases(P, None, None, kl="authors_ip")  # another estimator: its own entry, built once
+    assert forms == ["forward", "authors_ip"] and theirs.to_dict(orient="records") == made
+    assert len({study.cases_key(P), study.cases_key(P, "ours"), study.cases_key(P, "authors_ip")}) == 2

@@ -1,6 +1,7 @@
 """flair_lib.flair.metrics against independent computations."""
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 from scipy import stats
@@ -98,6 +99,18 @@ def test_the_evaluation_paths_score_the_same_learner_three_ways():
     w = learner.weights[0]
     want = metrics.log_likelihood(learner.strategies, w, states[:1, :101], actions[:1, :100], "density_mixture")
     assert theirs["log_likelihood"][0] == pytest.approx(want)
+
+
+def test_every_evaluation_at_once_scores_one_rollout_stream_as_each_alone():
+    ds = _demos()
+    learner = flair.run("inverted_pendulum", ds, [2, 0, 1], _cfg(start_msrd=1), seed=1, progress=False)
+    long, scalars = metrics.evaluate_learner(learner, episodes=2, seed=0, evaluations=metrics.EVALUATIONS)
+    assert len(long) == len(learner.demos) * len(metrics.EVALUATIONS)
+    for name, how in metrics.EVALUATIONS.items():
+        alone, again = metrics.evaluate_learner(learner, episodes=2, seed=0, how=how)
+        mine = long[long.evaluation == name].drop(columns="evaluation").reset_index(drop=True)
+        pd.testing.assert_frame_equal(mine, alone)
+        assert again["strategies"] == scalars["strategies"]
 
 
 def test_the_decisions_estimator_is_a_variant_that_leaves_lifelong_keys_as_they_were():

@@ -66,8 +66,10 @@ def test_table6_declares_its_trainings_once(monkeypatch):
 
     monkeypatch.setattr(study.parallel, "run_tasks", serially)
     monkeypatch.setattr(study.parallel, "run_serially", serially)
-    monkeypatch.setattr(study.experiments, "lifelong_finished", lambda d, p, bcd, demos: (d, bcd, demos) in finished)
-    monkeypatch.setattr(study.experiments, "lifelong", lambda d, p, bcd, demos, progress: finished.add((d, bcd, demos)))
+    monkeypatch.setattr(study.experiments, "lifelong_finished",
+                        lambda d, p, bcd, demos, kl: (d, bcd, demos, kl) in finished)
+    monkeypatch.setattr(study.experiments, "lifelong",
+                        lambda d, p, bcd, demos, progress, kl: finished.add((d, bcd, demos, kl)))
     study.prepare(P, ["ip"])
     study.prepare(P, ["ip"])
     assert declared == [["FLAIR ip with_bcd", "FLAIR ip without_bcd", "known weights with_bcd",

@@ -22,9 +22,10 @@ import fnmatch
 import math
 import operator
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from flair_lib.artifact.results import doc_numerics, get_path, load_results
 from flair_lib.base import safe_read
@@ -67,6 +68,7 @@ class Assessment:
     cause: str | None = None  # why the verdict is not "reproduced" (CAUSES); None when it is, or not yet run
     why: str | None = None  # the cause's evidence, one sentence
     evidence: str | None = None  # the notebook page that shows it
+    variants: tuple[tuple[str, float, str], ...] = ()  # (variant, its value, its verdict): claims.toml's [[variant]]
 
 
 @dataclass(frozen=True)
@@ -93,6 +95,25 @@ class Cause:
     why: str
     evidence: str
     profiles: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Variant:
+    """An authors' computation the matching claims are also assessed under: the value at ``prefix`` + the
+    claim's key (its direction's and lower bound's keys likewise) in the same results file. Where the
+    variant reproduces the paper and ours does not, the verdict's cause is ``cause``."""
+
+    claims: tuple[str, ...]
+    name: str
+    prefix: str
+    cause: str
+    evidence: str
+
+
+class Rules(NamedTuple):
+    competence: list[Competence]
+    causes: list[Cause]
+    variants: Sequence[Variant] = ()
 
 
 class ClaimsError(ValueError):
@@ -147,14 +168,17 @@ def _read_toml(path: Path) -> dict:
         raise ClaimsError(f"{path}: not valid TOML ({type(e).__name__}: {e})") from None
 
 
-def load_rules(path: Path = CLAIMS_FILE) -> tuple[list[Competence], list[Cause]]:
-    """The claims file's ``[[competence]]`` and ``[[cause]]`` rules; errors name the rule and the field."""
+def load_rules(path: Path = CLAIMS_FILE) -> Rules:
+    """The claims file's ``[[competence]]``, ``[[cause]]`` and ``[[variant]]`` rules; errors name the rule and
+    the field."""
     path = Path(path)
     doc = _read_toml(path)
-    out: dict[str, list] = {"competence": [], "cause": []}
+    out: dict[str, list] = {"competence": [], "cause": [], "variant": []}
     fields = {"competence": ({"claims": list, "notebook": str, "returns": list, "reference": str,
                               "min_normalised": (int, float), "why": str}, {}),
-              "cause": ({"claims": list, "cause": str, "why": str, "evidence": str}, {"profiles": list})}
+              "cause": ({"claims": list, "cause": str, "why": str, "evidence": str}, {"profiles": list}),
+              "variant": ({"claims": list, "name": str, "prefix": str, "cause": str, "evidence": str}, {})}
+    kinds = {"competence": Competence, "cause": Cause, "variant": Variant}
     for kind, (need, optional) in fields.items():
         table = doc.get(kind, [])
         if not isinstance(table, list) or not all(isinstance(r, dict) for r in table):
@@ -173,14 +197,14 @@ def load_rules(path: Path = CLAIMS_FILE) -> tuple[list[Competence], list[Cause]]
                     raise ClaimsError(f"{where}: field '{f}': expected a list of strings")
             if unknown := set(raw) - set(need) - set(optional):
                 raise ClaimsError(f"{where}: unknown fields {sorted(unknown)}")
-            if kind == "cause" and raw["cause"] not in CAUSES:
+            if kind in ("cause", "variant") and raw["cause"] not in CAUSES:
                 raise ClaimsError(f"{where}: field 'cause': expected one of {', '.join(CAUSES)}, found "
                                   f"{raw['cause']!r}")
             if kind == "competence" and ":" not in raw["reference"]:
                 raise ClaimsError(f"{where}: field 'reference': expected 'notebook:prefix', found {raw['reference']!r}")
             vals = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
-            out[kind].append(Competence(**vals) if kind == "competence" else Cause(**vals))
-    return out["competence"], out["cause"]
+            out[kind].append(kinds[kind](**vals))
+    return Rules(out["competence"], out["cause"], out["variant"])
 
 
 def _matches(claim_id: str, patterns: tuple[str, ...]) -> bool:
@@ -245,11 +269,11 @@ def assess(claim: Claim, values: dict, profile: str) -> Assessment:
 
 
 def ledger(claims: list[Claim] | None = None, results_root: Path | None = None,
-           rules: tuple[list[Competence], list[Cause]] | None = None) -> list[Assessment]:
+           rules: Rules | tuple | None = None) -> list[Assessment]:
     """Assess every claim against the most faithful profile whose results file holds its value, and give
     each verdict short of "reproduced" its cause (``rules``: the claims file's by default)."""
     claims = claims if claims is not None else load_claims()
-    competence, causes = rules if rules is not None else load_rules()
+    competence, causes, variants = Rules(*rules) if rules is not None else load_rules()
     cache: dict[tuple[str, str], dict | None] = {}
     stale: dict[tuple[str, str], tuple[str, ...]] = {}
 
@@ -276,11 +300,35 @@ def ledger(claims: list[Claim] | None = None, results_root: Path | None = None,
                 best = dataclasses.replace(a, stale=stale[(claim.notebook, prof)], execution=doc.get("execution"),
                                            numerics=doc_numerics(doc))
                 break
-        out.append(_attribute(best, competence, causes, doc_of))
+        if best.profile is not None:
+            best = _with_variants(best, variants, doc_of(claim.notebook, best.profile).get("values", {}))
+        out.append(_attribute(best, competence, causes, doc_of, variants))
     return out
 
 
-def _attribute(a: Assessment, competence: list[Competence], causes: list[Cause], doc_of) -> Assessment:
+def _prefixed(claim: Claim, prefix: str) -> Claim:
+    """``claim`` with its key, its direction's keys and its lower bound read under ``prefix``."""
+    def key(x):
+        return prefix + x if isinstance(x, str) else x
+
+    direction = None if not claim.direction else tuple((key(a), op, key(b)) for a, op, b in conditions(claim))
+    return dataclasses.replace(claim, key=key(claim.key), direction=direction,
+                               lower_bound=claim.lower_bound and key(claim.lower_bound))
+
+
+def _with_variants(a: Assessment, variants: list[Variant], values: dict) -> Assessment:
+    """``a`` with the value and verdict of every matching variant found in its own results file."""
+    found = []
+    for rule in variants:
+        if _matches(a.claim.id, rule.claims):
+            v = assess(_prefixed(a.claim, rule.prefix), values, a.profile)
+            if v.ours is not None:
+                found.append((rule.name, v.ours, v.verdict))
+    return dataclasses.replace(a, variants=tuple(found))
+
+
+def _attribute(a: Assessment, competence: list[Competence], causes: list[Cause], doc_of,
+               variants: list[Variant] = ()) -> Assessment:
     """``a`` with its cause: ``underpowered`` (verdict too) where a competence rule fails at its profile,
     else, unless reproduced, the first matching cause rule's, else ``unexplained``."""
     if a.verdict == "not yet run":
@@ -306,10 +354,18 @@ def _attribute(a: Assessment, competence: list[Competence], causes: list[Cause],
                     "policy, 1: the weakest demonstration)")
     if a.verdict == "reproduced":
         return a
+    beside = "; ".join(f"{name} gives {_fmt(v)} ({verdict})" for name, v, verdict in a.variants)
+    for rule in variants:
+        hit = next((v for v in a.variants if v[0] == rule.name and v[2] == "reproduced"), None)
+        if hit and _matches(a.claim.id, rule.claims):
+            return dataclasses.replace(a, cause=rule.cause, evidence=rule.evidence,
+                                       why=f"{rule.name} gives {_fmt(hit[1])}, within the tolerance" +
+                                           (f" ({beside})" if len(a.variants) > 1 else ""))
     for rule in causes:
         if _matches(a.claim.id, rule.claims) and (not rule.profiles or a.profile in rule.profiles):
-            return dataclasses.replace(a, cause=rule.cause, why=rule.why, evidence=rule.evidence)
-    return dataclasses.replace(a, cause="unexplained", evidence=a.claim.notebook)
+            return dataclasses.replace(a, cause=rule.cause, evidence=rule.evidence,
+                                       why=rule.why + (f"; {beside}" if beside else ""))
+    return dataclasses.replace(a, cause="unexplained", evidence=a.claim.notebook, why=beside or None)
 
 
 def _fmt(x: float | None) -> str:

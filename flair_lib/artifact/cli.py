@@ -228,7 +228,8 @@ def _cmd_claims(args) -> int:
     if args.json:
         print(json.dumps([{"id": a.claim.id, "paper": a.claim.paper, "ours": a.ours, "profile": a.profile,
                            "verdict": a.verdict, "stale": bool(a.stale), "stale_because": list(a.stale),
-                           "execution": a.execution, "numerics": a.numerics, "cause": a.cause, "why": a.why}
+                           "execution": a.execution, "numerics": a.numerics, "cause": a.cause, "why": a.why,
+                           "variants": [{"name": n, "value": v, "verdict": vd} for n, v, vd in a.variants]}
                           for a in rows], indent=1))
     else:
         for a in rows:

@@ -101,7 +101,7 @@ def _table6(P: Profile) -> Work:
     from flair_lib.artifact.studies.table6_bcd_ablation import RUNS
 
     L = P.lifelong
-    runs = [lifelong_run(L, d, L.max_demos or SET_SIZE) for d, _, short in RUNS if short in L.table6_runs]
+    runs = [lifelong_run(L, r.domain, L.max_demos or SET_SIZE) for r in RUNS if r.short in L.table6_runs]
     check = [_airl(IP, L.check_iterations * P.demos.scalability_base) for _ in range(2)]
     return [runs * 2 + check]  # both arms
 

@@ -99,8 +99,9 @@ def lifelong_checkpoint(domain: str, profile: str, bcd: bool = True, demos: str 
 
 
 def lifelong_finished(domain: str, profile: str, bcd: bool = True, demos: str = "diayn",
-                      max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False) -> bool:
+                      max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False,
+                      kl: str = "ours") -> bool:
     """Whether ``lifelong`` with these arguments would only load (its checkpoint holds every arrival)."""
-    _, order, _, _, _, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison)
+    _, order, _, _, _, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl)
     state = load_checkpoint(ck)
     return state is not None and len(state["learner"]["records"]) == len(order)

@@ -153,8 +153,10 @@ class Lifelong:
     # pure demonstrations and this many mixtures, MSRD for this many iterations per arm
     check_mixtures: int = 10
     check_iterations: int = 100
-    # the lifelong runs Table 6 scores in both arms (short names of table6_bcd_ablation.RUNS); every
-    # profile scores the paper's, Inverted Pendulum only; the notebook's ``runs`` parameter adds the others
+    # the lifelong runs Table 6 scores in both arms (short names of table6_bcd_ablation.RUNS): every
+    # profile the paper's (Inverted Pendulum); smoke and quick also the same loop deciding by the authors'
+    # IP KL, quick Lunar Lander on our demonstrations and on the authors'; the notebook's ``runs`` parameter
+    # sets others (paper keeps Inverted Pendulum alone until its hours-long runs are redone)
     table6_runs: tuple[str, ...] = ("ip", "ll", "bw", "ll_reference")
 
     def __post_init__(self):
@@ -375,7 +377,8 @@ PROFILES: dict[str, Profile] = {
                           cap=_per_domain(6, 6, 6), rollouts=_per_domain(1, 1, 1), batch=_per_domain(3, 3, 3),
                           eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2, max_demos=3,
                           epsilon=_per_domain(-1e9, -1e9, -1e9),  # smoke: always try a new strategy
-                          floor_nets=2, check_mixtures=1, check_iterations=1, table6_runs=("ip",)),
+                          floor_nets=2, check_mixtures=1, check_iterations=1,
+                          table6_runs=("ip", "ip_kl_authors")),
         # the wiring of every domain is the same; one keeps make test short
         comparison=Comparison(domains=("inverted_pendulum",), seeds=2, eval_episodes=2, bootstrap=100,
                               steiger_trials=40, parallel=False),
@@ -405,7 +408,8 @@ PROFILES: dict[str, Profile] = {
         # MSRD from 2 strategies (the code's 3): at this AIRL budget the first six IP arrivals made 2, so with 3
         # MSRD never ran and both BCD arms were one run (book/settings.md)
         lifelong=Lifelong(airl_iterations=_per_domain(400, 200, 200), msrd_iterations=_per_domain(20, 10, 10),
-                          cap=_per_domain(300, 90, 90), table6_runs=("ip",), max_demos=6, start_msrd=2),
+                          cap=_per_domain(300, 90, 90), max_demos=6, start_msrd=2,
+                          table6_runs=("ip", "ip_kl_authors", "ll", "ll_reference")),
         # Figure 8 at quick: the 5 base skills and 15 mixtures per domain, with the comparison's short FLAIR
         # (BW's 30 AIRL iterations keep its run near the comparison's hour); all 100 arrivals are the paper
         # profile's (book/settings.md)

@@ -21,7 +21,7 @@ learned-std density mixture, ``scripts/inverted_pendulum_dmsrd_ablation.py`` 327
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -155,20 +155,35 @@ def normalised_strategy_rewards(learner, combined: bool = False) -> np.ndarray |
     return predicted_weights(means)
 
 
-def evaluate_learner(learner, episodes: int, seed: int, test=None, how: Evaluation | None = None
-                     ) -> tuple[pd.DataFrame, dict]:
+def score(domain: str, policies: Sequence[GaussianMLPPolicy], weights: np.ndarray, states: np.ndarray,
+          actions: np.ndarray, episodes: int, seed: int, evaluations: Mapping[str, Evaluation]
+          ) -> dict[str, dict[str, float]]:
+    """The mixture ``weights`` (K,) of ``policies`` on one demonstration (``states`` (N, H + 1, d), ``actions``
+    (N, H, a)) under every one of ``evaluations``: ``{name: {"return", "log_likelihood", "kl"}}``. One rollout
+    stream (``return_and_kl``'s, from ``seed``) serves them all, so they differ only in how they score it."""
+    traj = rollout(domain, MixturePolicy(policies, np.asarray(weights, dtype=np.float64)), episodes,
+                   seed_sequence(seed, "metrics-rollout"))
+    ret = float(traj.returns.mean())
+    return {name: {"return": ret, "log_likelihood": evaluation_log_likelihood(policies, weights, states, actions, how),
+                   "kl": how.kl.evaluate(states, traj)} for name, how in evaluations.items()}
+
+
+def evaluate_learner(learner, episodes: int, seed: int, test=None, how: Evaluation | None = None,
+                     evaluations: Mapping[str, Evaluation] | None = None) -> tuple[pd.DataFrame, dict]:
     """Every metric of a finished ``flair.Flair``: a tidy frame with one row per demonstration (its
     position in arrival order, id, weights, return, log-likelihood, KL) and the per-method scalars
     (the number of strategies; once MSRD has run, Equation 3's cosine distance averaged over the
     strategies, from r_S and from r_T + r_S, and the task-reward correlation on ``test``, a
-    ``DemoSet`` with returns). ``how``: the evaluation (default: ours, with the KL the learner decided by)."""
-    how = how if how is not None else Evaluation(kl=learner.cfg.kl)
+    ``DemoSet`` with returns). ``how``: the evaluation (default: ours, with the KL the learner decided by);
+    ``evaluations`` (name -> ``Evaluation``), instead: one row per demonstration and evaluation, named in an
+    ``evaluation`` column, all from the same rollouts."""
+    hows = dict(evaluations) if evaluations else {None: how if how is not None else Evaluation(kl=learner.cfg.kl)}
     rows, strat = [], learner.strategies
     for pos, ((states, actions), w) in enumerate(zip(learner.demos, learner.weights, strict=True)):
-        ret, kl = return_and_kl(learner.domain, strat, w, states, episodes, int_seed(seed, "evaluate", pos), how.kl)
-        rows.append({"position": pos, "demo": learner.demo_ids[pos], "weights": np.round(w, 3).tolist(),
-                     "pure": pos in learner.pure, "return": ret,
-                     "log_likelihood": evaluation_log_likelihood(strat, w, states, actions, how), "kl": kl})
+        scored = score(learner.domain, strat, w, states, actions, episodes, int_seed(seed, "evaluate", pos), hows)
+        for name, m in scored.items():
+            rows.append({"position": pos, "demo": learner.demo_ids[pos], "weights": np.round(w, 3).tolist(),
+                         "pure": pos in learner.pure, **m, **({"evaluation": name} if evaluations else {})})
     scalars = {"strategies": len(strat), "task_reward_correlation": np.nan, "cosine_distance": np.nan,
                "cosine_distance_combined": np.nan, "cosine_distance_per_strategy": []}
     if learner.distilled:

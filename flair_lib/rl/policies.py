@@ -238,8 +238,9 @@ def density_mixture_log_likelihood(policies: Sequence[GaussianMLPPolicy], weight
     w = torch.as_tensor(np.asarray(weights, dtype=np.float64), dtype=torch.float64)
     obs_t = torch.as_tensor(obs, dtype=torch.float32)
     a = torch.as_tensor(actions, dtype=torch.float64)
-    logp = torch.stack([torch.distributions.Normal(p(obs_t).double(), p.log_std.exp().double()).log_prob(a).sum(-1)
-                        for p in policies])  # (K, T)
+    with torch.no_grad():  # scoring only: no graph to keep
+        logp = torch.stack([torch.distributions.Normal(p(obs_t).double(), p.log_std.exp().double()).log_prob(a).sum(-1)
+                            for p in policies])  # (K, T)
     dens = torch.einsum("k,kt->t", w, logp.exp())
     return float(torch.log(dens.clamp_min(1e-37)).sum())
 

@@ -57,20 +57,23 @@ def prepare(P: Profile) -> None:
     parallel.runner(P.comparison.parallel)(_train_task, tasks, "AIRL trainings")
 
 
-def cases_key(P: Profile) -> str:
-    """The key of the cases: the search settings, the pools and seed, and every strategy's AIRL key
-    (which holds its demonstration's content)."""
-    cfg = experiments.config_from_profile(DOMAIN, P.name)
+def cases_key(P: Profile, kl: str = "ours") -> str:
+    """The key of the cases: the search settings, the pools and seed, every strategy's AIRL key
+    (which holds its demonstration's content) and, unless ours, the KL estimator (``divergence.ESTIMATORS``)."""
+    cfg = experiments.config_from_profile(DOMAIN, P.name, kl=kl)
     ds = experiments.load_demos(DOMAIN, "diayn", P.name)
     airl = [airl_key(DOMAIN, *ds.transitions(i), cfg.airl, P.seed) for i in range(ds.n_demonstrations)]
+    variant = {} if kl == "ours" else {"kl": cfg.kl}  # ours keeps the key it had before estimators were variants
     return artefact_key("figure9_cases", CASES_VERSION,
                         {"domain": DOMAIN, "search": cfg.search, "optimiser": cfg.optimiser, "rollouts": cfg.rollouts,
-                         "pools": P.lifelong.roc_pools, "max_pool": P.lifelong.roc_max_pool, "seed": P.seed}, airl)
+                         "pools": P.lifelong.roc_pools, "max_pool": P.lifelong.roc_max_pool, "seed": P.seed,
+                         **variant}, airl)
 
 
-def _cases(P: Profile, demos, strategies) -> pd.DataFrame:
-    """``threshold_cases`` of the profile, cached, and checkpointed by case while it is built."""
-    cfg, L = experiments.config_from_profile(DOMAIN, P.name), P.lifelong
+def _cases(P: Profile, demos, strategies, kl: str = "ours") -> pd.DataFrame:
+    """``threshold_cases`` of the profile with every KL by estimator ``kl``, cached, and checkpointed by case
+    while it is built."""
+    cfg, L = experiments.config_from_profile(DOMAIN, P.name, kl=kl), P.lifelong
 
     def build(work):
         rows = threshold_cases(DOMAIN, demos, strategies, cfg, L.roc_pools, L.roc_max_pool, P.seed,
@@ -83,40 +86,51 @@ def _cases(P: Profile, demos, strategies) -> pd.DataFrame:
                 ("new is better", torch.bool), ("episodes", torch.int64))}
         return {"cases": {**col, "pool": pools}}, {"domain": DOMAIN}
 
-    tensors, _, _ = load_or_build(Entry("figure9_cases", cases_key(P)), build)
+    tensors, _, _ = load_or_build(Entry("figure9_cases", cases_key(P, kl)), build)
     t = {k: v.tolist() for k, v in tensors["cases"].items()}
     return pd.DataFrame({"demo": t["demo"], "pool": [[j for j in r if j >= 0] for r in t["pool"]],
                          **{k: t[k] for k in ("best mixture KL", "new strategy KL", "new is better", "episodes")}})
 
 
-def compute(P: Profile) -> Result:
+def _roc(res: Result, cases: pd.DataFrame, eps: float, seed: int, prefix: str = ""):
+    """Log the ROC of one set of cases under ``prefix``; returns (fpr, tpr), or None with one class only."""
+    res.log(f"{prefix}n_cases", len(cases))
+    res.log(f"{prefix}n_positive", int(cases["new is better"].sum()))
+    y, score = cases["new is better"].to_numpy(), cases["best mixture KL"].to_numpy()
+    new_kl = cases["new strategy KL"].to_numpy()
+    res.log(f"{prefix}best_mixture_kl_range", [float(score.min()), float(score.max())])
+    res.log(f"{prefix}new_strategy_kl_range", [float(new_kl.min()), float(new_kl.max())])
+    if not 0 < y.sum() < len(y):
+        res.log(f"{prefix}auc", None)
+        return None
+    fpr, tpr, thr = roc_curve(y, score)
+    res.log(f"{prefix}auc", float(_auc(y, score)))
+    res.log(f"{prefix}auc_ci", list(_auc_interval(y, score, seed)))
+    res.log(f"{prefix}paper_epsilon_operating_point", {"tpr": float((score[y] > eps).mean()),
+                                                       "fpr": float((score[~y] > eps).mean())})
+    res.log(f"{prefix}roc", {"fpr": fpr, "tpr": tpr, "threshold": np.where(np.isfinite(thr), thr, np.nan)})
+    return fpr, tpr
+
+
+def compute(P: Profile, kls: tuple[str, ...] = ("ours", "authors_ip")) -> Result:
     """The cases (``flair.threshold``) on Inverted Pendulum's demonstrations with their own AIRL
     strategies, and the ROC of the best mixture's KL as the score (with a bootstrap interval of
-    its AUC and the paper's epsilon as an operating point). Tables: ``cases``, ``roc``."""
+    its AUC and the paper's epsilon as an operating point), with every KL by each estimator of ``kls``
+    (``divergence.ESTIMATORS``; ours first, its values at the top, another's under ``variants.<name>.``).
+    Tables: ``cases``, ``roc`` (ours), ``by_kl`` (name -> (cases, roc))."""
+    if not kls or kls[0] != "ours":
+        raise ValueError(f"parameter kls: expected 'ours' first, got {list(kls)!r}")
     res = Result()
     cfg = experiments.config_from_profile(DOMAIN, P.name)
     ds = experiments.load_demos(DOMAIN, "diayn", P.name)
     demos = [ds.transitions(i) for i in range(ds.n_demonstrations)]
     prepare(P)
     strategies = [_strategy(P, d, i) for i, d in enumerate(demos)]
-    cases = _cases(P, demos, strategies)
-    res.log("cases", cases.to_dict(orient="records"))
-    res.log("n_cases", len(cases))
-    res.log("n_positive", int(cases["new is better"].sum()))
-    y, score = cases["new is better"].to_numpy(), cases["best mixture KL"].to_numpy()
-    res.tables.update(cases=cases, roc=None, config=cfg)
-    if 0 < y.sum() < len(y):
-        fpr, tpr, thr = roc_curve(y, score)
-        eps = cfg.search.epsilon
-        res.log("auc", float(_auc(y, score)))
-        res.log("auc_ci", list(_auc_interval(y, score, int_seed(P.seed, "figure9", "bootstrap"))))
-        res.log("paper_epsilon_operating_point", {"tpr": float((score[y] > eps).mean()),
-                                                  "fpr": float((score[~y] > eps).mean())})
-        res.log("roc", {"fpr": fpr, "tpr": tpr, "threshold": np.where(np.isfinite(thr), thr, np.nan)})
-        res.tables["roc"] = (fpr, tpr)
-    else:
-        res.log("auc", None)
-    new_kl = cases["new strategy KL"].to_numpy()
-    res.log("best_mixture_kl_range", [float(score.min()), float(score.max())])
-    res.log("new_strategy_kl_range", [float(new_kl.min()), float(new_kl.max())])
+    by_kl = {}
+    for kl in kls:
+        cases = _cases(P, demos, strategies, kl)
+        prefix = "" if kl == "ours" else f"variants.{kl}."
+        res.log(f"{prefix}cases", cases.to_dict(orient="records"))
+        by_kl[kl] = cases, _roc(res, cases, cfg.search.epsilon, int_seed(P.seed, "figure9", "bootstrap"), prefix)
+    res.tables.update(cases=by_kl["ours"][0], roc=by_kl["ours"][1], config=cfg, by_kl=by_kl)
     return res

@@ -137,12 +137,14 @@ def comparison(P: Profile, domain: str, seed: int, progress: bool = True) -> dic
     return {"learner": learner, "airl": airl, "msrd": msrd, "msrd_history": msrd_history, "budget": budget}
 
 
-def score(domain: str, run: dict, episodes: int, seed: int) -> pd.DataFrame:
+def score(domain: str, run: dict, episodes: int, seed: int, evaluations: dict | None = None) -> pd.DataFrame:
     """Tidy rows ``(demo, position, method, log_likelihood, return, kl, strategy_reward)``: each
     method's policy for each demonstration. Strategy reward: the per-step mean, over the
     demonstration, of the reward the method learned for that demonstration's strategy (AIRL: its
     reward; MSRD: r_S of the demonstration's own strategy; FLAIR: its mixture weights times each
-    strategy's r_S)."""
+    strategy's r_S). ``evaluations`` (name -> ``metrics.Evaluation``; default ours alone): one row per
+    evaluation too, named in an ``evaluation`` column, all from the same rollouts."""
+    hows = evaluations or {"ours": metrics.EVALUATIONS["ours"]}
     learner, rows = run["learner"], []
     for pos, ((states, actions), demo) in enumerate(zip(learner.demos, learner.demo_ids, strict=True)):
         w = learner.weights[pos]
@@ -154,12 +156,19 @@ def score(domain: str, run: dict, episodes: int, seed: int) -> pd.DataFrame:
             "flair": (learner.strategies, w, float(np.dot(w, s_r))),
         }
         for method, (policies, weights, strategy_reward) in methods.items():
-            ret, kl = metrics.return_and_kl(domain, policies, weights, states, episodes,
-                                            int_seed(seed, "table4-eval", demo))
-            rows.append({"demo": demo, "position": pos, "method": method, "strategy_reward": strategy_reward,
-                         "log_likelihood": metrics.log_likelihood(policies, weights, states, actions),
-                         "return": ret, "kl": kl})
+            scored = metrics.score(domain, policies, weights, states, actions, episodes,
+                                   int_seed(seed, "table4-eval", demo), hows)
+            for name, m in scored.items():
+                rows.append({"demo": demo, "position": pos, "method": method, "strategy_reward": strategy_reward,
+                             **m, **({"evaluation": name} if evaluations else {})})
     return pd.DataFrame(rows)
+
+
+def authors_paths(scored: pd.DataFrame) -> pd.DataFrame:
+    """From ``score``'s rows under every evaluation, each method scored the way the authors' IP code scored
+    it: AIRL and MSRD by their baselines' path, FLAIR by its own (``metrics.EVALUATIONS``)."""
+    mine = scored[(scored.method == "flair") == (scored.evaluation == "authors_flair")]
+    return mine[mine.evaluation.isin(["authors_baselines", "authors_flair"])].assign(evaluation="authors_paths")
 
 
 def _interval(x: np.ndarray, resamples: int, seed: int) -> list[float]:
@@ -192,12 +201,21 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
         for k in range(seeds_of(P, domain)):
             seed = comparison_seed(P, k)
             run = runs[domain, k] = comparison(P, domain, seed)
-            frames.append(score(domain, run, C.eval_episodes, seed).assign(domain=domain, seed=k))
+            scored = score(domain, run, C.eval_episodes, seed, metrics.EVALUATIONS)
+            frames.append(scored.assign(domain=domain, seed=k))
             if k == 0:
                 for key, v in run["budget"].items():
                     res.log(f"{SHORT[domain]}.budget.{key}", v)
-    scores = pd.concat(frames, ignore_index=True)
+    every = pd.concat(frames, ignore_index=True)
+    scores = every[every.evaluation == "ours"].drop(columns="evaluation").reset_index(drop=True)
     first = scores[scores.seed == 0]
+    # the same policies under the authors' evaluations (one for all methods, and each method's own path):
+    # the ledger's [[variant]] rules read these
+    theirs = pd.concat([every[every.evaluation != "ours"], authors_paths(every)])
+    for (ev, domain, method), row in (theirs[theirs.seed == 0].groupby(["evaluation", "domain", "method"])
+                                      [["log_likelihood", "kl"]].mean().iterrows()):
+        for metric in ("log_likelihood", "kl"):
+            res.log(f"variants.{ev}.{SHORT[domain]}.{method}.{metric}", float(row[metric]))
 
     table4 = first.groupby(["domain", "method"])[list(METRICS)].mean()
     t5, intervals = [], []
@@ -234,7 +252,8 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
         if len(seeds) > 1:
             res.log(f"seeds.{SHORT[domain]}.count", len(seeds))
     res.log("scores", scores.to_dict(orient="records"))
-    res.tables.update(runs=runs, scores=scores, table4=table4, table5=pd.DataFrame(t5).set_index(["domain", "metric"]),
-                      intervals=pd.DataFrame(intervals), seeds=per_seed, orderings=pd.DataFrame(orderings))
+    res.tables.update(runs=runs, scores=scores, by_evaluation=theirs, table4=table4,
+                      table5=pd.DataFrame(t5).set_index(["domain", "metric"]), intervals=pd.DataFrame(intervals),
+                      seeds=per_seed, orderings=pd.DataFrame(orderings))
     return res
 

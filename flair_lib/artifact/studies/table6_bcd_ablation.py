@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import copy
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -29,12 +29,25 @@ from flair_lib.irl.msrd import MSRD, MSRD_VERSION
 
 TIMING = ("*.wall_s", "known_weights.*.wall_s")  # wall-clock values: they differ from run to run
 
-# (domain, demonstrations, short name): ours in every domain, and the authors' Lunar Lander set
-RUNS = [("inverted_pendulum", "diayn", "ip"), ("lunar_lander", "diayn", "ll"), ("bipedal_walker", "diayn", "bw"),
-        ("lunar_lander", "reference", "ll_reference")]
+@dataclass(frozen=True)
+class Run:
+    """One lifelong run Table 6 scores in both arms: its domain, demonstrations, short name and the KL its
+    decisions use (``divergence.ESTIMATORS``)."""
+
+    domain: str
+    demos: str
+    short: str
+    kl: str = "ours"
+
+
+# ours in every domain, the IP loop deciding by the authors' IP KL, and the authors' Lunar Lander set
+RUNS = [Run("inverted_pendulum", "diayn", "ip"), Run("lunar_lander", "diayn", "ll"),
+        Run("bipedal_walker", "diayn", "bw"), Run("lunar_lander", "reference", "ll_reference"),
+        Run("inverted_pendulum", "diayn", "ip_kl_authors", kl="authors_ip")]
 ARMS = {True: "with_bcd", False: "without_bcd"}
 IP = "inverted_pendulum"  # the known-weights check's domain
 PER_DEMO = ["run", "arm", "position", "demo", "pure", "weights", "return", "log_likelihood", "kl"]
+SCORED = ["return", "log_likelihood", "kl"]  # the per-demonstration metrics each evaluation computes
 METRICS = ["return", "log_likelihood", "kl", "cosine_distance", "cosine_distance_combined", "task_reward_correlation"]
 
 
@@ -147,16 +160,16 @@ def _task(profile: str, bcd: bool, run: str | None) -> None:
     if run is None:
         _known_weights(P, IP, bcd, check_inputs(P, IP))
         return
-    domain, demos, _ = next(r for r in RUNS if r[2] == run)
-    experiments.lifelong(domain, profile, bcd=bcd, demos=demos, progress=False)
+    r = next(r for r in RUNS if r.short == run)
+    experiments.lifelong(r.domain, profile, bcd=bcd, demos=r.demos, progress=False, kl=r.kl)
 
 
 def prepare(P: Profile, runs: list[str]) -> None:
     """Every training of Table 6 not cached yet, side by side (``Comparison.parallel``): each run in
     both arms, then the known-weights check's two arms."""
-    tasks = {f"FLAIR {short} {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": short}
-             for domain, demos, short in RUNS if short in runs for bcd in ARMS
-             if not experiments.lifelong_finished(domain, P.name, bcd=bcd, demos=demos)}
+    tasks = {f"FLAIR {r.short} {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": r.short}
+             for r in RUNS if r.short in runs for bcd in ARMS
+             if not experiments.lifelong_finished(r.domain, P.name, bcd=bcd, demos=r.demos, kl=r.kl)}
     inputs = check_inputs(P, IP)
     tasks.update({f"known weights {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": None} for bcd in ARMS
                   if not Entry("table6_known_weights", known_weights_key(P, IP, bcd, inputs)).exists()})
@@ -166,17 +179,18 @@ def prepare(P: Profile, runs: list[str]) -> None:
 def compute(P: Profile, runs: list[str] | None = None) -> Result:
     """Every run (``runs``: their short names, default the profile's ``table6_runs``) in both arms (cached lifelong
     checkpoints), scored per demonstration, and the known-weights check. Tables: ``learners``
-    ((short, arm) -> learner), ``per_demo``, ``runs``, ``records``, ``table`` (Table 6: averages per
-    run and arm), ``floors`` (untrained reward nets' correlation on each test set) and
-    ``known_weights``."""
+    ((short, arm) -> learner), ``per_demo`` (our evaluation), ``scored`` (every evaluation of
+    ``metrics.EVALUATIONS``, an ``evaluation`` column), ``by_evaluation`` (its means per run and arm),
+    ``runs``, ``records``, ``table`` (Table 6: averages per run and arm), ``floors`` (untrained reward
+    nets' correlation on each test set) and ``known_weights``."""
     res, profile = Result(timing=TIMING), P.name
     runs = P.lifelong.table6_runs if runs is None else runs
-    chosen = [r for r in RUNS if r[2] in runs]
+    chosen = [r for r in RUNS if r.short in runs]
     if not chosen:
-        raise ValueError(f"parameter runs: expected some of {[r[2] for r in RUNS]}, got {runs!r}")
-    prepare(P, [r[2] for r in chosen])
+        raise ValueError(f"parameter runs: expected some of {[r.short for r in RUNS]}, got {runs!r}")
+    prepare(P, [r.short for r in chosen])
     learners, frames, scalars, floors = {}, [], [], []
-    for domain, demos, short in chosen:
+    for domain, demos, short, kl in ((r.domain, r.demos, r.short, r.kl) for r in chosen):
         test = demo_sets.load(domain, "test_set", profile)
         floor = metrics.untrained_reward_correlations(test, P.lifelong.floor_nets, int_seed(P.seed, "floor", short))
         floors.append({"run": short, "untrained net 0": floor[0], "mean |r| of untrained nets": np.abs(floor).mean(),
@@ -184,22 +198,24 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
         res.log(f"{short}.task_reward_floor.first", float(floor[0]))
         res.log(f"{short}.task_reward_floor.mean_abs", float(np.abs(floor).mean()))
         for bcd, arm in ARMS.items():
-            lr = learners[short, arm] = experiments.lifelong(domain, profile, bcd=bcd, demos=demos)
-            df, sc = metrics.evaluate_learner(lr, P.lifelong.eval_episodes, int_seed(P.seed, "table6", short), test)
+            lr = learners[short, arm] = experiments.lifelong(domain, profile, bcd=bcd, demos=demos, kl=kl)
+            df, sc = metrics.evaluate_learner(lr, P.lifelong.eval_episodes, int_seed(P.seed, "table6", short), test,
+                                              evaluations=metrics.EVALUATIONS)
             frames.append(df.assign(run=short, arm=arm))
             scalars.append({"run": short, "arm": arm, **sc,
                             "mixtures": sum(r["decision"] == "mixture" for r in lr.records),
                             "episodes": sum(r["mixture_episodes"] + r["airl_episodes"] + r.get("msrd_episodes", 0)
                                             for r in lr.records),
                             "wall s": sum(r["wall_s"] for r in lr.records)})
-    per_demo, runs = pd.concat(frames, ignore_index=True), pd.DataFrame(scalars)
+    scored, runs = pd.concat(frames, ignore_index=True), pd.DataFrame(scalars)
+    per_demo = scored[scored.evaluation == "ours"].drop(columns="evaluation").reset_index(drop=True)
 
     records = pd.DataFrame([{"run": short, "arm": arm, "demo": r["demo"], "decision": r["decision"],
                              "best mixture KL": r["best_kl"], "new policy KL": r["new_kl"],
                              "strategies after": r["strategies_after"], "mixture episodes": r["mixture_episodes"],
                              "AIRL episodes": r["airl_episodes"], "wall s": round(r["wall_s"], 1)}
                             for (short, arm), lr in learners.items() for r in lr.records])
-    for domain, _, short in chosen:
+    for domain, short in ((r.domain, r.short) for r in chosen):
         mine = records[(records.run == short) & (records.arm == "with_bcd")]
         n_new = int((mine.decision == "new strategy").sum())
         res.log(f"{short}.with_bcd.strategies", n_new)
@@ -215,13 +231,21 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
             if short == "ip":
                 res.log(f"{arm}.{key}", float(row[key]))  # the paper's Table 6 (claims T6.*)
         res.log(f"{short}.{arm}.episodes", int(row["episodes"]))
+    # the same policies under the authors' evaluation paths: the ledger's [[variant]] rules read these
+    by_evaluation = scored.groupby(["run", "arm", "evaluation"])[SCORED].mean()
+    for (short, arm, ev), row in by_evaluation.iterrows():
+        for key in SCORED:
+            res.log(f"variants.{ev}.{short}.{arm}.{key}", float(row[key]))
+            if short == "ip":
+                res.log(f"variants.{ev}.{arm}.{key}", float(row[key]))
 
-    for _, _, short in chosen:  # Figures 3-5, where both arms ran MSRD
+    for short in (r.short for r in chosen):  # Figures 3-5, where both arms ran MSRD
         if learners[short, "with_bcd"].distilled and learners[short, "without_bcd"].distilled:
             for arm in ("without_bcd", "with_bcd"):
                 res.log(f"{short}.{arm}.normalised_strategy_rewards",
                         metrics.normalised_strategy_rewards(learners[short, arm]))
     res.log("per_demonstration", per_demo[PER_DEMO].to_dict(orient="records"))
+    res.log("per_demonstration_by_evaluation", scored[["evaluation", *PER_DEMO]].to_dict(orient="records"))
 
     known, info = known_weights_check(P)
     for arm, row in known.iterrows():
@@ -231,6 +255,7 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
     res.log("known_weights.bcd_lowers_distance", bool(known.loc["with_bcd", "cosine distance (r_S)"]
                                                       < known.loc["without_bcd", "cosine distance (r_S)"]))
     res.log("known_weights.setting", info)
-    res.tables.update(learners=learners, per_demo=per_demo, runs=runs, records=records, table=table,
+    res.tables.update(learners=learners, per_demo=per_demo, scored=scored, by_evaluation=by_evaluation, runs=runs,
+                      records=records, table=table,
                       floors=pd.DataFrame(floors).set_index("run"), known_weights=known)
     return res
