@@ -124,3 +124,19 @@ def test_the_decisions_estimator_is_a_variant_that_leaves_lifelong_keys_as_they_
     import dataclasses
 
     assert artefact_key("lifelong", 1, dataclasses.replace(cfg, kl=AUTHORS_IP)) != artefact_key("lifelong", 1, cfg)
+
+
+def test_only_inverted_pendulum_has_the_authors_evaluations():
+    assert list(metrics.evaluations_for("inverted_pendulum")) == list(metrics.EVALUATIONS)
+    assert list(metrics.evaluations_for("lunar_lander")) == ["ours"]  # their LL/BW code estimates as ours
+
+
+def test_the_authors_paths_score_each_method_the_way_their_scripts_did():
+    from flair_lib.artifact.studies.table4_policy_metrics import authors_paths
+
+    rows = pd.DataFrame([{"method": m, "evaluation": e, "kl": float(10 * i + j)}
+                         for i, m in enumerate(("airl", "msrd", "flair")) for j, e in enumerate(metrics.EVALUATIONS)])
+    got = authors_paths(rows).set_index("method")
+    assert set(got.evaluation) == {"authors_paths"} and sorted(got.index) == ["airl", "flair", "msrd"]
+    # AIRL and MSRD by the baselines' path (the second evaluation), FLAIR by its own (the third)
+    assert got.loc["airl", "kl"] == 1.0 and got.loc["msrd", "kl"] == 11.0 and got.loc["flair", "kl"] == 22.0

@@ -398,9 +398,13 @@ def render_markdown(assessments: list[Assessment], link_results: bool = True, fi
         "",
         f"**{len(assessments)} claims**: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS) + ".",
         "",
-        "Every verdict short of *reproduced* has a cause (the *why* column; `claims.toml`'s `[[competence]]` and "
-        "`[[cause]]` rules): " + ", ".join(f"{n} {c}" for c in CAUSES if (n := sum(a.cause == c for a in assessments)))
-        + ". *Unexplained* means no measurement yet says why.",
+        "Every verdict short of *reproduced* has a cause (the *why* column; `claims.toml`'s `[[competence]]`, "
+        "`[[variant]]` and `[[cause]]` rules): " + ", ".join(f"{n} {c}" for c in CAUSES
+                                                           if (n := sum(a.cause == c for a in assessments)))
+        + ". *Unexplained* means no measurement yet says why. Where the claim's results file also holds the value "
+        "an authors' computation gives (their estimator or evaluation on the same policies), the why column shows "
+        f"it beside ours ({sum(bool(a.variants) for a in assessments)} claims); it is the cause where it reproduces "
+        "the paper and ours does not.",
         "",
     ]
     if figure:

@@ -65,6 +65,13 @@ EVALUATIONS = {
 }
 
 
+def evaluations_for(domain: str) -> dict[str, Evaluation]:
+    """The evaluations a domain's results are scored under: all of ``EVALUATIONS`` on Inverted Pendulum, ours
+    alone elsewhere (the authors' Lunar Lander and Bipedal Walker code estimates forward, as ours:
+    ``Garage_implementation/src/airl/dmsrd.py`` 66-81)."""
+    return dict(EVALUATIONS) if domain == "inverted_pendulum" else {"ours": EVALUATIONS["ours"]}
+
+
 def log_likelihood(policies: Sequence[GaussianMLPPolicy], weights: np.ndarray, states: np.ndarray,
                    actions: np.ndarray, form: str = "moment_matched") -> float:
     """Log-likelihood of a demonstration, ``states`` (N, H + 1, d) and ``actions`` (N, H, a), under

@@ -89,8 +89,13 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
         truth = np.asarray(ds.mixture_weights, float)
         learner = experiments.lifelong(domain, P.name, demos="scalability")
         test = demo_sets.load(domain, "test_set", P.name)
-        rows, scalars = metrics.evaluate_learner(learner, P.comparison.eval_episodes,
-                                                 int_seed(P.seed, "figure8", domain), test)
+        every, scalars = metrics.evaluate_learner(learner, P.comparison.eval_episodes,
+                                                  int_seed(P.seed, "figure8", domain), test,
+                                                  evaluations=metrics.evaluations_for(domain))
+        rows = every[every.evaluation == "ours"].drop(columns="evaluation").reset_index(drop=True)
+        for ev, mine in every[every.evaluation != "ours"].groupby("evaluation"):  # the ledger's [[variant]]s
+            for m in ("log_likelihood", "kl"):
+                res.log(f"variants.{ev}.{short}.flair.{m}", float(mine[m].mean()))
         got = recovered_weights(learner, truth)
         want = truth[learner.demo_ids]
         rows["cosine distance"] = metrics.cosine_distance(got, want)

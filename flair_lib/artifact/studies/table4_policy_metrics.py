@@ -201,7 +201,7 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
         for k in range(seeds_of(P, domain)):
             seed = comparison_seed(P, k)
             run = runs[domain, k] = comparison(P, domain, seed)
-            scored = score(domain, run, C.eval_episodes, seed, metrics.EVALUATIONS)
+            scored = score(domain, run, C.eval_episodes, seed, metrics.evaluations_for(domain))
             frames.append(scored.assign(domain=domain, seed=k))
             if k == 0:
                 for key, v in run["budget"].items():

@@ -200,7 +200,7 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
         for bcd, arm in ARMS.items():
             lr = learners[short, arm] = experiments.lifelong(domain, profile, bcd=bcd, demos=demos, kl=kl)
             df, sc = metrics.evaluate_learner(lr, P.lifelong.eval_episodes, int_seed(P.seed, "table6", short), test,
-                                              evaluations=metrics.EVALUATIONS)
+                                              evaluations=metrics.evaluations_for(domain))
             frames.append(df.assign(run=short, arm=arm))
             scalars.append({"run": short, "arm": arm, **sc,
                             "mixtures": sum(r["decision"] == "mixture" for r in lr.records),
