@@ -316,12 +316,17 @@ def _prefixed(claim: Claim, prefix: str) -> Claim:
                                lower_bound=claim.lower_bound and key(claim.lower_bound))
 
 
+def assess_under(claim: Claim, values: dict, profile: str, prefix: str) -> Assessment:
+    """The verdict on ``claim`` with its values read under ``prefix`` (a ``[[variant]]``'s)."""
+    return assess(_prefixed(claim, prefix), values, profile)
+
+
 def _with_variants(a: Assessment, variants: list[Variant], values: dict) -> Assessment:
     """``a`` with the value and verdict of every matching variant found in its own results file."""
     found = []
     for rule in variants:
         if _matches(a.claim.id, rule.claims):
-            v = assess(_prefixed(a.claim, rule.prefix), values, a.profile)
+            v = assess_under(a.claim, values, a.profile, rule.prefix)
             if v.ours is not None:
                 found.append((rule.name, v.ours, v.verdict))
     return dataclasses.replace(a, variants=tuple(found))
