@@ -116,7 +116,9 @@ def _figure8(P: Profile) -> Work:
 def _figure9(P: Profile) -> Work:
     L = P.lifelong
     airl = [_airl(IP, L.airl_iterations[IP]) for _ in range(SET_SIZE)]
-    return [airl, [Counter({("candidate", IP): SET_SIZE * L.roc_pools * L.cap[IP]})]]
+    from flair_lib.artifact.studies.figure9_threshold_roc import KLS  # the cases, once per estimator
+
+    return [airl, [Counter({("candidate", IP): len(KLS) * SET_SIZE * L.roc_pools * L.cap[IP]})]]
 
 
 def _demonstrations(P: Profile) -> Work:

@@ -18,6 +18,7 @@ from flair_lib.irl.train import airl_key, train_airl
 DOMAIN = "inverted_pendulum"
 # the version of what ``_cases`` computes (its cache entries: kind "figure9_cases")
 CASES_VERSION = 1
+KLS = ("ours", "authors_ip")  # the estimators the cases are made with (divergence.ESTIMATORS), ours first
 
 
 def _auc(y: np.ndarray, score: np.ndarray) -> float:
@@ -112,7 +113,7 @@ def _roc(res: Result, cases: pd.DataFrame, eps: float, seed: int, prefix: str = 
     return fpr, tpr
 
 
-def compute(P: Profile, kls: tuple[str, ...] = ("ours", "authors_ip")) -> Result:
+def compute(P: Profile, kls: tuple[str, ...] = KLS) -> Result:
     """The cases (``flair.threshold``) on Inverted Pendulum's demonstrations with their own AIRL
     strategies, and the ROC of the best mixture's KL as the score (with a bootstrap interval of
     its AUC and the paper's epsilon as an operating point), with every KL by each estimator of ``kls``
