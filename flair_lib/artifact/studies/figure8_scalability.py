@@ -94,8 +94,10 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
                                                   evaluations=metrics.evaluations_for(domain))
         rows = every[every.evaluation == "ours"].drop(columns="evaluation").reset_index(drop=True)
         for ev, mine in every[every.evaluation != "ours"].groupby("evaluation"):  # the ledger's [[variant]]s
+            tail = mine.iloc[-max(1, len(mine) // 10):]  # the last tenth of the arrivals, as below
             for m in ("log_likelihood", "kl"):
                 res.log(f"variants.{ev}.{short}.flair.{m}", float(mine[m].mean()))
+                res.log(f"variants.{ev}.{short}.flair.{m}_last_tenth", float(tail[m].mean()))
         got = recovered_weights(learner, truth)
         want = truth[learner.demo_ids]
         rows["cosine distance"] = metrics.cosine_distance(got, want)
