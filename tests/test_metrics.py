@@ -140,3 +140,12 @@ def test_the_authors_paths_score_each_method_the_way_their_scripts_did():
     assert set(got.evaluation) == {"authors_paths"} and sorted(got.index) == ["airl", "flair", "msrd"]
     # AIRL and MSRD by the baselines' path (the second evaluation), FLAIR by its own (the third)
     assert got.loc["airl", "kl"] == 1.0 and got.loc["msrd", "kl"] == 11.0 and got.loc["flair", "kl"] == 22.0
+
+
+def test_a_displayed_table_has_no_nan():
+    from flair_lib.artifact.display import filled
+
+    df = pd.DataFrame({"kl": [np.nan, 12.534, 91788.31], "demo": [2, 6, 0], "why": [None, "x", "y"]})
+    got = filled(df)
+    assert got["kl"].tolist() == ["—", "12.53", "91,788"] and got["why"].tolist() == ["—", "x", "y"]
+    assert got["demo"].tolist() == [2, 6, 0]

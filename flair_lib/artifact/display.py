@@ -24,3 +24,16 @@ def tidy() -> None:
     pd.set_option("display.float_format", readable)
     pd.set_option("display.max_columns", 40)
     np.set_printoptions(precision=4, suppress=True)
+
+
+def filled(df):
+    """``df`` for display: floats by ``readable``, a missing value (None, NaN) as an em dash, so that a
+    table with gaps (a metric a run has no value for) shows no NaN."""
+    import pandas as pd
+
+    def cell(x):
+        if x is None or (isinstance(x, float) and math.isnan(x)):
+            return "—"
+        return readable(x) if isinstance(x, float) else x
+
+    return df.map(cell) if isinstance(df, pd.DataFrame) else df

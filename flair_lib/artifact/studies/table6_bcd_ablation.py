@@ -234,7 +234,7 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
     # the same policies under the authors' evaluation paths: the ledger's [[variant]] rules read these
     by_evaluation = scored.groupby(["run", "arm", "evaluation"])[SCORED].mean()
     for (short, arm, ev), row in by_evaluation.iterrows():
-        for key in SCORED:
+        for key in ("log_likelihood", "kl"):  # return is the same under every evaluation (the same rollouts)
             res.log(f"variants.{ev}.{short}.{arm}.{key}", float(row[key]))
             if short == "ip":
                 res.log(f"variants.{ev}.{arm}.{key}", float(row[key]))
