@@ -81,24 +81,30 @@ def test_the_authors_density_mixture_uses_each_strategys_learned_std():
         metrics.log_likelihood([a], np.array([1.0]), states, actions, form="mixture")
 
 
-def test_the_evaluation_paths_score_the_same_learner_three_ways():
+def test_the_evaluation_paths_score_the_same_learner_each_its_way():
     ds = _demos()
     learner = flair.run("inverted_pendulum", ds, [2, 0, 1], _cfg(start_msrd=1), seed=1, progress=False)
     ours, _ = metrics.evaluate_learner(learner, episodes=2, seed=0)
     same, _ = metrics.evaluate_learner(learner, episodes=2, seed=0, how=metrics.EVALUATIONS["ours"])
-    pd_ = pytest.importorskip("pandas")
-    pd_.testing.assert_frame_equal(ours, same)  # the learner decided by ours: its default evaluation is ours
-    base, _ = metrics.evaluate_learner(learner, episodes=2, seed=0, how=metrics.EVALUATIONS["authors_baselines"])
-    theirs, _ = metrics.evaluate_learner(learner, episodes=2, seed=0, how=metrics.EVALUATIONS["authors_flair"])
-    np.testing.assert_array_equal(ours["return"], base["return"])  # the same rollouts, scored otherwise
+    pd.testing.assert_frame_equal(ours, same)  # the learner decided by ours: its default evaluation is ours
+    got = {name: metrics.evaluate_learner(learner, episodes=2, seed=0, how=metrics.EVALUATIONS[name])[0]
+           for name in ("authors_baselines", "authors_flair", "authors_table6")}
+    base, theirs, table6 = got["authors_baselines"], got["authors_flair"], got["authors_table6"]
+    for df in got.values():
+        np.testing.assert_array_equal(ours["return"], df["return"])  # the same rollouts, scored otherwise
     assert not np.allclose(ours["kl"], base["kl"]) and not np.allclose(base["kl"], theirs["kl"])
+    np.testing.assert_array_equal(base["kl"], table6["kl"])  # the Table 6 script's KL is their baselines' form
     np.testing.assert_array_equal(ours["log_likelihood"], base["log_likelihood"])
-    assert not np.allclose(ours["log_likelihood"], theirs["log_likelihood"])
-    # the authors' FLAIR path sums the likelihood over the first recording's first 100 steps only
     states, actions = learner.demos[0]
     w = learner.weights[0]
-    want = metrics.log_likelihood(learner.strategies, w, states[:1, :101], actions[:1, :100], "density_mixture")
+    # their FLAIR test: ours' fixed-std form over one recording's first 300 steps (three 100-step chunks)
+    want = metrics.log_likelihood(learner.strategies, w, states[:1, :301], actions[:1, :300])
     assert theirs["log_likelihood"][0] == pytest.approx(want)
+    # their Table 6 script: the learned-std density mixture over every step
+    want = metrics.log_likelihood(learner.strategies, w, states, actions, "density_mixture")
+    assert table6["log_likelihood"][0] == pytest.approx(want) and want != pytest.approx(ours["log_likelihood"][0])
+    with pytest.raises(ValueError, match="recordings and steps must be >= 0"):
+        metrics.Evaluation(steps=-1)
 
 
 def test_every_evaluation_at_once_scores_one_rollout_stream_as_each_alone():

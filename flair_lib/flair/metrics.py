@@ -12,11 +12,11 @@ Per demonstration, with the policy a method uses for it (a strategy, or a mixtur
 Per method: ``task_reward_correlation``, Pearson's r between a learned reward summed over each test
 trajectory and the trajectory's ground-truth return.
 
-``EVALUATIONS`` names the three ways the return/KL/log-likelihood rows are computed: ours (one for every
-method), and the authors' two IP paths, which differed by method: their baselines' (``tests/test_airl_single.py``:
-their KL form on the first recording, ten rollouts scored one by one, the fixed-std likelihood) and their
-FLAIR's (``tests/test_dmsrd.py`` 41 and 393: 100-step chunks, the 13th neighbour; the Table 6 script's
-learned-std density mixture, ``scripts/inverted_pendulum_dmsrd_ablation.py`` 327-337).
+``EVALUATIONS`` names the ways the return/KL/log-likelihood rows are computed: ours (one for every method),
+and the authors' three IP paths, which differed by script: their baselines' (``tests/test_airl_single.py``:
+their KL form on the first recording, ten rollouts scored one by one, the fixed-std likelihood), their FLAIR
+test's (``tests/test_dmsrd.py``: 100-step chunks, the 13th neighbour) and their Table 6 script's
+(``scripts/inverted_pendulum_dmsrd_ablation.py``: the learned-std density mixture over 3 x 1000 steps).
 """
 
 from __future__ import annotations
@@ -43,25 +43,33 @@ LIKELIHOODS = ("moment_matched", "density_mixture")
 
 @dataclass(frozen=True)
 class Evaluation:
-    """How a policy is scored on a demonstration: the KL estimate, the log-likelihood (``moment_matched``,
-    ours, fixed std; ``density_mixture``, the authors' Table 6, learned std) and on which steps of the
-    demonstration the likelihood is summed (those ``kl`` samples when ``kl_steps_only``, as their FLAIR
-    evaluation loads 100-step chunks; else every step)."""
+    """How a policy is scored on a demonstration: the KL estimate, the log-likelihood's form (``moment_matched``,
+    ours, fixed std; ``density_mixture``, the authors' Table 6 script, learned std) and the demonstration steps
+    it sums over: the first ``recordings`` recordings (0: all), the first ``steps`` steps of each (0: all)."""
 
     kl: KLEstimator = OURS
     likelihood: str = "moment_matched"
-    kl_steps_only: bool = False
+    recordings: int = 0
+    steps: int = 0
 
     def __post_init__(self):
         if self.likelihood not in LIKELIHOODS:
             raise ValueError(f"Evaluation.likelihood: expected one of {', '.join(LIKELIHOODS)}, got "
                              f"{self.likelihood!r}")
+        if self.recordings < 0 or self.steps < 0:
+            raise ValueError(f"Evaluation: recordings and steps must be >= 0, got {self.recordings}, {self.steps}")
 
 
 EVALUATIONS = {
     "ours": Evaluation(),
+    # tests/test_airl_single.py: their KL form on the first recording, ten rollouts one by one; fixed std
     "authors_baselines": Evaluation(kl=AUTHORS_IP),
-    "authors_flair": Evaluation(kl=AUTHORS_FLAIR_EVAL, likelihood="density_mixture", kl_steps_only=True),
+    # tests/test_dmsrd.py: three 100-step chunks of one recording (line 41), the KL on the first chunk with the
+    # 13th neighbour (393), the fixed-std moment-matched likelihood over the three chunks (231)
+    "authors_flair": Evaluation(kl=AUTHORS_FLAIR_EVAL, recordings=1, steps=300),
+    # scripts/inverted_pendulum_dmsrd_ablation.py, the Table 6 script: three 1000-step chunks (347), the
+    # learned-std density mixture over all of them (327-337), their KL form by get_rewdiv (utils/eval_utils.py)
+    "authors_table6": Evaluation(kl=AUTHORS_IP, likelihood="density_mixture"),
 }
 
 
@@ -87,10 +95,8 @@ def log_likelihood(policies: Sequence[GaussianMLPPolicy], weights: np.ndarray, s
 def evaluation_log_likelihood(policies: Sequence[GaussianMLPPolicy], weights: np.ndarray, states: np.ndarray,
                               actions: np.ndarray, how: Evaluation) -> float:
     """``log_likelihood`` as ``how`` computes it (its form, and its steps)."""
-    if how.kl_steps_only:
-        n, t = (how.kl.recordings or None), (how.kl.steps or None)
-        actions = actions[:n, :t]
-        states = states[:n, : actions.shape[1] + 1]
+    actions = actions[: how.recordings or None, : how.steps or None]
+    states = states[: how.recordings or None, : actions.shape[1] + 1]
     return log_likelihood(policies, weights, states, actions, how.likelihood)
 
 
