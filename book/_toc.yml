@@ -7,6 +7,7 @@ parts:
       - file: reproducing
       - file: claims
       - file: settings
+      - file: artifact
   - caption: Simulation core
     chapters:
       - file: domains

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from flair_lib.artifact.claims import Claim, assess, conditions, ledger, load_claims, render_markdown
+from flair_lib.artifact.claims import Claim, assess, conditions, ledger, load_claims
+from flair_lib.artifact.ledger_pages import render_claims as render_markdown
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.artifact.results import Run
 
@@ -60,7 +61,7 @@ def test_a_lower_bound_stands_in_for_a_target_never_reached():
     # the bound lies below the tolerance's top and above b: undecided, with the direction proved
     a = assess(c, {"bound": 8.0, "b": 5.0}, "quick")
     assert (a.verdict, a.ours, a.bound, a.direction_holds) == ("never reached", 8.0, True, True)
-    assert "> 8" in render_markdown([a]) and "never reached (direction holds)" in render_markdown([a])
+    assert "> 8" in render_markdown([a]) and "never reached <small>(direction holds)</small>" in render_markdown([a])
     # a bound already beyond the tolerance settles it, and proves the direction
     assert assess(c, {"bound": 30.0, "b": 5.0}, "quick").verdict == "same direction"
     # a bound below b proves nothing about the direction
@@ -99,7 +100,7 @@ def test_ledger_reads_results_files_and_prefers_faithful_profiles(tmp_path):
     (a,) = ledger([c], results_root=tmp_path)
     assert (a.profile, a.ours, a.verdict) == ("quick", 10.2, "reproduced")
     md = render_markdown([a])
-    assert "| `x` |" in md and "reproduced" in md and "results/quick/demo_nb.json" in md
+    assert "<small>`x`</small>" in md and "reproduced" in md and "results/quick/demo_nb.json" in md
 
 
 def test_ledger_without_results_says_not_yet_run(tmp_path):
@@ -143,7 +144,7 @@ def test_results_record_their_artefacts_and_go_stale_when_a_version_is_bumped(tm
     (a,) = ledger([c], results_root=tmp_path)
     assert a.verdict == "reproduced" and a.stale and "made at version" in a.stale[0]
     md = render_markdown([a])
-    assert "(stale)" in md and "results/quick/demo_nb.json" in md
+    assert "<small>(**stale**)</small>" in md and "results/quick/demo_nb.json" in md
     errors, stale = check_all(tmp_path)
     assert errors == [] and len(stale) == 1
     monkeypatch.undo()
@@ -216,7 +217,7 @@ def test_results_say_how_they_were_made_and_the_ledger_marks_interactive_ones(tm
     assert json.loads(run.save().read_text())["execution"] == "interactive"
     assert "took" in Run("demo_nb", get_profile("smoke"), root=tmp_path / "smoke").banner()
     (a,) = ledger([_claim(notebook="demo_nb", key="v")], results_root=tmp_path)
-    assert a.execution == "interactive" and "(interactive)" in render_markdown([a])
+    assert a.execution == "interactive" and ", interactive)" in render_markdown([a])
     capsys.readouterr()
     monkeypatch.setenv("FLAIR_EXECUTION", "papermill")
     run = Run("demo_nb", get_profile("smoke"), root=tmp_path / "smoke")
@@ -224,7 +225,7 @@ def test_results_say_how_they_were_made_and_the_ledger_marks_interactive_ones(tm
     run.save()
     assert capsys.readouterr().out == ""  # no banner under the runners
     (a,) = ledger([_claim(notebook="demo_nb", key="v")], results_root=tmp_path)
-    assert a.execution == "papermill" and "(interactive)" not in render_markdown([a])
+    assert a.execution == "papermill" and ", interactive)" not in render_markdown([a])
     monkeypatch.setenv("FLAIR_PROFILE", "smoke")
     assert default_profile() == "smoke"
     monkeypatch.setenv("FLAIR_PROFILE", "fast")
@@ -245,14 +246,14 @@ def test_results_record_their_numerics_and_the_ledger_marks_unpinned_ones(tmp_pa
     (a,) = ledger([c], results_root=tmp_path)
 
     def row(md: str) -> str:  # the claim's row (its verdict may also say stale: under xdist the worker's
-        return next(line for line in md.splitlines() if line.startswith("| `x` |"))  # other artefacts count)
+        return next(line for line in md.splitlines() if "<small>`x`</small>" in line)  # other artefacts count)
 
     assert a.numerics == "pinned" and "numerics" not in row(render_markdown([a]))
     rec["mode"] = "native"  # as a FLAIR_NUMERICS=native run records itself
     (tmp_path / "quick" / "demo_nb.json").write_text(json.dumps(doc))
     (a,) = ledger([c], results_root=tmp_path)
     md = render_markdown([a])
-    assert a.numerics == "native" and row(md).startswith("| `x` |") and "(native numerics) |" in row(md)
+    assert a.numerics == "native" and "native numerics)</small> |" in row(md)
     assert "results/quick/demo_nb.json` (native)" in md
     del doc["environment"]["numerics"]  # a file from before numerics were recorded: made with the pin's kernels
     (tmp_path / "quick" / "demo_nb.json").write_text(json.dumps(doc))
@@ -332,3 +333,20 @@ def test_bad_rules_are_clear_errors(tmp_path):
                  'min_normalised = 0.9\nwhy = "w"\n')
     with pytest.raises(ValueError, match="competence #1: field 'reference': expected 'notebook:prefix'"):
         load_rules(p)
+
+
+def test_the_claims_page_groups_by_the_papers_tables_and_the_front_page_gives_the_verdict(tmp_path):
+    from flair_lib.artifact.ledger_pages import render_front
+
+    _write(tmp_path, "table4_policy_metrics", {"summary.return_improvement_pct": 50.0})
+    rows = ledger(results_root=tmp_path)
+    md = render_markdown(rows)
+    assert "## Table 2: which optimiser finds the best policy mixture?" in md
+    assert "[Table 2](notebooks/table2_mixture_optimisers.ipynb)" in md
+    assert md.index("## The abstract's headline results") < md.index("## Table 2")
+    assert "| claim | paper | ours | verdict | why |" in md and "## `" not in md
+    front = render_front(rows, results_root=tmp_path)
+    assert "## The verdict so far" in front and "{doc}`claims`" in front
+    assert "1 from `quick`" in front
+    assert "| FLAIR's policy returns are on average 57% better than the baselines' | 57 | 50.0 at quick" in front
+    assert "FLAIR needs on average 78% fewer episodes" in front and "not yet run |" in front

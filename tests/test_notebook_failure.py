@@ -75,8 +75,10 @@ def test_flair_run_writes_a_notebooks_results_without_the_notebook(tmp_path, mon
     (tmp_path / "smoke" / "reference_demonstrations.json").write_text(json.dumps(doc))
     assert main(["run", "reference_demonstrations", "--profile", "smoke", "--compare"]) == 1
     assert "n_strategies" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="no library function yet"):
+    with pytest.raises(SystemExit, match="unknown notebook 'no_such_notebook'"):
         study("no_such_notebook")
+    with pytest.raises(SystemExit, match="did you mean reference_demonstrations"):
+        study("reference_demonstration")
     with pytest.raises(SystemExit, match="takes no such parameter"):
         main(["run", "reference_demonstrations", "--profile", "smoke", "--set", "domains=[1]"])
     assert Result(timing=("*.ms_per_call",)).is_timing("gaussian.d2.n100.ms_per_call")

@@ -17,7 +17,8 @@ import sys
 from pathlib import Path
 
 from flair_lib.artifact import committed
-from flair_lib.artifact.claims import ledger, render_markdown
+from flair_lib.artifact.claims import ledger
+from flair_lib.artifact.ledger_pages import render_claims, render_front, render_page_claims, verdict_figure
 from flair_lib.artifact.notebooks import executed_dir, toc_notebooks
 from flair_lib.base.paths import repo_root, results_dir
 
@@ -41,11 +42,14 @@ def external_assets(html_dir: Path) -> list[str]:
     return hits
 
 
-def reader_first(src: Path, dst: Path) -> None:
+def reader_first(src: Path, dst: Path, claims: str | None = None) -> None:
     """Copy an executed notebook for the book so that a reader sees prose, figures and tables first:
     every code cell's input is collapsed behind a toggle, and the parameters cells (the source's
-    and papermill's injected one) are left out of the page."""
+    and papermill's injected one) are left out of the page. ``claims`` (Markdown: the ledger's verdicts
+    on the page's claims) goes after the page's first cell, its title and introduction."""
     nb = json.loads(src.read_text())
+    if claims:
+        nb["cells"].insert(1, {"cell_type": "markdown", "id": "flair-ledger-claims", "metadata": {}, "source": claims})
     for cell in nb["cells"]:
         if cell.get("cell_type") != "code":
             continue
@@ -55,32 +59,6 @@ def reader_first(src: Path, dst: Path) -> None:
         elif "hide-input" not in tags:
             tags.append("hide-input")
     dst.write_text(json.dumps(nb, indent=1, ensure_ascii=False))
-
-
-def verdict_figure(assessments, path: Path) -> None:
-    """A stacked bar per notebook: how many of its claims have each verdict (the ledger's summary)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from flair_lib.artifact.claims import VERDICTS
-
-    books = list(dict.fromkeys(a.claim.notebook for a in assessments))
-    counts = {v: [sum(a.claim.notebook == b and a.verdict == v for a in assessments) for b in books]
-              for v in VERDICTS}
-    colours = {"reproduced": "#2a9d55", "same direction": "#e9c46a", "not reproduced": "#d1495b",
-               "never reached": "#8ab6d6", "underpowered": "#9d8ec7", "not yet run": "#c8c8c8"}
-    fig, ax = plt.subplots(figsize=(8, 0.35 * len(books) + 1.2))
-    left = [0] * len(books)
-    for v in VERDICTS:
-        ax.barh(books, counts[v], left=left, color=colours[v], label=v)
-        left = [a + b for a, b in zip(left, counts[v], strict=True)]
-    ax.invert_yaxis()
-    ax.set_xlabel("claims")
-    ax.legend(ncol=len(VERDICTS), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
 
 
 # task workers came from a forkserver from this commit's time on, and until results recorded
@@ -238,26 +216,33 @@ def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
     nb_out = st / "notebooks"
     nb_out.mkdir(exist_ok=True)
     missing = []
+    res = results_dir()
+    assessments = ledger(results_root=res)
     for name in toc_notebooks(root):
         src = executed_dir(profile, root) / f"{name}.ipynb"
         if not src.exists():
             missing.append(name)
             continue
-        reader_first(src, nb_out / src.name)
+        reader_first(src, nb_out / src.name, render_page_claims(name, assessments, profile, res))
         extra_src = st / "_extra" / "sources"
         extra_src.mkdir(parents=True, exist_ok=True)
         shutil.copy2(root / "notebooks" / src.name, extra_src / src.name)
     if missing:
         raise SystemExit(f"error: notebooks not executed at profile {profile!r}: {missing}; "
                          f"run `make notebooks PROFILE={profile}` first")
-    # the front page, before its table of contents: which results were computed for this build, which came
-    # committed
+    # Results of every profile that has them: the ledger may cite any of them.
+    verdict_figure(assessments, st / "claims_verdicts.png")
+    # the front page, before its table of contents: the verdict, then which results were computed for this
+    # build and which came committed
     intro, toc = st / "intro.md", "```{tableofcontents}"
     table = committed.origins_markdown(committed.origins(toc_notebooks(root), executed_dir(profile, root)))
     text = intro.read_text()
-    intro.write_text(text.replace(toc, table + "\n" + toc, 1) if toc in text else text + table)
-    # Results of every profile that has them: the ledger may cite any of them.
-    res = results_dir()
+    text = text.replace(toc, table + "\n" + toc, 1) if toc in text else text + table
+    verdict, mark = render_front(assessments, figure="claims_verdicts.png", results_root=res), "% VERDICT"
+    lines = text.splitlines()
+    at = next((i for i, line in enumerate(lines) if line.startswith(mark)), None)
+    intro.write_text("\n".join(lines[:at] + [verdict] + lines[at + 1:]) + "\n" if at is not None
+                     else text + "\n" + verdict)
     if res.exists():
         shutil.copytree(res, st / "_extra" / "results", dirs_exist_ok=True,
                         ignore=shutil.ignore_patterns("*.tmp", ".*", "*.ipynb"))
@@ -265,9 +250,7 @@ def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
         f.write(numerics_markdown(toc_notebooks(root), res))
         f.write(costs_markdown(toc_notebooks(root), res))
         f.write(estimates_markdown(toc_notebooks(root), res))
-    assessments = ledger(results_root=res)
-    verdict_figure(assessments, st / "claims_verdicts.png")
-    (st / "claims.md").write_text(render_markdown(assessments, figure="claims_verdicts.png"))
+    (st / "claims.md").write_text(render_claims(assessments, figure="claims_verdicts.png", root=root))
     if not (mathjax / "es5" / "tex-mml-chtml.js").exists():
         raise SystemExit(f"error: {mathjax}/es5/tex-mml-chtml.js missing; run `make book` (it fetches MathJax)")
     # Not under _static: Jupyter Book would add every .js file found there to every page.

@@ -1,8 +1,10 @@
 """Read the built book as a reader would: every page in headless Chromium, with the network off.
 
 A page fails on a request that fails (a missing file, or any request leaving the machine: the book
-must read offline), on a script error, or on math MathJax left untypeset (raw ``\\(...\\)`` in the
-page's prose, sidebar included). Chromium is Debian's (``/usr/bin/chromium``), driven by
+must read offline), on a script error, on math MathJax left untypeset (raw ``\\(...\\)`` in the
+page's prose, sidebar included), and on what a reader should never see (``_READER``): an absolute path
+of a machine, a Python repr, ``NaN``/``None``/``True``/``False`` in a table cell, a table wider than
+the column it sits in, or a page wider than the window. Chromium is Debian's (``/usr/bin/chromium``), driven by
 Playwright; no browser is downloaded.
 """
 
@@ -25,6 +27,39 @@ _RAW_MATH = r"""() => {
   const m = text.match(/\\\(|\\\)|\\\[|\\\]|\$\$|\$\\[A-Za-z]+/);
   return m ? text.slice(Math.max(0, m.index - 40), m.index + 40).replace(/\s+/g, ' ') : null;
 }"""
+# What the page shows a reader (code inputs, hidden or not, left out): the first raw output of each kind.
+_READER = r"""() => {
+  const body = document.body.cloneNode(true);
+  body.querySelectorAll('.cell_input, script, style, textarea, .bd-sidebar-primary, .bd-header')
+      .forEach(e => e.remove());
+  const text = body.textContent.replace(/\s+/g, ' ');
+  const out = [];
+  const rules = [
+    ['an absolute path', /(?:^|[\s'"(=])((?:\/(?:work|home|tmp|root|usr|opt|mnt|Users|var))\/[\w.+-]+(?:\/[\w.+-]*)*)/],
+    ['a Python repr', new RegExp(String.raw`\b(?:PosixPath|WindowsPath|array|Timestamp|np\.float64|dict_keys)\(` +
+                               String.raw`|\b[A-Z][A-Za-z]+\([a-z_]+=|<[\w.]+ object at 0x[0-9a-f]+>|\{'[\w.]+': `)],
+    ['NaN', /\bNaN\b|\bnan\b/],
+  ];
+  for (const [what, re] of rules) {
+    const m = text.match(re);
+    if (m) out.push(what + ': ...' + text.slice(Math.max(0, m.index - 30), m.index + m[0].length + 30) + '...');
+  }
+  const cells = [...document.querySelectorAll('td, th')].map(c => c.textContent.trim())
+      .filter(t => ['None', 'True', 'False', 'NaN', 'nan'].includes(t));
+  if (cells.length) out.push(`a table cell reading ${cells[0]} (${cells.length} such cells)`);
+  document.querySelectorAll('table').forEach((t, i) => {
+    const box = t.parentElement.closest('.cell_output, section, article') || t.parentElement;
+    const wide = Math.max(t.scrollWidth, t.getBoundingClientRect().width);
+    if (wide > box.clientWidth + 2 || t.scrollWidth > t.clientWidth + 2)
+      out.push(`table ${i + 1} is ${Math.round(wide)} px wide in a ${box.clientWidth} px column`);
+  });
+  const page = document.documentElement;
+  if (page.scrollWidth > page.clientWidth + 2)
+    out.push(`the page scrolls sideways: ${page.scrollWidth} px in a ${page.clientWidth} px window`);
+  return out;
+}"""
+WIDTH = 1400  # the window a reader's laptop gives the book, px
+
 _MATHJAX_DONE = """() => (window.MathJax && MathJax.startup && MathJax.startup.promise)
     ? MathJax.startup.promise.then(() => 'typeset') : 'no mathjax'"""
 
@@ -49,14 +84,15 @@ def chromium_path() -> str:
     return path
 
 
-def check_pages(pages: list[Path], timeout_ms: int = 30_000) -> dict[str, list[str]]:
-    """``{page: [problems]}`` for every page with a failed request, a script error or raw math."""
+def check_pages(pages: list[Path], timeout_ms: int = 30_000, reader: bool = True) -> dict[str, list[str]]:
+    """``{page: [problems]}`` for every page with a failed request, a script error or raw math, and
+    (``reader``) with raw output or a table too wide for its column at ``WIDTH`` px."""
     from playwright.sync_api import sync_playwright
 
     out: dict[str, list[str]] = {}
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=chromium_path(), args=_ARGS)
-        context = browser.new_context()
+        context = browser.new_context(viewport={"width": WIDTH, "height": 900})
         blocked: list[str] = []
 
         def no_network(route):
@@ -77,6 +113,8 @@ def check_pages(pages: list[Path], timeout_ms: int = 30_000) -> dict[str, list[s
             page.evaluate(_MATHJAX_DONE)
             if raw := page.evaluate(_RAW_MATH):
                 problems.append(f"untypeset math: ...{raw}...")
+            if reader:
+                problems += page.evaluate(_READER)
             problems += [f"request to the network: {u}" for u in blocked]
             page.close()
             if problems:

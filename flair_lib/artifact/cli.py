@@ -107,9 +107,11 @@ def _parameters(items: list[str]) -> dict:
 
 
 def _cmd_notebooks_run(args) -> int:
+    from flair_lib.artifact.names import check_names
     from flair_lib.artifact.notebooks import reuse_committed, run_notebooks, toc_notebooks
 
-    names = [n for n in toc_notebooks() if not args.only or n in args.only]
+    known = toc_notebooks()
+    names = [n for n in known if n in check_names(args.only, known)] if args.only is not None else known
     if args.reuse:
         names = reuse_committed(args.profile, names)
         if not names:
@@ -122,7 +124,8 @@ def _cmd_notebooks_run(args) -> int:
         from flair_lib.artifact import lanes
 
         return lanes.run_notebook_lanes(args.profile, names, args.jobs, [x for v in args.set for x in ("--set", v)])
-    run_notebooks(args.profile, only=names if (args.only or args.reuse) else None, parameters=_parameters(args.set))
+    run_notebooks(args.profile, only=names if (args.only is not None or args.reuse) else None,
+                  parameters=_parameters(args.set))
     return 0
 
 
@@ -130,6 +133,8 @@ def _cmd_run(args) -> int:
     import inspect
     import tempfile
 
+    from flair_lib.artifact.names import check_names
+    from flair_lib.artifact.notebooks import toc_notebooks
     from flair_lib.artifact.profiles import get_profile
     from flair_lib.artifact.results import Run, diff_values, load_results
     from flair_lib.artifact.studies import STUDIES, study
@@ -137,6 +142,7 @@ def _cmd_run(args) -> int:
     names = list(STUDIES) if args.all else list(args.notebook)
     if not names:
         raise SystemExit("error: name a notebook, or --all")
+    check_names(names, toc_notebooks())
     params, P, failed = _parameters(args.set), get_profile(args.profile), 0
     if args.jobs > 1:
         from flair_lib.artifact import lanes
@@ -232,12 +238,31 @@ def _cmd_claims(args) -> int:
                            "variants": [{"name": n, "value": v, "verdict": vd} for n, v, vd in a.variants]}
                           for a in rows], indent=1))
     else:
-        for a in rows:
-            print(f"{a.claim.id:40s} paper {a.claim.paper:>10.4g}  ours {a.ours if a.ours is not None else '—'!s:>10}"
-                  f"  {a.profile or '':6s} {a.verdict}{' (stale)' if a.stale else ''}"
-                  f"{f' ({a.numerics} numerics)' if a.numerics != 'pinned' else ''}"
-                  f"{f' [{a.cause}]' if a.cause else ''}")
+        print(claims_table(rows))
     return 0
+
+
+def claims_table(rows) -> str:
+    """The ledger for a terminal: a header, a line per claim (its id, short text, the paper's value and ours
+    to three significant figures, the profile, the verdict and its cause), and a summary line."""
+    from collections import Counter
+
+    from flair_lib.artifact.claims import VERDICTS, _fmt
+
+    def cut(text: str, n: int) -> str:
+        return text if len(text) <= n else text[: n - 1] + "…"
+
+    lines = [f"{'claim':32s} {'what':44s} {'paper':>9s} {'ours':>10s} {'profile':7s} verdict [cause]"]
+    for a in rows:
+        verdict = a.verdict + (" (stale)" if a.stale else "") + (f" ({a.numerics} numerics)"
+                                                                if a.numerics != "pinned" else "")
+        ours = ("> " if a.bound else "") + _fmt(a.ours)
+        lines.append(f"{cut(a.claim.id, 32):32s} {cut(a.claim.text, 44):44s} {_fmt(a.claim.paper):>9s} {ours:>10s} "
+                     f"{a.profile or '—':7s} {verdict}{f' [{a.cause}]' if a.cause else ''}")
+    counts = Counter(a.verdict for a in rows)
+    lines.append(f"{len(rows)} claims: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS if counts[v])
+                 + f"; {sum(bool(a.stale) for a in rows)} stale")
+    return "\n".join(lines)
 
 
 def _cmd_lifelong(args) -> int:
@@ -283,11 +308,13 @@ def _cmd_results_check(args) -> int:
 
 
 def _cmd_results_verify(args) -> int:
+    from flair_lib.artifact.names import check_names
     from flair_lib.artifact.notebooks import toc_notebooks, verify
     from flair_lib.base.paths import results_dir
 
     if args.all == bool(args.notebook):
         raise SystemExit("error: name the notebooks to verify, or --all (every notebook with committed results)")
+    check_names(args.notebook, toc_notebooks())
     names = args.notebook or [n for n in toc_notebooks() if (results_dir(args.profile) / f"{n}.json").exists()]
     from flair_lib.artifact.results import doc_numerics, load_results
     from flair_lib.base import numerics
@@ -346,7 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
     nbs = sub.add_parser("notebooks", help="the book's notebooks").add_subparsers(dest="action", required=True)
     p = nbs.add_parser("run", help="execute the notebooks with papermill")
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
-    p.add_argument("--only", nargs="*", default=None)
+    p.add_argument("--only", nargs="+", default=None, metavar="NOTEBOOK", help="these notebooks only")
     p.add_argument("--set", action="append", default=[], metavar="NAME=JSON",
                    help="another papermill parameter, e.g. domains='[\"inverted_pendulum\"]' (repeatable)")
     p.add_argument("--jobs", type=int, default=1, help="lanes of notebooks side by side (flair_lib/artifact/lanes.py)")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path, PurePath
 
 
 def readable(x: float) -> str:
@@ -16,24 +17,105 @@ def readable(x: float) -> str:
     return f"{x:.4g}" if abs(x) >= 1 else f"{x:.3g}"
 
 
+def sig(x: float | None, digits: int = 3) -> str:
+    """``x`` to ``digits`` significant figures in one format, never scientific, halves rounded away from
+    zero: ``-16,912.3`` -> ``-16,900``; ``-6525`` -> ``-6,530``; ``65.4286`` -> ``65.4``; ``0.28137`` ->
+    ``0.281``; an int keeps no decimals (``12``); None/NaN -> ``—``."""
+    from decimal import ROUND_HALF_UP, Decimal
+
+    if x is None or isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        return "—"
+    if x == 0:
+        return "0"
+    d = Decimal(repr(x)) if isinstance(x, float) else Decimal(x)
+    exp = d.adjusted() - digits + 1  # the place of the last significant digit
+    r = d.quantize(Decimal(1).scaleb(exp), rounding=ROUND_HALF_UP)
+    if r.adjusted() > d.adjusted():  # 999.6 -> 1,000: one digit fewer after the point
+        exp += 1
+        r = d.quantize(Decimal(1).scaleb(exp), rounding=ROUND_HALF_UP)
+    places = 0 if isinstance(x, int) else max(-exp, 0)
+    return f"{r:,.{places}f}"
+
+
+def book_theme() -> None:
+    """The one look of the book's figures (seaborn): white grid, readable type, a colour-blind palette."""
+    import seaborn as sns
+
+    sns.set_theme(style="whitegrid", context="notebook", palette="colorblind",
+                  rc={"axes.titleweight": "bold", "legend.fontsize": 10, "figure.dpi": 110})
+
+
+LONG_TABLE = 15  # rows; a longer table is shown folded behind a toggle
+
+
 def tidy() -> None:
-    """Set pandas and numpy to print floats with ``readable``'s digits (call once per notebook)."""
+    """Set how a notebook shows its results (call once per notebook): floats with ``readable``'s digits;
+    tables with no NaN, None or True/False cells (``filled``) and folded when longer than ``LONG_TABLE``
+    rows; paths relative to the repository, never a machine's absolute path; the book's figure theme."""
     import numpy as np
     import pandas as pd
 
     pd.set_option("display.float_format", readable)
     pd.set_option("display.max_columns", 40)
     np.set_printoptions(precision=4, suppress=True)
+    book_theme()
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return
+    shell = get_ipython()
+    if shell is None:  # a plain interpreter: nothing renders rich output
+        return
+    formatters = shell.display_formatter.formatters
+    formatters["text/html"].for_type(pd.DataFrame, frame_html)
+    formatters["text/plain"].for_type(PurePath, lambda p, printer, cycle: printer.text(shown_path(p)))
+    from flair_lib.artifact.profiles import Settings
+
+    formatters["text/plain"].for_type(Settings, lambda s, printer, cycle: printer.text(str(s)))
+
+
+def shown_path(path) -> str:
+    """``path`` as a reader should see it: relative to the repository (``results/quick/x.json``), or just its
+    name when it lies elsewhere; never a machine's absolute path."""
+    from flair_lib.base.paths import repo_root
+
+    p = Path(path)
+    for base in (repo_root(), Path.cwd()):
+        try:
+            return str(p.resolve().relative_to(base.resolve()))
+        except ValueError:
+            continue
+    return p.name
+
+
+WIDE_TABLE = 8  # columns; a wider table with fewer rows than columns is shown transposed, to fit the column
+
+
+def frame_html(df) -> str:
+    """``df`` as the book's HTML table: ``filled``'s cells; transposed (and saying so) when it is wider than
+    ``WIDE_TABLE`` columns and has fewer rows than columns; folded behind a toggle when it is long."""
+    note = ""
+    if df.shape[1] > WIDE_TABLE and df.shape[0] < df.shape[1]:
+        df, note = df.T, '<p class="flair-caption">Transposed to fit the page: one column per row of the table.</p>'
+    html = note + filled(df).to_html(border=0, classes="dataframe", max_rows=200, notebook=True)
+    if len(df) <= LONG_TABLE:
+        return html
+    return f"<details><summary>{len(df)} rows (show the table)</summary>{html}</details>"
 
 
 def filled(df):
-    """``df`` for display: floats by ``readable``, a missing value (None, NaN) as an em dash, so that a
-    table with gaps (a metric a run has no value for) shows no NaN."""
+    """``df`` for display: floats by ``readable``, a missing value (None, NaN) as an em dash, and True/False
+    as yes/no, so that a table with gaps (a metric a run has no value for) shows no NaN."""
+    import numpy as np
     import pandas as pd
 
     def cell(x):
         if x is None or (isinstance(x, float) and math.isnan(x)):
             return "—"
-        return readable(x) if isinstance(x, float) else x
+        if isinstance(x, (bool, np.bool_)):
+            return "yes" if x else "no"
+        return readable(x) if isinstance(x, (float, np.floating)) else x
 
+    if isinstance(df, pd.Series):
+        return df.map(cell)
     return df.map(cell) if isinstance(df, pd.DataFrame) else df

@@ -18,6 +18,7 @@ from pathlib import Path
 import yaml
 
 from flair_lib.artifact import committed
+from flair_lib.artifact.names import check_names
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.base.paths import environ, repo_root
 
@@ -88,9 +89,9 @@ def run_notebooks(profile: str, only: list[str] | None = None, root: Path | None
     executed copy is kept for inspection."""
     get_profile(profile)  # fail early on a bad name
     root = root or repo_root()
-    names = [n for n in toc_notebooks(root) if not only or n in only]
-    if only and set(only) - set(names):
-        raise SystemExit(f"error: not in book/_toc.yml: {sorted(set(only) - set(names))}")
+    if only is not None:
+        check_names(only, toc_notebooks(root))
+    names = [n for n in toc_notebooks(root) if only is None or n in only]
     out_dir = executed_dir(profile, root)
     out_dir.mkdir(parents=True, exist_ok=True)
     with environ(FLAIR_EXECUTION="papermill"):  # the kernels inherit it: results say how they were made
@@ -114,6 +115,18 @@ def reuse_committed(profile: str, names: list[str], root: Path | None = None) ->
     return todo
 
 
+def ipc_kernel_manager():
+    """The kernel manager papermill starts kernels with: over Unix sockets (IPC), not TCP. The kernels
+    are this machine's own, so no port is opened and ipykernel has no unencrypted-TCP warning to print."""
+    from jupyter_client.manager import AsyncKernelManager
+    from traitlets import Unicode
+
+    class IPCKernelManager(AsyncKernelManager):
+        transport = Unicode("ipc")
+
+    return IPCKernelManager
+
+
 def _run_each(names: list[str], profile: str, root: Path, out_dir: Path, parameters: dict | None) -> list[dict]:
     import papermill as pm
     from tqdm.auto import tqdm
@@ -127,6 +140,7 @@ def _run_each(names: list[str], profile: str, root: Path, out_dir: Path, paramet
             pm.execute_notebook(
                 str(src), str(dst), parameters={**(parameters or {}), "profile": profile}, cwd=str(root / "notebooks"),
                 kernel_name="python3", progress_bar=False, report_mode=False,
+                kernel_manager_class=ipc_kernel_manager(),
             )
         except pm.PapermillExecutionError as e:
             cell = _source_cell_index(dst, e.cell_index)

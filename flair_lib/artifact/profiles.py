@@ -10,17 +10,35 @@ Each experiment has a frozen dataclass; a profile is one instance of each.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields, is_dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from flair_lib.irl.airl import AIRLConfig
 
 PROFILE_NAMES = ("smoke", "quick", "paper")
+_SHORT = {"inverted_pendulum": "IP", "lunar_lander": "LL", "bipedal_walker": "BW"}
+
+
+def _shown(v) -> str:
+    if isinstance(v, dict):
+        return ", ".join(f"{_SHORT.get(k, k)} {_shown(x)}" for k, x in v.items())
+    if isinstance(v, (tuple, list)):
+        return ", ".join(_shown(x) for x in v) or "none"
+    if is_dataclass(v):
+        return "; ".join(f"{f.name} {_shown(getattr(v, f.name))}" for f in fields(v))
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+class Settings:
+    """A profile section printed for a reader: a line per setting, per-domain values as "IP 400, LL 200"."""
+
+    def __str__(self) -> str:
+        return "\n".join(f"{f.name}: {_shown(getattr(self, f.name))}" for f in fields(self))
 
 
 @dataclass(frozen=True)
-class KLValidation:
+class KLValidation(Settings):
     """``kl_estimator_validation``: the k-NN KL estimate against closed-form Gaussian KLs."""
 
     sample_sizes: tuple[int, ...]
@@ -33,14 +51,14 @@ class KLValidation:
 
 
 @dataclass(frozen=True)
-class ReferenceDemos:
+class ReferenceDemos(Settings):
     """``reference_demonstrations``: summary of the original authors' Lunar Lander demonstrations."""
 
     trajectories_plotted: int  # per strategy
 
 
 @dataclass(frozen=True)
-class Throughput:
+class Throughput(Settings):
     """``rollout_throughput``: engine vs gymnasium, per domain (episodes rolled out together)."""
 
     ip_episodes: int
@@ -55,7 +73,7 @@ class Throughput:
 
 
 @dataclass(frozen=True)
-class Learning:
+class Learning(Settings):
     """``airl_learning_curves``: TRPO experts on the true reward, and AIRL from their demonstrations.
 
     Per-domain budgets are in iterations of ``episodes`` fixed-horizon episodes each."""
@@ -87,7 +105,7 @@ class Learning:
 
 
 @dataclass(frozen=True)
-class Demos:
+class Demos(Settings):
     """``make data`` and ``demonstrations``: DIAYN + environment-reward skills (``flair_lib.demos.diayn``)
     and the sets recorded from them. Per-domain values are dicts keyed by domain."""
 
@@ -120,7 +138,7 @@ class Demos:
 
 
 @dataclass(frozen=True)
-class MixtureOptimisers:
+class MixtureOptimisers(Settings):
     """``table2_mixture_optimisers``: the four optimisers on Inverted Pendulum (supplementary Table 2)."""
 
     cap: int  # candidates per search (the paper's random-search cap: 2000)
@@ -134,7 +152,7 @@ class MixtureOptimisers:
 
 
 @dataclass(frozen=True)
-class Lifelong:
+class Lifelong(Settings):
     """The lifelong loop (``flair_lib.flair``) per domain; the paper's values are NOTES.md's table."""
 
     airl_iterations: dict  # a new strategy's AIRL
@@ -168,7 +186,7 @@ class Lifelong:
 
 
 @dataclass(frozen=True)
-class Comparison:
+class Comparison(Settings):
     """``table4_policy_metrics`` (and the notebooks that read its runs): FLAIR's lifelong loop, AIRL per
     demonstration and MSRD with the ground-truth labels on each domain's demonstrations, AIRL and
     MSRD trained to the episodes FLAIR used (supplementary §3.4). FLAIR's settings are ``Lifelong``'s."""
@@ -190,7 +208,7 @@ class Comparison:
 
 
 @dataclass(frozen=True)
-class Scalability:
+class Scalability(Settings):
     """``figure8_scalability``: FLAIR's loop over each domain's scalability set (``Demos.scalability_*``:
     base skills, then mixtures of them with known weights), with ``lifelong`` (below) or ``Lifelong``'s settings."""
 
@@ -206,7 +224,7 @@ class Scalability:
 
 
 @dataclass(frozen=True)
-class TableTennis:
+class TableTennis(Settings):
     """The simulated table-tennis robot (``flair_lib.tabletennis.environment``)."""
 
     vision_launches: int = 30  # feeder launches per condition in ``table_tennis_vision``
@@ -242,7 +260,7 @@ class TableTennis:
 
 
 @dataclass(frozen=True)
-class UserStudy:
+class UserStudy(Settings):
     """``table1_user_study``: simulated participants (``flair_lib.tabletennis.user_study``); the paper's design."""
 
     participants: int = 28
@@ -338,8 +356,16 @@ def settings_read_by(notebook: str, settings: dict) -> dict:
     return out
 
 
+class PerDomain(dict):
+    """A setting's value per domain: a plain dict (JSON, cache keys and comparisons see one) that a page
+    prints as "IP 400, LL 200, BW 200" rather than as a Python dict."""
+
+    def __str__(self) -> str:
+        return _shown(dict(self))
+
+
 def _per_domain(ip: int, ll: int, bw: int) -> dict:
-    return {"inverted_pendulum": ip, "lunar_lander": ll, "bipedal_walker": bw}
+    return PerDomain(inverted_pendulum=ip, lunar_lander=ll, bipedal_walker=bw)
 
 
 # DIAYN's diversity weight per domain: small beside each domain's penalty for failing, so that skills

@@ -46,6 +46,9 @@ class SearchConfig:
     cap: int = 2000  # candidates at most
     epsilon: float = 1.0  # stop once a candidate's KL is below this
 
+    def __str__(self) -> str:  # for a reader: "batches of 30, at most 2000 candidates, stop below KL 1"
+        return f"batches of {self.batch}, at most {self.cap} candidates, stop below KL {self.epsilon:g};"
+
 
 class MixtureObjective:
     """KL of candidate mixtures to one demonstration. ``demo_states``: (n, d) states of the

@@ -53,6 +53,9 @@ def timing_patterns(notebook: str) -> tuple[str, ...]:
 def study(notebook: str):
     """The study module of ``notebook``; a clear error for a notebook that has none yet."""
     if notebook not in STUDIES:
-        raise SystemExit(f"error: {notebook}: no library function yet (studies: {', '.join(STUDIES)}); "
-                         f"run it with `flair notebooks run --only {notebook}`")
+        from flair_lib.artifact.names import check_names
+
+        check_names([notebook], STUDIES)  # a typo: "did you mean"
+        raise SystemExit(f"error: {notebook}: no library function yet; run it with "
+                         f"`flair notebooks run --only {notebook}`")
     return import_module(f"{__name__}.{notebook}")
