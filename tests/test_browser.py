@@ -63,3 +63,17 @@ def test_what_a_reader_should_never_see_is_caught(tmp_path):
     assert "a Python repr" in problems["repr.html"]
     assert "table 1 is" in problems["wide.html"] and "px column" in problems["wide.html"]
     assert "the page scrolls sideways" in problems["page.html"]
+
+
+def test_the_first_pages_are_photographed_at_a_readers_width(tmp_path):
+    from flair_lib.artifact.browser import SHOT_PAGES, WIDTH
+
+    for name in SHOT_PAGES:
+        (tmp_path / name).write_text(READER["clean.html"])
+    shots = tmp_path / "shots"
+    assert check_pages(book_pages(tmp_path), shots=shots) == {}
+    from PIL import Image
+
+    for name in SHOT_PAGES:
+        with Image.open(shots / name.replace(".html", ".png")) as im:
+            assert im.width == WIDTH

@@ -208,6 +208,64 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
     return "\n".join(lines)
 
 
+def place(text: str, mark: str, insert: str, keep: bool = False) -> str:
+    """``text`` with ``insert`` on the line that starts with ``mark`` (before it, with ``keep``); appended
+    when no line does."""
+    lines = text.splitlines()
+    at = next((i for i, line in enumerate(lines) if line.startswith(mark)), None)
+    if at is None:
+        return text.rstrip("\n") + "\n\n" + insert
+    return "\n".join(lines[:at] + [insert] + lines[at + (0 if keep else 1):]) + "\n"
+
+
+def summary_markdown(names: list[str], results_root: Path) -> str:
+    """The Reproducing page's summary, generated: per profile, the notebooks with results, how many are stale
+    and what their last runs cost; then the last ``make bench``'s speed targets."""
+    from flair_lib.artifact.inventory import stale_reasons
+    from flair_lib.artifact.results import ResultsFormatError, load_results
+
+    lines = ["## At a glance", "", "Generated when the book is built, from the results files (each records its own "
+             "run) and `results/bench.json`.", "",
+             "| profile | notebooks with results | stale | their last runs' wall time | CPU hours (where recorded) "
+             "| runs made |",
+             "|---|---|---|---|---|---|"]
+    for prof in ("quick", "paper", "smoke"):
+        docs = []
+        for name in names:
+            try:
+                doc = load_results(name, prof, root=results_root / prof)
+            except ResultsFormatError:
+                doc = None
+            if doc is not None:
+                docs.append(doc)
+        if not docs:
+            continue
+        wall = sum(d.get("wall_time_s") or 0 for d in docs) / 3600
+        cpu = sum(d.get("cpu_time_s") or 0 for d in docs) / 3600
+        days = sorted(str(d.get("started", ""))[:10] for d in docs if d.get("started"))
+        lines.append(f"| `{prof}` | {len(docs)} of {len(names)} | {sum(bool(stale_reasons(d)) for d in docs)} | "
+                     f"{wall:.1f} h | {cpu:.1f} | {days[0]} to {days[-1]} |" if days else "| — | — |")
+    lines += ["", "A run that found its trainings in the cache cost only what it computed itself: the cold costs are "
+              "in the appendix and in the estimates at the end of this page.", ""]
+    bench = results_root / "bench.json"
+    try:
+        doc = json.loads(bench.read_text()) if bench.exists() else None
+    except ValueError:
+        doc = None
+    if not doc or not isinstance(doc.get("targets"), dict):
+        return "\n".join(lines + ["`make bench` has not been run here yet.", ""])
+    met = doc.get("met", {})
+    lines += [f"The last `make bench` ({str(doc.get('created', ''))[:10]}): {sum(bool(v) for v in met.values())} of "
+              f"{len(doc['targets'])} speed targets met, each a ratio measured in one process.", "",
+              "| ratio | measured | target | met |", "|---|---|---|---|"]
+    for key, (op, target) in doc["targets"].items():
+        value = doc.get("ratios", {}).get(key)
+        shown = f"{value:.2f}" if isinstance(value, (int, float)) else "—"
+        op = {"<=": "≤", ">=": "≥"}.get(op, op)
+        lines.append(f"| {key.replace('_', ' ')} | {shown} | {op} {target:g} | {'yes' if met.get(key) else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
 def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
     root = root or repo_root()
     st = root / "build" / profile / "book"
@@ -246,10 +304,11 @@ def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
     if res.exists():
         shutil.copytree(res, st / "_extra" / "results", dirs_exist_ok=True,
                         ignore=shutil.ignore_patterns("*.tmp", ".*", "*.ipynb"))
-    with open(st / "reproducing.md", "a") as f:
-        f.write(numerics_markdown(toc_notebooks(root), res))
-        f.write(costs_markdown(toc_notebooks(root), res))
-        f.write(estimates_markdown(toc_notebooks(root), res))
+    names = toc_notebooks(root)
+    page = st / "reproducing.md"
+    detail = numerics_markdown(names, res) + costs_markdown(names, res) + estimates_markdown(names, res)
+    page.write_text(place(place(page.read_text(), "% GENERATED", summary_markdown(names, res)),
+                          "## Appendix", detail + "\n", keep=True))
     (st / "claims.md").write_text(render_claims(assessments, figure="claims_verdicts.png", root=root))
     if not (mathjax / "es5" / "tex-mml-chtml.js").exists():
         raise SystemExit(f"error: {mathjax}/es5/tex-mml-chtml.js missing; run `make book` (it fetches MathJax)")

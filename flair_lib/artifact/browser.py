@@ -59,6 +59,7 @@ _READER = r"""() => {
   return out;
 }"""
 WIDTH = 1400  # the window a reader's laptop gives the book, px
+SHOT_PAGES = ("intro.html", "claims.html")  # the pages a reader opens first
 
 _MATHJAX_DONE = """() => (window.MathJax && MathJax.startup && MathJax.startup.promise)
     ? MathJax.startup.promise.then(() => 'typeset') : 'no mathjax'"""
@@ -84,9 +85,11 @@ def chromium_path() -> str:
     return path
 
 
-def check_pages(pages: list[Path], timeout_ms: int = 30_000, reader: bool = True) -> dict[str, list[str]]:
+def check_pages(pages: list[Path], timeout_ms: int = 30_000, reader: bool = True,
+                shots: Path | None = None) -> dict[str, list[str]]:
     """``{page: [problems]}`` for every page with a failed request, a script error or raw math, and
-    (``reader``) with raw output or a table too wide for its column at ``WIDTH`` px."""
+    (``reader``) with raw output or a table too wide for its column at ``WIDTH`` px. ``shots``: a folder for
+    a full-page screenshot of the front page and the claims page, as a reader at ``WIDTH`` px sees them."""
     from playwright.sync_api import sync_playwright
 
     out: dict[str, list[str]] = {}
@@ -116,6 +119,9 @@ def check_pages(pages: list[Path], timeout_ms: int = 30_000, reader: bool = True
             if reader:
                 problems += page.evaluate(_READER)
             problems += [f"request to the network: {u}" for u in blocked]
+            if shots is not None and path.name in SHOT_PAGES:
+                shots.mkdir(parents=True, exist_ok=True)
+                page.screenshot(path=str(shots / f"{path.stem}.png"), full_page=True)
             page.close()
             if problems:
                 out[str(path)] = sorted(set(problems))
@@ -123,8 +129,8 @@ def check_pages(pages: list[Path], timeout_ms: int = 30_000, reader: bool = True
     return out
 
 
-def check_book(html_dir: Path) -> dict[str, list[str]]:
+def check_book(html_dir: Path, shots: Path | None = None) -> dict[str, list[str]]:
     pages = book_pages(html_dir)
     if not pages:
         raise SystemExit(f"error: {html_dir}: no pages; build the book first (make book)")
-    return check_pages(pages)
+    return check_pages(pages, shots=shots)

@@ -218,12 +218,15 @@ def _cmd_book_build(args) -> int:
 
 def _cmd_book_check(args) -> int:
     from flair_lib.artifact.browser import book_pages, check_book
+    from flair_lib.base.paths import repo_root
 
-    problems = check_book(Path(args.html))
+    shots = repo_root() / "build" / "book-screenshots"
+    problems = check_book(Path(args.html), shots=shots)
     for page, why in problems.items():
         for w in why:
             print(f"error: {page}: {w}", file=sys.stderr)
-    print(f"book: {len(book_pages(Path(args.html)))} pages read in headless Chromium, {len(problems)} with problems")
+    print(f"book: {len(book_pages(Path(args.html)))} pages read in headless Chromium at 1,400 px, {len(problems)} with "
+          f"problems; the front and claims pages as a reader sees them: build/book-screenshots/")
     return 1 if problems else 0
 
 
