@@ -37,6 +37,29 @@ def sig(x: float | None, digits: int = 3) -> str:
     return f"{r:,.{places}f}"
 
 
+DOMAIN_TITLES = {"inverted_pendulum": "Inverted Pendulum", "lunar_lander": "Lunar Lander",
+                 "bipedal_walker": "Bipedal Walker"}
+
+
+def title(name: str) -> str:
+    """A figure's or table's label for a name in code: a domain's title, else ``a_name`` -> "a name"."""
+    return DOMAIN_TITLES.get(name, name.replace("_", " "))
+
+
+def heatmap(ax, matrix, rows, columns, *, vmin: float = 0.0, vmax: float = 1.0, cbar: bool = True,
+            label: str = "") -> None:
+    """``matrix`` (len(rows), len(columns)) as the book's heatmap on ``ax``: integer tick labels, cells
+    annotated when few, the colour bar labelled ``label`` in words."""
+    import pandas as pd
+    import seaborn as sns
+
+    df = pd.DataFrame(matrix, index=[str(r) for r in rows], columns=[str(c) for c in columns])
+    sns.heatmap(df, ax=ax, vmin=vmin, vmax=vmax, cmap="viridis", annot=df.size <= 60, fmt=".2f",
+                annot_kws={"fontsize": 8}, cbar=cbar, cbar_kws={"label": label} if cbar else None,
+                linewidths=0.5, linecolor="white")
+    ax.tick_params(axis="y", rotation=0)
+
+
 def book_theme() -> None:
     """The one look of the book's figures (seaborn): white grid, readable type, a colour-blind palette."""
     import seaborn as sns

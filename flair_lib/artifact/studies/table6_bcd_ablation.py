@@ -39,6 +39,15 @@ class Run:
     short: str
     kl: str = "ours"
 
+    @property
+    def title(self) -> str:
+        """For a reader: "Lunar Lander, the authors' demonstrations"."""
+        from flair_lib.artifact.display import title
+
+        extra = [x for x, on in (("the authors' demonstrations", self.demos == "reference"),
+                                 ("deciding by the authors' KL", self.kl != "ours")) if on]
+        return ", ".join([title(self.domain), *extra])
+
 
 # ours in every domain, the IP loop deciding by the authors' IP KL, and the authors' Lunar Lander set
 RUNS = [Run("inverted_pendulum", "diayn", "ip"), Run("lunar_lander", "diayn", "ll"),
