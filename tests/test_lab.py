@@ -69,8 +69,9 @@ def test_lab_serves_the_notebooks_and_runs_a_smoke_notebook_on_the_venv_kernel(t
     port, token = _free_port(), uuid.uuid4().hex
     env = lab_environment("smoke")
     env["FLAIR_RESULTS"] = str(tmp_path / "results")  # the kernel writes here, not into the checkout
-    proc = subprocess.Popen(lab_command(port, token), env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    log = open(tmp_path / "server.log", "w")  # noqa: SIM115 (closed below, after the server has stopped)
+    proc = subprocess.Popen(lab_command(port, token), env=env, stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True)
     base, q = f"http://127.0.0.1:{port}", f"token={token}"
     try:
         for _ in range(120):
@@ -112,6 +113,10 @@ def test_lab_serves_the_notebooks_and_runs_a_smoke_notebook_on_the_venv_kernel(t
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+    log.close()
+    # the kernel ran over IPC: no port opened for it, so ipykernel has no unencrypted-TCP warning to print
+    text = (tmp_path / "server.log").read_text()
+    assert "without encryption" not in text and "Kernel started" in text
     with socket.socket() as s:  # nothing listens any more
         assert s.connect_ex(("127.0.0.1", port)) != 0
     for _ in range(40):  # the kernel runs in a session of its own; the server shuts it down on SIGTERM

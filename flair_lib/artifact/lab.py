@@ -21,7 +21,9 @@ def lab_command(port: int, token: str | None = None, root: Path | None = None) -
     root = root or repo_root()
     argv = [sys.executable, "-m", "jupyterlab", "--no-browser", "--ServerApp.ip=127.0.0.1",
             f"--ServerApp.port={port}", "--ServerApp.port_retries=0",
-            f"--ServerApp.root_dir={root / 'notebooks'}", "--MultiKernelManager.default_kernel_name=python3"]
+            f"--ServerApp.root_dir={root / 'notebooks'}", "--MultiKernelManager.default_kernel_name=python3",
+            # kernels over Unix sockets: on this machine only, no port, no unencrypted-TCP warning
+            "--KernelManager.transport=ipc"]
     if hasattr(os, "geteuid") and os.geteuid() == 0:  # containers and CI machines run as root
         argv.append("--allow-root")
     if token is not None:
