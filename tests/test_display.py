@@ -30,7 +30,8 @@ def test_filled_tables_have_no_nan_none_or_booleans():
 def test_long_tables_fold_and_wide_ones_turn():
     long = pd.DataFrame({"a": range(LONG_TABLE + 1)})
     assert frame_html(long).startswith(f"<details><summary>{LONG_TABLE + 1} rows")
-    wide = pd.DataFrame([range(WIDE_TABLE + 1)], columns=[f"c{i}" for i in range(WIDE_TABLE + 1)])
+    wide = pd.DataFrame([range(WIDE_TABLE + 1)], columns=[f"c{i}" for i in range(WIDE_TABLE + 1)],
+                        index=["the only row"])
     html = frame_html(wide)
     assert "Transposed to fit the page" in html and html.count("<tr>") > WIDE_TABLE
     assert "Transposed" not in frame_html(pd.DataFrame({"a": [1, 2]}))
@@ -45,3 +46,12 @@ def test_settings_print_without_a_python_repr():
     text = str(get_profile("quick").lifelong)
     assert "airl_iterations: IP 400, LL 200, BW 200" in text
     assert "{" not in text and "Lifelong(" not in text
+
+
+def test_a_wide_table_turns_only_when_its_rows_have_names():
+    cols = {f"metric {i}": [float(i), float(i) + 1] for i in range(WIDE_TABLE)}
+    named = pd.DataFrame({"run": ["ip", "ll"], "arm": ["with", "without"], **cols})
+    html = frame_html(named)
+    assert "Transposed" in html and "ip · with" in html and "<th>0</th>" not in html
+    numbered = pd.DataFrame({f"c{i}": [1.0, 2.0] for i in range(WIDE_TABLE + 1)})
+    assert "Transposed" not in frame_html(numbered)

@@ -118,12 +118,31 @@ def frame_html(df) -> str:
     """``df`` as the book's HTML table: ``filled``'s cells; transposed (and saying so) when it is wider than
     ``WIDE_TABLE`` columns and has fewer rows than columns; folded behind a toggle when it is long."""
     note = ""
-    if df.shape[1] > WIDE_TABLE and df.shape[0] < df.shape[1]:
-        df, note = df.T, '<p class="flair-caption">Transposed to fit the page: one column per row of the table.</p>'
+    if df.shape[1] > WIDE_TABLE and df.shape[0] < df.shape[1] and (labelled := _labelled(df)) is not None:
+        df, note = labelled.T, '<p class="flair-caption">Transposed to fit the page: one column per row.</p>'
     html = note + filled(df).to_html(border=0, classes="dataframe", max_rows=200, notebook=True)
     if len(df) <= LONG_TABLE:
         return html
     return f"<details><summary>{len(df)} rows (show the table)</summary>{html}</details>"
+
+
+def _labelled(df):
+    """``df`` with rows a reader can name: as it is when its index has labels, else indexed by its leading text
+    columns ("ip · with_bcd"); None when its rows have no names (transposed, they would be numbered columns)."""
+    import pandas as pd
+
+    if not isinstance(df.index, pd.RangeIndex):
+        return df
+    lead = []
+    for col in df.columns:
+        if not pd.api.types.is_numeric_dtype(df[col]) or pd.api.types.is_bool_dtype(df[col]):
+            lead.append(col)
+        else:
+            break
+    if not lead or len(lead) == df.shape[1]:
+        return None
+    names = df[lead].astype(str).agg(" · ".join, axis=1)
+    return df.drop(columns=lead).set_axis(names.rename(" · ".join(map(str, lead))), axis=0)
 
 
 def filled(df):
