@@ -48,3 +48,12 @@ def test_the_terminal_ledger_has_a_header_rounded_numbers_and_a_summary(tmp_path
     assert out[0].startswith("claim") and "paper" in out[0] and "verdict" in out[0]
     assert "65.4" in out[1] and "64.1" in out[1] and "65.428" not in out[1] and "…" in out[1]
     assert out[-1] == "1 claims: 1 reproduced; 0 stale"
+
+
+def test_each_papermill_kernel_has_sockets_of_its_own():
+    from flair_lib.artifact.notebooks import ipc_kernel_manager
+
+    cls = ipc_kernel_manager()
+    a, b = cls(kernel_name="python3"), cls(kernel_name="python3")
+    assert a.transport == b.transport == "ipc"
+    assert a.connection_file != b.connection_file and a.ip != b.ip and a.ip.endswith("-ipc")

@@ -118,11 +118,20 @@ def reuse_committed(profile: str, names: list[str], root: Path | None = None) ->
 def ipc_kernel_manager():
     """The kernel manager papermill starts kernels with: over Unix sockets (IPC), not TCP. The kernels
     are this machine's own, so no port is opened and ipykernel has no unencrypted-TCP warning to print."""
+    import tempfile
+    import uuid
+
     from jupyter_client.manager import AsyncKernelManager
-    from traitlets import Unicode
+    from traitlets import Unicode, default
 
     class IPCKernelManager(AsyncKernelManager):
         transport = Unicode("ipc")
+
+        @default("connection_file")
+        def _own_connection_file(self) -> str:
+            # each kernel its own file, so its sockets (named after it: "<file>-ipc-<n>") are its own: with
+            # the library's default ("kernel-ipc" in the working folder) two lanes' kernels shared sockets
+            return str(Path(tempfile.gettempdir()) / f"flair-kernel-{uuid.uuid4().hex}.json")
 
     return IPCKernelManager
 
