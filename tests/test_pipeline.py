@@ -33,3 +33,10 @@ def test_offline_check_catches_cdn_assets(tmp_path):
     hits = external_assets(tmp_path)
     assert len(hits) == 3
     assert not any("plain link" in h or "local.js" in h for h in hits)
+
+
+def test_the_readme_stays_short_for_a_user():
+    from flair_lib.base.paths import repo_root
+
+    words = len((repo_root() / "README.md").read_text().split())
+    assert words < 1200, f"README.md has {words} words; the story of what was tried belongs in the book"
