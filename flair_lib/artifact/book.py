@@ -161,7 +161,7 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
     profile, the CPU hours of its trainings from an empty cache, extrapolated from the units the last
     ``rollout_throughput`` run measured, and the least wall time that implies at ``paper``."""
     from flair_lib.artifact import costs
-    from flair_lib.artifact.profiles import PROFILE_NAMES, get_profile
+    from flair_lib.artifact.profiles import ABBREVIATION, PROFILE_NAMES, get_profile
     from flair_lib.artifact.results import load_results
 
     head = ["", "## What each notebook would cost, estimated", ""]
@@ -182,8 +182,8 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
         "for (`flair_lib/artifact/costs.py`, which says what it counts and leaves out), priced with the per-domain "
         f"units {{doc}}`notebooks/rollout_throughput` measured at `{doc.get('profile')}` on "
         f"{str(doc.get('started', '?'))[:10]} (commit `{commit}`): an AIRL "
-        "iteration " + ", ".join(f"{costs.ABBREVIATION[d]} {units['airl', d]:.2f} s" for d in costs.CONTROL)
-        + "; a mixture candidate " + ", ".join(f"{costs.ABBREVIATION[d]} {units['candidate', d] * 1000:.0f} ms"
+        "iteration " + ", ".join(f"{ABBREVIATION[d]} {units['airl', d]:.2f} s" for d in costs.CONTROL)
+        + "; a mixture candidate " + ", ".join(f"{ABBREVIATION[d]} {units['candidate', d] * 1000:.0f} ms"
                                               for d in costs.CONTROL) + ". "
         "Where FLAIR decides, the count is an upper bound: every arrival trains a new strategy. Each notebook is "
         "counted from an empty cache, so notebooks that share runs (the comparison's, the experts) are charged "
@@ -296,11 +296,8 @@ def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
     table = committed.origins_markdown(committed.origins(toc_notebooks(root), executed_dir(profile, root)))
     text = intro.read_text()
     text = text.replace(toc, table + "\n" + toc, 1) if toc in text else text + table
-    verdict, mark = render_front(assessments, figure="claims_verdicts.png", results_root=res), "% VERDICT"
-    lines = text.splitlines()
-    at = next((i for i, line in enumerate(lines) if line.startswith(mark)), None)
-    intro.write_text("\n".join(lines[:at] + [verdict] + lines[at + 1:]) + "\n" if at is not None
-                     else text + "\n" + verdict)
+    intro.write_text(place(text, "% VERDICT", render_front(assessments, figure="claims_verdicts.png",
+                                                          results_root=res)))
     if res.exists():
         shutil.copytree(res, st / "_extra" / "results", dirs_exist_ok=True,
                         ignore=shutil.ignore_patterns("*.tmp", ".*", "*.ipynb"))

@@ -29,7 +29,6 @@ Work = list[list[Task]]  # stages of independent tasks
 
 IP, LL, BW = "inverted_pendulum", "lunar_lander", "bipedal_walker"
 CONTROL = (IP, LL, BW)
-ABBREVIATION = {IP: "IP", LL: "LL", BW: "BW"}
 SET_SIZE = 10  # demonstrations in each domain's DIAYN set and in the authors' Lunar Lander set
 
 

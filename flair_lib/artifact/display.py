@@ -158,6 +158,4 @@ def filled(df):
             return "yes" if x else "no"
         return readable(x) if isinstance(x, (float, np.floating)) else x
 
-    if isinstance(df, pd.Series):
-        return df.map(cell)
-    return df.map(cell) if isinstance(df, pd.DataFrame) else df
+    return df.map(cell) if isinstance(df, (pd.DataFrame, pd.Series)) else df

@@ -17,12 +17,12 @@ if TYPE_CHECKING:
     from flair_lib.irl.airl import AIRLConfig
 
 PROFILE_NAMES = ("smoke", "quick", "paper")
-_SHORT = {"inverted_pendulum": "IP", "lunar_lander": "LL", "bipedal_walker": "BW"}
+ABBREVIATION = {"inverted_pendulum": "IP", "lunar_lander": "LL", "bipedal_walker": "BW"}
 
 
 def _shown(v) -> str:
     if isinstance(v, dict):
-        return ", ".join(f"{_SHORT.get(k, k)} {_shown(x)}" for k, x in v.items())
+        return ", ".join(f"{ABBREVIATION.get(k, k)} {_shown(x)}" for k, x in v.items())
     if isinstance(v, (tuple, list)):
         return ", ".join(_shown(x) for x in v) or "none"
     if is_dataclass(v):
