@@ -81,3 +81,15 @@ def test_a_run_that_missed_its_task_workers_cpu_says_so():
     assert _cpu_cells({**counted, "cpu_time_counts_task_workers": None}) == ("2.00, its task workers not counted", "—")
     assert _cpu_cells({"cpu_time_s": 7200.0, "started": "2026-12-20T23:21:34+00:00"})[0] == "2.00"  # spawned: counted
     assert _cpu_cells({"started": WORKERS_MISSED_SINCE}) == ("not recorded", "—")
+
+
+def test_figure8_expected_trains_one_strategy_per_base_skill_and_is_below_its_bound():
+    P = get_profile("paper")
+    base, S = P.demos.scalability_base, P.scalability
+    bound, expected = costs._figure8(P)[0], costs._figure8_expected(P)[0]
+    lf = S.lifelong or P.lifelong
+    for b, e, d in zip(bound, expected, S.domains, strict=True):
+        # the same MSRD and searches; AIRL for the base skills only
+        assert b[("airl", d)] - e[("airl", d)] == (S.max_demos or base + P.demos.scalability_mixtures) * \
+            lf.airl_iterations[d] - base * lf.airl_iterations[d]
+        assert b[("candidate", d)] == e[("candidate", d)]

@@ -16,6 +16,7 @@ from flair_lib.artifact import throughput as tp
 from flair_lib.base.files import write_json_atomic
 from flair_lib.base.provenance import environment
 
+ENGINE_DOMAINS = {"bipedal_walker": "bw", "lunar_lander": "ll", "inverted_pendulum": "ip"}
 IMITATION_AIRL_STEPS_PER_S = 1700.0  # reference figure quoted by issue 4, measured outside this project
 
 
@@ -38,6 +39,8 @@ class BenchSettings:
     numerics_airl_iterations: int = 5  # IP AIRL iterations timed with pinned kernels, then native ones ...
     numerics_batches: int = 4  # ... and mixture steps of 30 candidates; each arm in its own process
     numerics_repeats: int = 4  # runs of each arm, alternating; the fastest counts, the slowest is kept (spread)
+    engine_airl_iterations: int = 3  # AIRL iterations per domain timed with the fast engine, then the reference ...
+    engine_repeats: int = 2  # ... this many times each, alternating, on one core; the fastest counts
     seed: int = 0
 
 
@@ -69,6 +72,23 @@ def sweep_seconds(workers: int, tasks: int, iterations: int, seed: int) -> float
             return time.perf_counter() - t0
         finally:
             rollout.DEFAULT_WORKERS = cores
+
+
+def engine_airl_seconds(domain: str, engine: str, iterations: int, seed: int) -> float:
+    """Wall seconds of one AIRL iteration on ``domain`` (10 episodes) with ``rollout.ENGINE = engine``, on
+    one core (rollouts in this process, one torch thread): the CPU cost a training pays per iteration."""
+    import torch
+
+    from flair_lib.sim import rollout
+
+    saved = rollout.ENGINE, rollout.DEFAULT_WORKERS, torch.get_num_threads()
+    rollout.ENGINE, rollout.DEFAULT_WORKERS = engine, 1
+    torch.set_num_threads(1)
+    try:
+        return tp.airl_iteration_seconds(domain, iterations, seed)
+    finally:
+        rollout.ENGINE, rollout.DEFAULT_WORKERS = saved[:2]
+        torch.set_num_threads(saved[2])
 
 
 def run(s: BenchSettings = BenchSettings()) -> dict:
@@ -118,6 +138,15 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
             v[f"numerics_{mode}_{part}"] = min(r[part] for r in rows)
             # this machine's speed drifts by up to 2x within minutes (measured 2026-12-21): keep the spread
             v[f"numerics_{mode}_{part}_slowest"] = max(r[part] for r in rows)
+    print(f"Engines: one AIRL iteration per domain on one core with the fast engine (box2d_fast, GaussianActor), "
+          f"then the reference (gymnasium's step, the policy's act), {s.engine_repeats} times ...")
+    for domain, key in ENGINE_DOMAINS.items():
+        arms: dict[str, list[float]] = {"fast": [], "reference": []}
+        for _ in range(s.engine_repeats):
+            for mode in arms:
+                arms[mode].append(engine_airl_seconds(domain, mode, s.engine_airl_iterations, s.seed))
+        for mode, times in arms.items():
+            v[f"{key}_airl_iteration_{mode}_s"] = min(times)
     ratios = {
         "ip_physics_limit_over_engine": v["ip_physics_limit_steps_per_s"] / v["ip_engine_mixture_steps_per_s"],
         "ip_engine_over_naive": v["ip_engine_mixture_steps_per_s"] / v["ip_naive_steps_per_s"],
@@ -140,6 +169,8 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         / v["numerics_native_airl_iteration_s"],
         "numerics_native_over_pinned_mixture_step": v["numerics_pinned_mixture_step_s"]
         / v["numerics_native_mixture_step_s"],
+        **{f"{key}_airl_fast_over_reference": v[f"{key}_airl_iteration_reference_s"] / v[f"{key}_airl_iteration_fast_s"]
+           for key in ENGINE_DOMAINS.values()},
     }
     targets = {
         "ip_physics_limit_over_engine": ("<=", 1.5),
@@ -150,6 +181,8 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         "sweep_two_over_one_worker": (">=", 1.7),
         "selection_one_hot_over_dense_calls": (">=", 20.0),
         "numerics_native_over_pinned": ("<=", 1.1),  # pinning costs at most about 10%
+        "bw_airl_fast_over_reference": (">=", 1.5),  # issue 47
+        "ll_airl_fast_over_reference": (">=", 1.3),
     }
     met = {k: (ratios[k] <= t if op == "<=" else ratios[k] >= t) for k, (op, t) in targets.items()}
     return {"values": v, "ratios": ratios, "targets": {k: list(t) for k, t in targets.items()}, "met": met}

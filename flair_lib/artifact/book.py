@@ -185,7 +185,8 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
         "iteration " + ", ".join(f"{ABBREVIATION[d]} {units['airl', d]:.2f} s" for d in costs.CONTROL)
         + "; a mixture candidate " + ", ".join(f"{ABBREVIATION[d]} {units['candidate', d] * 1000:.0f} ms"
                                               for d in costs.CONTROL) + ". "
-        "Where FLAIR decides, the count is an upper bound: every arrival trains a new strategy. Each notebook is "
+        "Where FLAIR decides, the count is an upper bound: every arrival trains a new strategy; a row marked "
+        "expected counts only the new strategies a FLAIR that works as the paper says would train. Each notebook is "
         "counted from an empty cache, so notebooks that share runs (the comparison's, the experts) are charged "
         "for them each, and the total overstates. The wall times are lower bounds: per stage, the longer of its "
         "CPU time over the cores and its longest training, which one core runs alone.", "",
@@ -201,7 +202,14 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
         walls = " / ".join(f"{est['paper'][f'wall_s_{n}'] / 3600:.1f} h" for n in (2, 16, 64))
         lines.append(f"| {name} | " + " | ".join(f"{est[p]['cpu_s'] / 3600:.2f}" for p in PROFILE_NAMES)
                      + f" | {walls} |")
-    lines.append("| all of the above | " + " | ".join(f"{total[p] / 3600:.1f}" for p in PROFILE_NAMES) + " | |")
+        if name in costs.EXPECTED:  # the same notebook when FLAIR decides as the paper expects
+            what, model = costs.EXPECTED[name]
+            exp = {p: costs.estimate(model(get_profile(p)), units) for p in PROFILE_NAMES}
+            walls = " / ".join(f"{exp['paper'][f'wall_s_{n}'] / 3600:.1f} h" for n in (2, 16, 64))
+            cpu = " | ".join(f"{exp[p]['cpu_s'] / 3600:.2f}" for p in PROFILE_NAMES)
+            lines.append(f"| … expected ({what}) | {cpu} | {walls} |")
+    sums = " | ".join(f"{total[p] / 3600:.1f}" for p in PROFILE_NAMES)
+    lines.append(f"| all of the above (upper bounds) | {sums} | |")
     rest = [n for n in names if n not in costs.MODELS]
     lines += ["", "Not modelled (their cost is not AIRL iterations or mixture candidates; the measured table above "
               "has them): " + ", ".join(rest) + ".", ""]

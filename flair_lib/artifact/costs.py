@@ -36,12 +36,15 @@ def _airl(domain: str, n: float) -> Task:
     return Counter({("airl", domain): n})
 
 
-def lifelong_run(lf: Lifelong, domain: str, arrivals: int, strategies: int | None = None) -> Task:
-    """One lifelong run of ``arrivals`` demonstrations, each training a new AIRL strategy (the upper
-    bound), of which at most ``strategies`` are kept (default: all) for MSRD to train after each arrival."""
+def lifelong_run(lf: Lifelong, domain: str, arrivals: int, strategies: int | None = None,
+                 new: int | None = None) -> Task:
+    """One lifelong run of ``arrivals`` demonstrations, of which ``new`` train a new AIRL strategy
+    (default: every one, the upper bound) and at most ``strategies`` are kept (default: all) for MSRD to
+    train after each arrival. Every arrival after the first is charged its search's cap."""
     keep = arrivals if strategies is None else strategies
+    trained = arrivals if new is None else new
     msrd = sum(lf.msrd_iterations[domain] * min(k, keep) for k in range(max(lf.start_msrd, 1), arrivals + 1))
-    return Counter({("airl", domain): arrivals * lf.airl_iterations[domain] + msrd,
+    return Counter({("airl", domain): trained * lf.airl_iterations[domain] + msrd,
                     ("candidate", domain): max(arrivals - 1, 0) * lf.cap[domain]})
 
 
@@ -112,6 +115,15 @@ def _figure8(P: Profile) -> Work:
     return [[lifelong_run(S.lifelong or P.lifelong, d, n, P.demos.scalability_base) for d in S.domains]]
 
 
+def _figure8_expected(P: Profile) -> Work:
+    """Figure 8 when FLAIR works as the paper says: a new strategy for each base skill only, every
+    mixture explained by a mixture of them (the searches still charged to their caps)."""
+    S = P.scalability
+    n = S.max_demos or P.demos.scalability_base + P.demos.scalability_mixtures
+    base = min(P.demos.scalability_base, n)
+    return [[lifelong_run(S.lifelong or P.lifelong, d, n, base, new=base) for d in S.domains]]
+
+
 def _figure9(P: Profile) -> Work:
     L = P.lifelong
     airl = [_airl(IP, L.airl_iterations[IP]) for _ in range(SET_SIZE)]
@@ -140,6 +152,12 @@ MODELS: dict[str, Callable[[Profile], Work]] = {
     "table6_bcd_ablation": _table6,
     "figure8_scalability": _figure8,
     "figure9_threshold_roc": _figure9,
+}
+
+
+# Second rows of the Reproducing page's table: a notebook's cost when FLAIR decides as the paper expects
+EXPECTED: dict[str, tuple[str, Callable[[Profile], Work]]] = {
+    "figure8_scalability": ("one new strategy per base skill", _figure8_expected),
 }
 
 

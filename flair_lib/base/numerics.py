@@ -162,7 +162,7 @@ def numerics_record() -> dict:
         "variables": {k: os.environ.get(k) for k in PIN},
         "cpu": cpu(),
         "kernels": loaded(),
-        "versions": {n: version(n) for n in ("numpy", "scipy", "torch", "mujoco", "box2d", "threadpoolctl")},
+        "versions": {n: version(n) for n in ("numpy", "scipy", "torch", "mujoco", "box2d", "numba", "threadpoolctl")},
     }
 
 

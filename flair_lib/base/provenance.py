@@ -13,7 +13,7 @@ from flair_lib.base import numerics
 from flair_lib.base.paths import repo_root
 
 _PACKAGES = (
-    "numpy", "scipy", "pandas", "torch", "gymnasium", "mujoco", "box2d", "matplotlib",
+    "numpy", "scipy", "pandas", "torch", "gymnasium", "mujoco", "box2d", "numba", "matplotlib",
     "pingouin", "scikit-posthocs", "statsmodels", "cma", "pymoo", "bayesian-optimization",
     "papermill", "jupyter-book",
 )

@@ -94,6 +94,39 @@ class GaussianMLPPolicy(nn.Module):
         eps = torch.randn(mu.shape, generator=generator)
         return (mu + eps * self.log_std.exp()).numpy()
 
+    def actor(self) -> GaussianActor:
+        """This policy's weights as they are now, for a rollout's many small calls (see ``GaussianActor``)."""
+        linears = [m for m in self.mean_net if isinstance(m, nn.Linear)]
+        with torch.no_grad():
+            return GaussianActor([(m.weight.detach(), m.bias.detach()) for m in linears],
+                                 self.log_std.detach().exp(), self.activation)
+
+
+class GaussianActor:
+    """``GaussianMLPPolicy.act`` without ``nn.Module`` calls: the same torch kernels on the same tensors,
+    so the same actions to the last bit (tests/test_box2d_fast.py), in half the time of a call on the
+    few rows a rollout group steps (about 140 against 70 us, 2026-12-22). A snapshot: it shares the
+    policy's weights, so an update of the policy is seen, but not a new parameter tensor."""
+
+    def __init__(self, layers: list[tuple[torch.Tensor, torch.Tensor]], std: torch.Tensor, activation: str):
+        self.layers, self.std, self.activation = layers, std, activation  # a name: workers unpickle it
+
+    def select(self, lo: int, hi: int) -> GaussianActor:
+        return self
+
+    def act(self, obs: np.ndarray, generator: torch.Generator | None = None, deterministic: bool = False):
+        # no torch.no_grad(): nothing here requires a gradient, so autograd records nothing anyway
+        f32 = isinstance(obs, np.ndarray) and obs.dtype == np.float32
+        h = torch.from_numpy(obs) if f32 else torch.as_tensor(obs, dtype=torch.float32)  # as_tensor's tensor
+        last, act_fn = len(self.layers) - 1, torch.tanh if self.activation == "tanh" else torch.relu
+        for i, (w, b) in enumerate(self.layers):
+            h = nn.functional.linear(h, w, b)  # what nn.Linear calls
+            if i < last:
+                h = act_fn(h)
+        if deterministic:
+            return h.numpy()
+        return (h + torch.randn(h.shape, generator=generator) * self.std).numpy()
+
 
 class StackedMLP:
     """K MLPs of one architecture evaluated together: ``(N, in) -> (K, N, out)`` in one batched pass.

@@ -5,6 +5,10 @@ AsyncVectorEnv is slower than one process here). So each worker process rolls ou
 *group* of environments with its own copy of the policy, one batched policy call per step per group.
 Groups depend only on the number of episodes, never on the number of workers, so one core and two
 cores give identical trajectories.
+
+The environments are ``box2d_fast``'s subclasses of gymnasium's (engine ``"fast"``), which step bit
+for bit as gymnasium's own (``"reference"``, kept for the tests and as ``make bench``'s baseline) with
+less Python per step.
 """
 
 from __future__ import annotations
@@ -21,17 +25,29 @@ _POOL: ProcessPoolExecutor | None = None
 _POOL_WORKERS = 0
 
 
+def make_env(domain: str, engine: str = "fast"):
+    """A fresh unwrapped environment of ``domain``: ``box2d_fast``'s (``"fast"``) or gymnasium's own
+    (``"reference"``)."""
+    from flair_lib.sim import box2d_fast
+    from flair_lib.sim.envs import GYM, make_base
+
+    if engine not in ("fast", "reference"):
+        raise ValueError(f"engine: expected 'fast' or 'reference', got {engine!r}")
+    if engine == "reference":
+        return make_base(domain).unwrapped
+    fast = {"bipedal_walker": box2d_fast.FastBipedalWalker, "lunar_lander": box2d_fast.FastLunarLander}
+    return fast[domain](**GYM[domain].kwargs)
+
+
 def rollout_group(domain: str, policy, seeds: np.ndarray, horizon: int, noise_seed: int,
-                  deterministic: bool) -> dict[str, np.ndarray]:
+                  deterministic: bool, engine: str = "fast") -> dict[str, np.ndarray]:
     """Roll out ``len(seeds)`` episodes of ``horizon`` steps; arrays are (G, H + 1, obs_dim) states,
     (G, H, act_dim) actions, (G, H) rewards and env_terminated flags."""
     import torch
 
-    from flair_lib.sim.envs import make_base
-
     # Fresh environments for every episode: a reused Box2D world carries state across reset(seed)
     # (Bipedal Walker's trajectories then depend on what ran before). No wrappers: the horizon is ours.
-    envs = [make_base(domain).unwrapped for _ in seeds]
+    envs = [make_env(domain, engine) for _ in seeds]
     g = torch.Generator()
     g.manual_seed(int(noise_seed))
     first = [e.reset(seed=int(s))[0] for e, s in zip(envs, seeds, strict=True)]
@@ -81,7 +97,7 @@ def _shutdown() -> None:
 
 
 def rollout(domain: str, policy, seeds: np.ndarray, noise_seeds: np.ndarray, horizon: int,
-            deterministic: bool, workers: int) -> dict[str, np.ndarray]:
+            deterministic: bool, workers: int, engine: str = "fast") -> dict[str, np.ndarray]:
     """All episodes, split into at most ``N_GROUPS`` groups; ``workers == 1`` runs in this process."""
     n = len(seeds)
     bounds = np.linspace(0, n, min(N_GROUPS, n) + 1).astype(int)
@@ -93,11 +109,12 @@ def rollout(domain: str, policy, seeds: np.ndarray, noise_seeds: np.ndarray, hor
         threads = torch.get_num_threads()
         torch.set_num_threads(1)  # one core means one core, as in a worker
         try:
-            parts = [rollout_group(domain, p, s, horizon, ns, deterministic) for p, s, ns in jobs]
+            parts = [rollout_group(domain, p, s, horizon, ns, deterministic, engine) for p, s, ns in jobs]
         finally:
             torch.set_num_threads(threads)
     else:
         pool = _pool(workers)
-        futs = [pool.submit(rollout_group, domain, p, s, horizon, ns, deterministic) for p, s, ns in jobs]
+        futs = [pool.submit(rollout_group, domain, p, s, horizon, ns, deterministic, engine)
+                for p, s, ns in jobs]
         parts = [f.result() for f in futs]
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}

@@ -24,6 +24,16 @@ from flair_lib.sim.mujoco_batch import InvertedPendulumBatch
 
 # Cores a rollout uses unless told otherwise; FLAIR_WORKERS=1 when running several jobs side by side.
 DEFAULT_WORKERS = int(os.environ.get("FLAIR_WORKERS", "2"))
+# "fast": box2d_fast's environments and a strategy's GaussianActor; "reference": gymnasium's own
+# environments and the policy's own act. The same trajectories bit for bit (tests/test_box2d_fast.py);
+# the reference stays as the tests' yardstick and as make bench's baseline.
+ENGINE = "fast"
+
+
+def _actor(policy):
+    """What the engine calls every step: the policy's ``actor()`` where it has one (a strategy's
+    ``GaussianActor``), else ``policy`` itself."""
+    return policy.actor() if ENGINE == "fast" and hasattr(policy, "actor") else policy
 
 
 @dataclass
@@ -112,11 +122,15 @@ def rollout(domain: str, policy, n_episodes: int, seed: int | np.random.SeedSequ
     workers = DEFAULT_WORKERS if workers is None else workers
     if n_episodes < 1:
         raise ValueError("n_episodes must be at least 1")
+    if ENGINE not in ("fast", "reference"):
+        raise ValueError(f"rollout.ENGINE: expected 'fast' or 'reference', got {ENGINE!r}")
+    policy = _actor(policy)
     if domain == "inverted_pendulum":
         return _rollout_mujoco(policy, n_episodes, horizon, seed, deterministic, workers)
     if domain in ("lunar_lander", "bipedal_walker"):
         reset_seeds, noise_ss = episode_seeds(seed, n_episodes)
         noise_seeds = noise_ss.generate_state(box2d_batch.N_GROUPS, dtype=np.uint32)
-        out = box2d_batch.rollout(domain, policy, reset_seeds, noise_seeds, horizon, deterministic, workers)
+        out = box2d_batch.rollout(domain, policy, reset_seeds, noise_seeds, horizon, deterministic, workers,
+                                  engine=ENGINE)
         return Trajectories(domain, out["states"], out["actions"], out["rewards"], out["env_terminated"])
     raise KeyError(f"no rollout engine for domain {domain!r}")
