@@ -7,9 +7,9 @@ gymnasium's models, physics, random streams and arithmetic, and change only how 
 - actions are clipped, signed and priced in one numpy call per step instead of one per component;
   the arithmetic is the same, with NumPy's own dtype rules (a float32 action prices its motors in
   float32, as gymnasium's scalar calls do);
-- Bipedal Walker's ten lidar rays are intersected with the terrain's edges in numpy float32 with
-  Box2D's own formula (``b2EdgeShape::RayCast``, Box2D 2.3), not by ten ``world.RayCast`` calls
-  each calling back into Python for every fixture they pass. The nearest terrain hit is what
+- Bipedal Walker's ten lidar rays are intersected with the terrain's edges in a compiled float32 loop
+  (numba) with Box2D's own formula (``b2EdgeShape::RayCast``, Box2D 2.3), not by ten ``world.RayCast``
+  calls each calling back into Python for every fixture they pass. The nearest terrain hit is what
   Box2D's clipped ray search reports, so the fractions are the same floats;
 - Lunar Lander draws the engines' two dispersion numbers in one call (the same stream) and takes
   scalar clips and square roots with Python's math (both correctly rounded in double).
@@ -67,7 +67,8 @@ def _lidar_kernel(px: float, py: float, edges: np.ndarray, lo: int, hi: int, ray
 
 
 class FastBipedalWalker(bw.BipedalWalker):
-    """``BipedalWalker-v3`` (not hardcore) with the step of this module; same trajectories."""
+    """``BipedalWalker-v3`` with the step of this module; same trajectories. The hardcore terrain (stumps,
+    stairs and pits are polygons, not edges) takes gymnasium's own step."""
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._edges = None  # the new terrain's edges, read at the reset's own first step
@@ -98,6 +99,8 @@ class FastBipedalWalker(bw.BipedalWalker):
         return self._fractions.tolist()
 
     def step(self, action: np.ndarray):
+        if self.hardcore:
+            return super().step(action)
         assert self.hull is not None
         a = np.asarray(action)
         sign = np.sign(a).tolist()
