@@ -12,13 +12,16 @@ TRPO owns its rollout loop, one env step at a time, which is the cost we avoid).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 from torch import nn
 
+from flair_lib.base.cache import variant
 from flair_lib.rl.policies import GaussianMLPPolicy, mlp
+
+BASELINES = ("mlp", "linear")
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,66 @@ class TRPOConfig:
     value_epochs: int = 5
     value_minibatch: int = 1000
     normalize_advantages: bool = True
+    # "mlp": an MLP V(s) bootstrapped at the horizon (ours); "linear": rllab's LinearFeatureBaseline as the
+    # authors' IP code trained with it (``LinearBaseline``: fitted to discounted returns, the horizon as a
+    # terminal state, V = 0 there)
+    baseline: str = variant("mlp")
+
+    def __post_init__(self):
+        if self.baseline not in BASELINES:
+            raise ValueError(f"baseline: expected one of {BASELINES}, got {self.baseline!r}")
+
+    @classmethod
+    def authors(cls, **changes) -> TRPOConfig:
+        """rllab's TRPO as the authors' IP code ran it (``inverse_rl/algos/irl_batch_polopt.py`` 34–38: GAE
+        lambda 1, centred advantages; rllab's ``ConjugateGradientOptimizer``: damping (reg_coeff) 1e-5, 15
+        backtracks of 0.8; ``LinearFeatureBaseline``, ``algos/dmsrd_algo.py`` 169)."""
+        return replace(cls(gae_lambda=1.0, cg_damping=1e-5, backtrack_iters=15, baseline="linear"), **changes)
+
+
+class LinearBaseline(nn.Module):
+    """rllab's ``LinearFeatureBaseline``: V(s_t) = phi(s_t, t) . c with phi = [o, o^2, t/100, (t/100)^2,
+    (t/100)^3, 1] (o clipped to +-10), c by ridge regression (1e-5, times 10 until finite) on discounted
+    returns. rllab is a library the authors imported, not in their repository; written from its
+    ``baselines/linear_feature_baseline.py``. ``(N, T, d) -> (N, T)``."""
+
+    def __init__(self, obs_dim: int, reg: float = 1e-5):
+        super().__init__()
+        self.reg = reg
+        self.register_buffer("coeffs", torch.zeros(2 * obs_dim + 4, dtype=torch.float64))
+
+    @staticmethod
+    def features(obs: np.ndarray) -> np.ndarray:
+        """(N, T, d) -> (N, T, 2 d + 4), time counted from 0 at each episode's first state."""
+        o = np.clip(np.asarray(obs, np.float64), -10, 10)
+        n, t = o.shape[:2]
+        al = np.broadcast_to((np.arange(t) / 100.0)[None, :, None], (n, t, 1))
+        return np.concatenate([o, o ** 2, al, al ** 2, al ** 3, np.ones((n, t, 1))], axis=-1)
+
+    def predict(self, obs: np.ndarray) -> np.ndarray:
+        return self.features(obs) @ self.coeffs.numpy()  # zeros before the first fit, as rllab's None
+
+    def fit(self, obs: np.ndarray, returns: np.ndarray) -> float:
+        f = self.features(obs).reshape(-1, self.coeffs.shape[0])
+        y = np.asarray(returns, np.float64).reshape(-1)
+        reg = self.reg
+        for _ in range(5):
+            c = np.linalg.lstsq(f.T @ f + reg * np.eye(f.shape[1]), f.T @ y, rcond=None)[0]
+            if not np.isnan(c).any():
+                break
+            reg *= 10
+        self.coeffs.copy_(torch.as_tensor(c))
+        return float(np.mean((f @ c - y) ** 2))
+
+
+def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    """sum_{k >= t} gamma^(k - t) r_k of each step, (N, H) -> (N, H), the horizon as the end."""
+    out = np.zeros(rewards.shape, np.float64)
+    last = np.zeros(rewards.shape[0])
+    for t in range(rewards.shape[1] - 1, -1, -1):
+        last = rewards[:, t] + gamma * last
+        out[:, t] = last
+    return out
 
 
 class ValueFunction(nn.Module):
@@ -120,8 +183,33 @@ class TRPO:
     def __init__(self, policy: GaussianMLPPolicy, cfg: TRPOConfig = TRPOConfig(),
                  generator: torch.Generator | None = None):
         self.policy, self.cfg = policy, cfg
-        self.value = ValueFunction(policy.obs_dim, cfg.value_hidden, generator)
-        self.value_opt = torch.optim.Adam(self.value.parameters(), lr=cfg.value_lr)
+        if cfg.baseline == "linear":
+            self.value = LinearBaseline(policy.obs_dim)
+            self.value_opt = None
+        else:
+            self.value = ValueFunction(policy.obs_dim, cfg.value_hidden, generator)
+            self.value_opt = torch.optim.Adam(self.value.parameters(), lr=cfg.value_lr)
+
+    def _advantages(self, states: np.ndarray, rewards: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """GAE advantages and the baseline's regression targets, (N, H) each."""
+        cfg, (n, h) = self.cfg, rewards.shape
+        r = rewards.astype(np.float64)
+        if cfg.baseline == "linear":  # rllab: V = 0 after the last step, targets the discounted returns
+            values = np.concatenate([self.value.predict(states[:, :-1]), np.zeros((n, 1))], axis=1)
+            return gae(r, values, cfg.gamma, cfg.gae_lambda)[0], discounted_returns(r, cfg.gamma)
+        s_all = torch.as_tensor(states, dtype=torch.float32)
+        with torch.no_grad():
+            values = self.value(s_all.reshape(-1, s_all.shape[-1])).reshape(n, h + 1).double().numpy()
+        return gae(r, values, cfg.gamma, cfg.gae_lambda)
+
+    def fit_baseline(self, states: np.ndarray, targets: np.ndarray, generator: torch.Generator | None) -> float:
+        """Fit the baseline to ``targets`` (N, H) at ``states[:, :-1]``; its loss."""
+        if self.cfg.baseline == "linear":
+            return self.value.fit(states[:, :-1], targets)
+        n, h = targets.shape
+        obs = torch.as_tensor(states[:, :-1], dtype=torch.float32).reshape(n * h, -1)
+        return self.value.fit(obs, torch.as_tensor(targets.reshape(-1), dtype=torch.float32), self.value_opt,
+                              self.cfg.value_epochs, self.cfg.value_minibatch, generator)
 
     def update(self, states: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
                generator: torch.Generator | None = None) -> dict[str, float]:
@@ -130,9 +218,7 @@ class TRPO:
         cfg, pol = self.cfg, self.policy
         n, h = rewards.shape
         s_all = torch.as_tensor(states, dtype=torch.float32)
-        with torch.no_grad():
-            values = self.value(s_all.reshape(-1, s_all.shape[-1])).reshape(n, h + 1).double().numpy()
-        adv, targets = gae(rewards.astype(np.float64), values, cfg.gamma, cfg.gae_lambda)
+        adv, targets = self._advantages(states, rewards)
         obs = s_all[:, :-1].reshape(n * h, -1)
         act = torch.as_tensor(actions, dtype=torch.float32).reshape(n * h, -1)
         adv_t = torch.as_tensor(adv.reshape(-1), dtype=torch.float32)
@@ -177,29 +263,24 @@ class TRPO:
                 _set_flat(params, old_params)
                 new_loss, kl = loss.item(), 0.0
 
-        vloss = self.value.fit(obs, torch.as_tensor(targets.reshape(-1), dtype=torch.float32), self.value_opt,
-                               cfg.value_epochs, cfg.value_minibatch, generator)
+        vloss = self.fit_baseline(states, targets, generator)
         return {"surrogate_gain": new_loss - loss.item(), "kl": kl, "accepted": float(accepted),
                 "value_loss": vloss, "policy_std": float(pol.log_std.exp().mean().item())}
 
     def state_dict(self) -> dict:
-        return {"policy": self.policy.state_dict(), "value": self.value.state_dict(),
-                "value_opt": self.value_opt.state_dict()}
+        st = {"policy": self.policy.state_dict(), "value": self.value.state_dict()}
+        return st if self.value_opt is None else {**st, "value_opt": self.value_opt.state_dict()}
 
     def load_state_dict(self, st: dict) -> None:
         self.policy.load_state_dict(st["policy"])
         self.value.load_state_dict(st["value"])
-        self.value_opt.load_state_dict(st["value_opt"])
+        if self.value_opt is not None:
+            self.value_opt.load_state_dict(st["value_opt"])
 
 
 def fit_value(opt: TRPO, states: np.ndarray, rewards: np.ndarray, g: torch.Generator) -> None:
-    """Fit ``opt``'s value baseline to GAE targets of ``states`` (N, H + 1, d) and ``rewards``
-    (N, H) without a policy step: a warm-started policy with an untrained baseline would otherwise
-    take its first steps along noise."""
-    n, h = rewards.shape
-    s = torch.as_tensor(states, dtype=torch.float32)
-    with torch.no_grad():
-        v = opt.value(s.reshape(-1, s.shape[-1])).reshape(n, h + 1).double().numpy()
-    _, targets = gae(rewards.astype(np.float64), v, opt.cfg.gamma, opt.cfg.gae_lambda)
-    opt.value.fit(s[:, :-1].reshape(n * h, -1), torch.as_tensor(targets.reshape(-1), dtype=torch.float32),
-                  opt.value_opt, opt.cfg.value_epochs, opt.cfg.value_minibatch, g)
+    """Fit ``opt``'s value baseline to its targets for ``states`` (N, H + 1, d) and ``rewards`` (N, H)
+    without a policy step: a warm-started policy with an untrained baseline would otherwise take its first
+    steps along noise."""
+    _, targets = opt._advantages(states, rewards)
+    opt.fit_baseline(states, targets, g)
