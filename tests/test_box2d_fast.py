@@ -131,5 +131,5 @@ def test_fast_engine_rollouts_are_the_reference_engines(domain, workers, monkeyp
 
 def test_an_unknown_engine_is_refused(monkeypatch):
     monkeypatch.setattr(engine, "ENGINE", "turbo")
-    with pytest.raises(ValueError, match="'fast' or 'reference'"):
+    with pytest.raises(ValueError, match="expected one of"):
         engine.rollout("lunar_lander", _policy("lunar_lander"), 1, 0, horizon=2, workers=1)

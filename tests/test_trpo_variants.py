@@ -54,9 +54,13 @@ def test_linear_trpo_bootstraps_zero_at_the_horizon_and_fits_discounted_returns(
     states, actions, rewards = r.normal(size=(3, 21, 4)), r.normal(size=(3, 20, 1)), r.normal(size=(3, 20))
     opt = TRPO(GaussianMLPPolicy(4, 1), TRPOConfig.authors())
     assert isinstance(opt.value, LinearBaseline) and "value_opt" not in opt.state_dict()
+    # the discounted returns by their definition, sum_k 0.99^k r_{t+k} to the horizon
+    returns = np.array([[sum(0.99 ** k * rewards[n, t + k] for k in range(20 - t)) for t in range(20)]
+                        for n in range(3)])
+    np.testing.assert_allclose(discounted_returns(rewards, 0.99), returns)
     adv, targets = opt._advantages(states, rewards)  # before any fit: V = 0 everywhere
-    np.testing.assert_allclose(adv, discounted_returns(rewards, 0.99))  # lambda 1, V = 0: the returns
-    np.testing.assert_allclose(targets, discounted_returns(rewards, 0.99))
+    np.testing.assert_allclose(adv, returns)  # lambda 1, V = 0: the returns
+    np.testing.assert_allclose(targets, returns)
     # after a fit, still V = 0 after the last step (ours bootstraps from V(s_H))
     stats = opt.update(states, actions, rewards)
     assert stats["kl"] <= opt.cfg.max_kl + 1e-6 and opt.value.coeffs.abs().sum() > 0

@@ -193,21 +193,22 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
         "| notebook | " + " | ".join(f"{p} CPU hours" for p in PROFILE_NAMES) + " | paper on 2 / 16 / 64 cores |",
         "|---|" + "---|" * (len(PROFILE_NAMES) + 1)]
     total = dict.fromkeys(PROFILE_NAMES, 0.0)
+
+    def row(label: str, est: dict) -> str:
+        cpu = " | ".join(f"{est[p]['cpu_s'] / 3600:.2f}" for p in PROFILE_NAMES)
+        walls = " / ".join(f"{est['paper'][f'wall_s_{n}'] / 3600:.1f} h" for n in (2, 16, 64))
+        return f"| {label} | {cpu} | {walls} |"
     for name in names:
         if name not in costs.MODELS:
             continue
         est = {p: costs.estimate(costs.MODELS[name](get_profile(p)), units) for p in PROFILE_NAMES}
         for p in PROFILE_NAMES:
             total[p] += est[p]["cpu_s"]
-        walls = " / ".join(f"{est['paper'][f'wall_s_{n}'] / 3600:.1f} h" for n in (2, 16, 64))
-        lines.append(f"| {name} | " + " | ".join(f"{est[p]['cpu_s'] / 3600:.2f}" for p in PROFILE_NAMES)
-                     + f" | {walls} |")
+        lines.append(row(name, est))
         if name in costs.EXPECTED:  # the same notebook when FLAIR decides as the paper expects
             what, model = costs.EXPECTED[name]
-            exp = {p: costs.estimate(model(get_profile(p)), units) for p in PROFILE_NAMES}
-            walls = " / ".join(f"{exp['paper'][f'wall_s_{n}'] / 3600:.1f} h" for n in (2, 16, 64))
-            cpu = " | ".join(f"{exp[p]['cpu_s'] / 3600:.2f}" for p in PROFILE_NAMES)
-            lines.append(f"| … expected ({what}) | {cpu} | {walls} |")
+            lines.append(row(f"… expected ({what})",
+                             {p: costs.estimate(model(get_profile(p)), units) for p in PROFILE_NAMES}))
     sums = " | ".join(f"{total[p] / 3600:.1f}" for p in PROFILE_NAMES)
     lines.append(f"| all of the above (upper bounds) | {sums} | |")
     rest = [n for n in names if n not in costs.MODELS]

@@ -108,20 +108,19 @@ def _table6(P: Profile) -> Work:
     return [runs * 2 + check]  # both arms
 
 
-def _figure8(P: Profile) -> Work:
+def _figure8(P: Profile, expected: bool = False) -> Work:
     S = P.scalability
     n = S.max_demos or P.demos.scalability_base + P.demos.scalability_mixtures
-    # the set is mixtures of its base skills: a FLAIR that works keeps one strategy per base skill
-    return [[lifelong_run(S.lifelong or P.lifelong, d, n, P.demos.scalability_base) for d in S.domains]]
+    # the set is mixtures of its base skills: a FLAIR that works keeps one strategy per base skill;
+    # ``expected``: and trains only those, every mixture explained by a mixture of them (the searches
+    # still charged to their caps)
+    base = min(P.demos.scalability_base, n)
+    return [[lifelong_run(S.lifelong or P.lifelong, d, n, base, new=base if expected else None)
+             for d in S.domains]]
 
 
 def _figure8_expected(P: Profile) -> Work:
-    """Figure 8 when FLAIR works as the paper says: a new strategy for each base skill only, every
-    mixture explained by a mixture of them (the searches still charged to their caps)."""
-    S = P.scalability
-    n = S.max_demos or P.demos.scalability_base + P.demos.scalability_mixtures
-    base = min(P.demos.scalability_base, n)
-    return [[lifelong_run(S.lifelong or P.lifelong, d, n, base, new=base) for d in S.domains]]
+    return _figure8(P, expected=True)
 
 
 def _figure9(P: Profile) -> Work:

@@ -93,12 +93,8 @@ class LinearBaseline(nn.Module):
 
 def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     """sum_{k >= t} gamma^(k - t) r_k of each step, (N, H) -> (N, H), the horizon as the end."""
-    out = np.zeros(rewards.shape, np.float64)
-    last = np.zeros(rewards.shape[0])
-    for t in range(rewards.shape[1] - 1, -1, -1):
-        last = rewards[:, t] + gamma * last
-        out[:, t] = last
-    return out
+    n, h = rewards.shape
+    return gae(rewards, np.zeros((n, h + 1)), gamma, 1.0)[0]  # lambda 1 against V = 0
 
 
 class ValueFunction(nn.Module):

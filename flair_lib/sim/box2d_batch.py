@@ -21,6 +21,7 @@ import numpy as np
 
 N_GROUPS = 4  # groups per rollout (at most); 2 per core keeps both cores busy to the end
 
+ENGINES = ("fast", "reference")  # see sim.rollout.ENGINE
 _POOL: ProcessPoolExecutor | None = None
 _POOL_WORKERS = 0
 
@@ -31,8 +32,8 @@ def make_env(domain: str, engine: str = "fast"):
     from flair_lib.sim import box2d_fast
     from flair_lib.sim.envs import GYM, make_base
 
-    if engine not in ("fast", "reference"):
-        raise ValueError(f"engine: expected 'fast' or 'reference', got {engine!r}")
+    if engine not in ENGINES:
+        raise ValueError(f"engine: expected one of {ENGINES}, got {engine!r}")
     if engine == "reference":
         return make_base(domain).unwrapped
     fast = {"bipedal_walker": box2d_fast.FastBipedalWalker, "lunar_lander": box2d_fast.FastLunarLander}

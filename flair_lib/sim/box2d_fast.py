@@ -33,6 +33,7 @@ _LIDAR_SIN = np.array([math.sin(1.5 * i / 10.0) * bw.LIDAR_RANGE for i in range(
 _LIDAR_COS = np.array([math.cos(1.5 * i / 10.0) * bw.LIDAR_RANGE for i in range(10)])
 _RAY_END = np.stack([_LIDAR_SIN, -_LIDAR_COS])  # (2, 10): p2 = p1 + this, in double
 _F32 = np.float32
+_SPEEDS = (bw.SPEED_HIP, bw.SPEED_KNEE, bw.SPEED_HIP, bw.SPEED_KNEE)  # the four joints' motor speeds
 
 
 @numba.njit(cache=True, nogil=True)
@@ -51,7 +52,7 @@ def _lidar_kernel(px: float, py: float, edges: np.ndarray, lo: int, hi: int, ray
         dy = np.float32(py + ray_end[1, i]) - p1y
         best = np.float32(1.0)  # input.maxFraction, clipped to every hit reported
         for e in range(lo, hi):
-            x1, y1, nx, ny = edges[0, e], edges[1, e], edges[4, e], edges[5, e]
+            x1, y1, nx, ny = edges[0, e], edges[1, e], edges[2, e], edges[3, e]
             numerator = nx * (x1 - p1x) + ny * (y1 - p1y)
             denominator = nx * dx + ny * dy
             if denominator == 0:
@@ -59,7 +60,7 @@ def _lidar_kernel(px: float, py: float, edges: np.ndarray, lo: int, hi: int, ray
             t = numerator / denominator
             if t < 0 or best < t:
                 continue
-            s = ((p1x + t * dx - x1) * edges[6, e] + (p1y + t * dy - y1) * edges[7, e]) / edges[8, e]
+            s = ((p1x + t * dx - x1) * edges[4, e] + (p1y + t * dy - y1) * edges[5, e]) / edges[6, e]
             if s < 0 or 1 < s:
                 continue
             best = t
@@ -76,16 +77,16 @@ class FastBipedalWalker(bw.BipedalWalker):
         return super().reset(seed=seed, options=options)
 
     def _terrain_edges(self) -> tuple[list[float], np.ndarray]:
-        """The terrain's edges, left to right: their left x (a list, for bisect) and a (9, E) float32
-        array of x1, y1, x2, y2, Box2D's unit normal nx, ny, the edge vector rx, ry and its squared
-        length. Static bodies sit at the origin, unrotated, so local coordinates are world ones."""
+        """The terrain's edges, left to right: their left x (a list, for bisect) and a (7, E) float32
+        array of x1, y1, Box2D's unit normal nx, ny, the edge vector rx, ry and its squared length.
+        Static bodies sit at the origin, unrotated, so local coordinates are world ones."""
         v = np.array([f.shape.vertices for body in self.terrain for f in body.fixtures], _F32)  # (E, 2, 2)
         v = v[np.argsort(v[:, :, 0].min(axis=1), kind="stable")]  # gymnasium lists them right to left
         x1, y1, x2, y2 = v[:, 0, 0], v[:, 0, 1], v[:, 1, 0], v[:, 1, 1]
         rx, ry = x2 - x1, y2 - y1
         nx, ny = ry, -rx  # b2Vec2 normal(e.y, -e.x); normal.Normalize()
         inv = _F32(1.0) / np.sqrt(nx * nx + ny * ny)
-        return x1.tolist(), np.stack([x1, y1, x2, y2, nx * inv, ny * inv, rx, ry, rx * rx + ry * ry])
+        return x1.tolist(), np.stack([x1, y1, nx * inv, ny * inv, rx, ry, rx * rx + ry * ry])
 
     def _lidar(self, px: float, py: float) -> list[float]:
         """The ten lidar fractions from the hull at (px, py), as Box2D's ray search reports them."""
@@ -106,9 +107,8 @@ class FastBipedalWalker(bw.BipedalWalker):
         sign = np.sign(a).tolist()
         mag = np.minimum(np.abs(a), 1)  # np.clip(|a|, 0, 1) without np.clip's Python wrappers
         torque = (bw.MOTORS_TORQUE * mag).tolist()
-        speed = (bw.SPEED_HIP, bw.SPEED_KNEE, bw.SPEED_HIP, bw.SPEED_KNEE)
         for j, joint in enumerate(self.joints):
-            joint.motorSpeed = float(speed[j] * sign[j])
+            joint.motorSpeed = float(_SPEEDS[j] * sign[j])
             joint.maxMotorTorque = float(torque[j])
 
         self.world.Step(1.0 / bw.FPS, 6 * 30, 2 * 30)

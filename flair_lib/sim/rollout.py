@@ -122,8 +122,8 @@ def rollout(domain: str, policy, n_episodes: int, seed: int | np.random.SeedSequ
     workers = DEFAULT_WORKERS if workers is None else workers
     if n_episodes < 1:
         raise ValueError("n_episodes must be at least 1")
-    if ENGINE not in ("fast", "reference"):
-        raise ValueError(f"rollout.ENGINE: expected 'fast' or 'reference', got {ENGINE!r}")
+    if ENGINE not in box2d_batch.ENGINES:
+        raise ValueError(f"rollout.ENGINE: expected one of {box2d_batch.ENGINES}, got {ENGINE!r}")
     policy = _actor(policy)
     if domain == "inverted_pendulum":
         return _rollout_mujoco(policy, n_episodes, horizon, seed, deterministic, workers)
