@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from flair_lib.artifact import display
 from flair_lib.artifact.display import LONG_TABLE, WIDE_TABLE, filled, frame_html, shown_path, sig
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.base.paths import repo_root
@@ -55,3 +56,37 @@ def test_a_wide_table_turns_only_when_its_rows_have_names():
     assert "Transposed" in html and "ip · with" in html and "<th>0</th>" not in html
     numbered = pd.DataFrame({f"c{i}": [1.0, 2.0] for i in range(WIDE_TABLE + 1)})
     assert "Transposed" not in frame_html(numbered)
+
+
+def test_paired_strip_draws_a_dot_per_row_a_line_per_demonstration_and_the_means():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    df = pd.DataFrame({"demo": [0, 0, 1, 1, 2, 2], "method": ["a", "b"] * 3, "kl": [1.0, 2.0, 3.0, 5.0, 2.0, 8.0]})
+    fig, ax = plt.subplots()
+    display.paired_strip(ax, df, x="method", y="kl", order=["a", "b"], labels=["A", "B"])
+    joins = [line for line in ax.lines if line.get_color() == "0.8"]
+    assert len(joins) == 3 and list(joins[1].get_ydata()) == [3.0, 5.0]  # demo 1, a then b
+    dots = np.concatenate([c.get_offsets()[:, 1] for c in ax.collections])
+    assert sorted(dots) == sorted(df.kl)
+    means = [line for line in ax.lines if line.get_marker() == "_"]
+    assert np.allclose(np.concatenate([m.get_ydata() for m in means]), [2.0, 5.0])
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["A", "B"] and ax.get_ylabel() == "kl"
+    plt.close(fig)
+
+
+def test_integer_ticks_are_whole_numbers():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1, 2], [0.0, 0.5, 1.0])
+    display.integer_ticks(ax, "x")
+    fig.canvas.draw()
+    assert all(float(t).is_integer() for t in ax.get_xticks())
+    plt.close(fig)

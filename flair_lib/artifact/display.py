@@ -60,6 +60,33 @@ def heatmap(ax, matrix, rows, columns, *, vmin: float = 0.0, vmax: float = 1.0, 
     ax.tick_params(axis="y", rotation=0)
 
 
+def paired_strip(ax, df, *, x: str, y: str, order, unit: str = "demo", labels=None, ylabel: str = "") -> None:
+    """Tidy ``df`` (one row per ``unit`` and ``x``) as the book's per-demonstration plot on ``ax``: a dot per row at
+    its ``x`` (in ``order``), grey lines joining one ``unit`` across ``order``, a black bar at each mean; the x tick
+    labels ``labels`` (default ``order``), the y label ``ylabel`` (default ``title(y)``)."""
+    import numpy as np
+    import seaborn as sns
+
+    order = list(order)
+    wide = df.pivot(index=unit, columns=x, values=y).reindex(columns=order)
+    ax.plot(np.arange(len(order)), wide.to_numpy(float).T, color="0.8", lw=0.8, zorder=1)
+    sns.stripplot(data=df, x=x, y=y, order=order, hue=x, hue_order=order, jitter=False, size=5, legend=False,
+                  ax=ax, zorder=2)
+    sns.pointplot(data=df, x=x, y=y, order=order, estimator="mean", errorbar=None, color="k", marker="_",
+                  markersize=28, markeredgewidth=2.5, linestyle="none", ax=ax, zorder=3)
+    ax.set_xticks(range(len(order)), list(labels) if labels is not None else order)
+    ax.set_xlabel("")
+    ax.set_ylabel(ylabel or title(y))
+
+
+def integer_ticks(ax, axis: str = "x") -> None:
+    """Whole-number ticks on ``ax``'s ``axis`` ("x", "y" or "both"): iterations, arrivals, strategies."""
+    from matplotlib.ticker import MaxNLocator
+
+    for a in ("x", "y") if axis == "both" else (axis,):
+        getattr(ax, f"{a}axis").set_major_locator(MaxNLocator(integer=True))
+
+
 def book_theme() -> None:
     """The one look of the book's figures (seaborn): white grid, readable type, a colour-blind palette."""
     import seaborn as sns

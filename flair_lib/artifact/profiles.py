@@ -20,13 +20,14 @@ PROFILE_NAMES = ("smoke", "quick", "paper")
 ABBREVIATION = {"inverted_pendulum": "IP", "lunar_lander": "LL", "bipedal_walker": "BW"}
 
 
-def _shown(v) -> str:
+def setting_text(v) -> str:
+    """A setting as a reader reads it: ``{"inverted_pendulum": 400, "lunar_lander": 200}`` -> ``IP 400, LL 200``."""
     if isinstance(v, dict):
-        return ", ".join(f"{ABBREVIATION.get(k, k)} {_shown(x)}" for k, x in v.items())
+        return ", ".join(f"{ABBREVIATION.get(k, k)} {setting_text(x)}" for k, x in v.items())
     if isinstance(v, (tuple, list)):
-        return ", ".join(_shown(x) for x in v) or "none"
+        return ", ".join(setting_text(x) for x in v) or "none"
     if is_dataclass(v):
-        return "; ".join(f"{f.name} {_shown(getattr(v, f.name))}" for f in fields(v))
+        return "; ".join(f"{f.name} {setting_text(getattr(v, f.name))}" for f in fields(v))
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
@@ -34,7 +35,7 @@ class Settings:
     """A profile section printed for a reader: a line per setting, per-domain values as "IP 400, LL 200"."""
 
     def __str__(self) -> str:
-        return "\n".join(f"{f.name}: {_shown(getattr(self, f.name))}" for f in fields(self))
+        return "\n".join(f"{f.name}: {setting_text(getattr(self, f.name))}" for f in fields(self))
 
 
 @dataclass(frozen=True)
@@ -361,7 +362,7 @@ class PerDomain(dict):
     prints as "IP 400, LL 200, BW 200" rather than as a Python dict."""
 
     def __str__(self) -> str:
-        return _shown(dict(self))
+        return setting_text(dict(self))
 
 
 def _per_domain(ip: int, ll: int, bw: int) -> dict:
