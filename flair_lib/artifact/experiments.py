@@ -34,17 +34,19 @@ def load_demos(domain: str, demos: str, profile: str, make: bool = False):
                      f"for {domain}")
 
 
-def run_tag(domain: str, bcd: bool = True, demos: str = "diayn", kl: str = "ours") -> str:
+def run_tag(domain: str, bcd: bool = True, demos: str = "diayn", kl: str = "ours", training: str = "ours") -> str:
     """The name of a lifelong run: its checkpoint and its results file ``lifelong_<tag>.json``."""
     tag = f"{domain}{'' if demos == 'diayn' else '_' + demos}{'' if bcd else '_no_bcd'}"
-    return tag if kl == "ours" else f"{tag}_kl_{kl}"
+    tag = tag if kl == "ours" else f"{tag}_kl_{kl}"
+    return tag if training == "ours" else f"{tag}_training_{training}"
 
 
 def config_from_profile(domain: str, profile: str, bcd: bool = True, comparison: bool = False,
-                        scalability: bool = False, kl: str = "ours") -> FlairConfig:
+                        scalability: bool = False, kl: str = "ours", training: str = "ours") -> FlairConfig:
     """The loop's settings for ``domain`` at ``profile`` (``flair_lib.artifact.profiles.Lifelong``; with
     ``comparison``, ``Comparison.lifelong``, with ``scalability``, ``Scalability.lifelong``, where the
-    profile sets one); ``kl``: the decision's estimator, a name of ``divergence.ESTIMATORS``."""
+    profile sets one); ``kl``: the decision's estimator, a name of ``divergence.ESTIMATORS``; ``training``: a
+    name of ``TRAININGS``."""
     from flair_lib.flair.divergence import ESTIMATORS
 
     if kl not in ESTIMATORS:
@@ -56,52 +58,82 @@ def config_from_profile(domain: str, profile: str, bcd: bool = True, comparison:
                       fusion_size=lr.fusion_size)
     # a new strategy's AIRL trains its strategy reward with MSRD's L2 (the authors' code)
     airl = replace(lr.airl_config(domain, lf.airl_iterations[domain]), reward_l2=msrd.strategy_l2)
-    return FlairConfig(airl=airl, msrd=msrd, search=SearchConfig(batch=lf.batch[domain], cap=lf.cap[domain],
-                                                                 epsilon=lf.epsilon[domain]),
-                       rollouts=lf.rollouts[domain], start_msrd=lf.start_msrd, kl=ESTIMATORS[kl])
+    cfg = FlairConfig(airl=airl, msrd=msrd, search=SearchConfig(batch=lf.batch[domain], cap=lf.cap[domain],
+                                                                epsilon=lf.epsilon[domain]),
+                      rollouts=lf.rollouts[domain], start_msrd=lf.start_msrd, kl=ESTIMATORS[kl])
+    return with_training(cfg, training)
+
+
+def _authors(cfg: FlairConfig, table6: bool) -> FlairConfig:
+    """``cfg`` with the authors' training (``AIRLConfig.as_authors``, ``MSRDConfig.as_authors``), its budgets and
+    sizes kept; ``table6``: with the Table 6 script's BCD loss."""
+    msrd = cfg.msrd.as_authors()
+    return replace(cfg, airl=cfg.airl.as_authors(), msrd=replace(msrd, bcd_loss="with_task") if table6 else msrd)
+
+
+# How a lifelong run trains (issue 42): ours, one of the authors' choices at a time for MSRD + BCD, an
+# experiment that keeps BCD's strategy rewards out of the policies, and the authors' whole training
+TRAININGS = {
+    "ours": lambda cfg: cfg,
+    "bcd_shared_adam": lambda cfg: replace(cfg, msrd=replace(cfg.msrd, bcd_optimiser="shared", adam_state="per_round")),
+    "bcd_with_task": lambda cfg: replace(cfg, msrd=replace(cfg.msrd, bcd_loss="with_task")),
+    "policy_on_task": lambda cfg: replace(cfg, msrd=replace(cfg.msrd, policy_reward="task")),
+    "authors": lambda cfg: _authors(cfg, table6=False),
+    "authors_table6": lambda cfg: _authors(cfg, table6=True),
+}
+
+
+def with_training(cfg: FlairConfig, training: str) -> FlairConfig:
+    """``cfg`` trained as ``training`` names (a key of ``TRAININGS``)."""
+    if training not in TRAININGS:
+        raise ValueError(f"training: expected one of {', '.join(TRAININGS)}, got {training!r}")
+    return TRAININGS[training](cfg)
 
 
 PROFILE = "profile"  # lifelong(max_demos=PROFILE): the profile's Lifelong.max_demos (Scalability's for that set)
 
 
 def _lifelong_run(domain: str, profile: str, bcd: bool, demos: str, max_demos: int | None | str, seed: int | None,
-                  comparison: bool = False, kl: str = "ours"):
+                  comparison: bool = False, kl: str = "ours", training: str = "ours"):
     p = get_profile(profile)
     seed = p.seed if seed is None else seed
     ds = load_demos(domain, demos, profile)
     if max_demos == PROFILE:
         max_demos = p.scalability.max_demos if demos == "scalability" else p.lifelong.max_demos
     order = arrival_order(ds.n_demonstrations, seed)[:max_demos]
-    cfg = config_from_profile(domain, profile, bcd, comparison, scalability=demos == "scalability", kl=kl)
+    cfg = config_from_profile(domain, profile, bcd, comparison, scalability=demos == "scalability", kl=kl,
+                              training=training)
     key = lifelong_key(domain, ds, order, cfg, seed)
     return ds, order, cfg, seed, key, cache_dir() / "lifelong" / f"{key}.pt"
 
 
 def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", progress: bool = True,
              max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False,
-             kl: str = "ours") -> Flair:
+             kl: str = "ours", training: str = "ours") -> Flair:
     """FLAIR at ``profile`` on a domain's demonstrations in the seeded order (``seed``: default the
     profile's; it also seeds every strategy's AIRL), its first ``max_demos`` arrivals (None: all;
     default the profile's ``Lifelong.max_demos``), with the comparison's settings when ``comparison``
     (``config_from_profile``), checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt`` (``lifelong_key``;
-    a finished run loads at once); ``kl``: the decision's estimator (``config_from_profile``)."""
-    ds, order, cfg, seed, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl)
+    a finished run loads at once); ``kl``: the decision's estimator, ``training`` how it trains
+    (``config_from_profile``)."""
+    ds, order, cfg, seed, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl,
+                                                  training)
     note_use("lifelong", key)
     return run(domain, ds, order, cfg, seed, checkpoint=ck, progress=progress)
 
 
 def lifelong_checkpoint(domain: str, profile: str, bcd: bool = True, demos: str = "diayn",
                         max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False,
-                        kl: str = "ours"):
+                        kl: str = "ours", training: str = "ours"):
     """The cache key of ``lifelong`` with these arguments and the path of its checkpoint."""
-    *_, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl)
+    *_, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl, training)
     return key, ck
 
 
 def lifelong_finished(domain: str, profile: str, bcd: bool = True, demos: str = "diayn",
                       max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False,
-                      kl: str = "ours") -> bool:
+                      kl: str = "ours", training: str = "ours") -> bool:
     """Whether ``lifelong`` with these arguments would only load (its checkpoint holds every arrival)."""
-    _, order, _, _, _, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl)
+    _, order, _, _, _, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl, training)
     state = load_checkpoint(ck)
     return state is not None and len(state["learner"]["records"]) == len(order)

@@ -39,7 +39,8 @@ def current_version(kind: str) -> int:
                 "scratch": user_study.SCRATCH_VERSION, "tt_airl": robot_airl.TT_AIRL_VERSION,
                 "baseline": baselines.BASELINE_VERSION, "infogail": infogail.INFOGAIL_VERSION,
                 "selection": SELECTION_VERSION, "figure9_cases": figure9.CASES_VERSION,
-                "table6_known_weights": table6.KNOWN_WEIGHTS_VERSION, "table2_search": table2.SEARCH_VERSION,
+                "table6_known_weights": table6.KNOWN_WEIGHTS_VERSION, "table6_fall": table6.FALL_VERSION,
+                "table2_search": table2.SEARCH_VERSION,
                 **{f"set-{w}": v for w, v in diayn.SET_VERSIONS.items()}}
     if kind not in versions:
         raise KeyError(f"unknown artefact kind {kind!r}; expected one of {sorted(versions)}")

@@ -2,7 +2,8 @@
 
 Discriminator:  D(s, a, s') = exp f / (exp f + pi(a|s)),   f(s, s') = r(s) + gamma_D h(s') - h(s),
 so its logit is ``f - log pi(a|s)``, with ``log pi`` from the *current* policy for expert and policy
-samples alike. r and h are 2 x 32 ReLU MLPs. The known pitfalls, and what we do:
+samples alike (``logp="behaviour"``: a buffered sample's from the policy that took it, the authors'
+choice). r and h are 2 x 32 ReLU MLPs. The known pitfalls, and what we do:
 
 - **gamma_D = 1**, as the original code (shaping telescopes within an episode);
 - **the last next-state**: our episodes are fixed-horizon and the engine records s_H, so f at the
@@ -17,12 +18,13 @@ Policy samples for the discriminator come half from the current iteration and ha
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
 from torch import nn
 
+from flair_lib.base.cache import variant
 from flair_lib.base.seeding import rng, seed_sequence, torch_generator
 from flair_lib.rl.policies import GaussianMLPPolicy, mlp
 from flair_lib.rl.trpo import TRPO, TRPOConfig
@@ -52,10 +54,25 @@ class AIRLConfig:
     # alone; FLAIR's new strategies train their strategy reward r_S with MSRD's L2 (the authors' code)
     reward_l2: float = 0.0
     trpo: TRPOConfig = field(default_factory=TRPOConfig)
+    # log pi(a|s) of a fusion-buffer sample in the logit: "current" (ours, the AIRL paper's D) or "behaviour",
+    # the policy's that took it, stored with it (the authors' ``imitation_learning.py`` 30–31, 47)
+    logp: str = variant("current")
 
     def __post_init__(self):
         if self.policy_reward not in ("r", "r_next", "logit"):
             raise ValueError(f"policy_reward: expected 'r', 'r_next' or 'logit', got {self.policy_reward!r}")
+        if self.logp not in ("current", "behaviour"):
+            raise ValueError(f"logp: expected 'current' or 'behaviour', got {self.logp!r}")
+
+    @classmethod
+    def authors(cls, **changes) -> AIRLConfig:
+        """AIRL as the authors' IP code trains a new strategy: the discriminator at 1e-3
+        (``inverse_rl/algos/irl_batch_polopt.py`` 54), behaviour log-probabilities, rllab's TRPO."""
+        return replace(cls().as_authors(), **changes)
+
+    def as_authors(self) -> AIRLConfig:
+        """This config with the authors' choices of ``authors`` (its budgets, sizes and other settings kept)."""
+        return replace(self, disc_lr=1e-3, logp="behaviour", trpo=self.trpo.as_authors())
 
 
 class StateReward(nn.Module):
@@ -86,18 +103,23 @@ class AIRLDiscriminator(nn.Module):
 
 
 class FusionBuffer:
-    """Past policy transitions: up to ``capacity`` trajectories, ``steps`` random steps of each."""
+    """Past policy transitions: up to ``capacity`` trajectories, ``steps`` random steps of each; with
+    ``logp``, also each step's log pi(a|s) under the policy that took it (the authors' behaviour log-probabilities)."""
 
-    def __init__(self, capacity: int, steps: int, obs_dim: int, act_dim: int):
+    def __init__(self, capacity: int, steps: int, obs_dim: int, act_dim: int, logp: bool = False):
         self.capacity, self.steps = capacity, steps
         n = capacity * steps
         self.s = np.zeros((n, obs_dim), np.float32)
         self.a = np.zeros((n, act_dim), np.float32)
         self.s2 = np.zeros((n, obs_dim), np.float32)
+        self.lp = np.zeros(n, np.float32) if logp else None
         self.size = 0  # transitions stored
         self.cursor = 0
 
-    def add(self, states: np.ndarray, actions: np.ndarray, r: np.random.Generator) -> None:
+    def add(self, states: np.ndarray, actions: np.ndarray, r: np.random.Generator,
+            policy: GaussianMLPPolicy | None = None) -> None:
+        """Keep ``steps`` random steps of each trajectory, states (n, H + 1, d), actions (n, H, a); a buffer with
+        ``logp`` needs the ``policy`` that took them."""
         n, h = actions.shape[:2]
         k = min(self.steps, h)
         t = np.stack([r.choice(h, size=k, replace=False) for _ in range(n)])  # (n, k)
@@ -107,31 +129,60 @@ class FusionBuffer:
         m = block[0].shape[0]
         idx = (self.cursor + np.arange(m)) % len(self.s)
         self.s[idx], self.a[idx], self.s2[idx] = block
+        if self.lp is not None:
+            if policy is None:
+                raise ValueError("FusionBuffer.add: a buffer that keeps log-probabilities needs the policy that acted")
+            with torch.no_grad():
+                self.lp[idx] = policy.log_prob(torch.as_tensor(block[0], dtype=torch.float32),
+                                               torch.as_tensor(block[1], dtype=torch.float32)).numpy()
         self.cursor = int((self.cursor + m) % len(self.s))
         self.size = int(min(self.size + m, len(self.s)))
 
     def sample(self, n: int, r: np.random.Generator):
+        """``n`` stored transitions at random: (s, a, s', log pi at the time, or None without ``logp``)."""
         i = r.integers(0, self.size, size=n)
-        return self.s[i], self.a[i], self.s2[i]
+        return self.s[i], self.a[i], self.s2[i], (None if self.lp is None else self.lp[i])
 
     def state(self) -> dict:
-        return {"s": torch.from_numpy(self.s[: self.size].copy()), "a": torch.from_numpy(self.a[: self.size].copy()),
-                "s2": torch.from_numpy(self.s2[: self.size].copy()), "cursor": self.cursor,
-                "capacity": self.capacity, "steps": self.steps}
+        st = {"s": torch.from_numpy(self.s[: self.size].copy()), "a": torch.from_numpy(self.a[: self.size].copy()),
+              "s2": torch.from_numpy(self.s2[: self.size].copy()), "cursor": self.cursor,
+              "capacity": self.capacity, "steps": self.steps}
+        if self.lp is not None:
+            st["lp"] = torch.from_numpy(self.lp[: self.size].copy())
+        return st
 
     def load_state(self, st: dict) -> None:
         """Restore a ``state()``, with its capacity and steps (a strategy's buffer comes from its AIRL,
         whose sizes may differ from MSRD's; states saved before they were recorded keep this buffer's)."""
         if "capacity" in st and (st["capacity"], st["steps"]) != (self.capacity, self.steps):
-            self.__init__(int(st["capacity"]), int(st["steps"]), self.s.shape[1], self.a.shape[1])
+            self.__init__(int(st["capacity"]), int(st["steps"]), self.s.shape[1], self.a.shape[1],
+                          self.lp is not None)
+        if self.lp is not None and "lp" not in st:
+            raise ValueError("FusionBuffer.load_state: this buffer keeps behaviour log-probabilities (logp="
+                             "'behaviour') but the saved one has none; train it again under the same setting")
         n = st["s"].shape[0]
         self.s[:n], self.a[:n], self.s2[:n] = st["s"].numpy(), st["a"].numpy(), st["s2"].numpy()
+        if self.lp is not None:
+            self.lp[:n] = st["lp"].numpy()
         self.size, self.cursor = n, int(st["cursor"])
 
     def tensors(self) -> tuple[dict[str, torch.Tensor], int]:
-        """``({"s", "a", "s2"}, cursor)``: the stored transitions, for a cache entry."""
+        """``({"s", "a", "s2"[, "lp"]}, cursor)``: the stored transitions, for a cache entry."""
         st = self.state()
-        return {k: st[k] for k in ("s", "a", "s2")}, int(st["cursor"])
+        return {k: st[k] for k in ("s", "a", "s2", "lp") if k in st}, int(st["cursor"])
+
+
+def policy_logp(policy: GaussianMLPPolicy, s: torch.Tensor, a: torch.Tensor, n_current: int,
+                buffered: np.ndarray | None) -> torch.Tensor:
+    """log pi(a|s) of a discriminator batch whose last ``len(buffered)`` rows come from a fusion buffer: the
+    current policy's for every row, or, with ``buffered`` (the behaviour log-probabilities), the stored ones for
+    those rows (the rows before them, expert and this iteration's samples, are scored by the current policy,
+    which is this iteration's behaviour policy)."""
+    with torch.no_grad():
+        if buffered is None:
+            return policy.log_prob(s, a)
+        head = policy.log_prob(s[:n_current], a[:n_current])
+        return torch.cat([head, torch.as_tensor(buffered, dtype=head.dtype)])
 
 
 def expert_transitions(states: np.ndarray, actions: np.ndarray):
@@ -155,7 +206,7 @@ class AIRL:
         self.trpo = TRPO(self.policy, cfg.trpo, generator=torch_generator(seed, "airl-value"))
         self.disc = AIRLDiscriminator(obs_dim, cfg, torch_generator(seed, "airl-disc"))
         self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=cfg.disc_lr)
-        self.fusion = FusionBuffer(cfg.fusion_size, cfg.fusion_steps, obs_dim, act_dim)
+        self.fusion = FusionBuffer(cfg.fusion_size, cfg.fusion_steps, obs_dim, act_dim, cfg.logp == "behaviour")
 
     @torch.no_grad()
     def reward(self, states: np.ndarray) -> np.ndarray:
@@ -170,15 +221,15 @@ class AIRL:
         n_cur = b if self.fusion.size == 0 else b // 2
         ci, ct = r.integers(0, traj.n, size=n_cur), r.integers(0, traj.actions.shape[1], size=n_cur)
         ps, pa, ps2 = traj.states[ci, ct], traj.actions[ci, ct], traj.states[ci, ct + 1]
+        flp = None
         if n_cur < b:
-            fs, fa, fs2 = self.fusion.sample(b - n_cur, r)
+            fs, fa, fs2, flp = self.fusion.sample(b - n_cur, r)
             ps, pa, ps2 = np.concatenate([ps, fs]), np.concatenate([pa, fa]), np.concatenate([ps2, fs2])
         s = torch.as_tensor(np.concatenate([es, ps]))
         a = torch.as_tensor(np.concatenate([ea, pa]))
         s2 = torch.as_tensor(np.concatenate([es2, ps2]))
         labels = torch.cat([torch.ones(b), torch.zeros(b)])
-        with torch.no_grad():
-            logp = self.policy.log_prob(s, a)
+        logp = policy_logp(self.policy, s, a, b + n_cur, flp)
         r_s = self.disc.reward(s)
         logits = r_s + self.disc.gamma_d * self.disc.shaping(s2) - self.disc.shaping(s) - logp
         loss = nn.functional.binary_cross_entropy_with_logits(logits, labels)
@@ -203,7 +254,7 @@ class AIRL:
         traj = rollout(self.domain, self.policy, cfg.episodes_per_iteration, seed_sequence(self.seed, "airl-roll", i))
         r = rng(self.seed, "airl-disc", i)
         losses, accs = zip(*(self._disc_step(traj, r) for _ in range(cfg.disc_updates)), strict=True)
-        self.fusion.add(traj.states, traj.actions, r)
+        self.fusion.add(traj.states, traj.actions, r, self.policy)
         learned = self.reward(traj.observations)  # (N, H): r(s_t)
         policy_reward = {"r": lambda: learned, "r_next": lambda: self.reward(traj.next_observations),
                          "logit": lambda: self._logit_reward(traj)}[cfg.policy_reward]()

@@ -19,19 +19,30 @@ every strategy j:
 3. one TRPO step of policy j on ``r_T + r_S_j``.
 
 ``bcd=False`` gives the ablation of Table 6.
+
+**The authors' training, as options** (``MSRDConfig.authors()``; each a ``cache.variant``, so ours keeps its
+keys): ``bcd_optimiser="shared"``, BCD's steps through the discriminator's own Adam at ``bcd_lr``, as one TF1
+``AdamOptimizer`` builds both steps in ``inverse_rl/models/dmsrd.py`` 152–167 (its moments and bias
+correction shared, the BCD step scaled by the discriminator's gradients); ``adam_state="per_round"``, every
+Adam rebuilt at each round, as their model is rebuilt at every arrival; ``bcd_others="one"``, one random other
+demonstration per BCD step (``dmsrd.py`` 286–291) instead of all of them; ``bcd_loss="with_task"``, the Table 6
+script's loss with the (stopped) task reward inside both exponentials (``dmsrd_ablation.py`` 139);
+``logp="behaviour"``, a buffered sample's log pi from the policy that generated it (``imitation_learning.py``
+30–31, 47), not the current one.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
 from torch import nn
 
+from flair_lib.base.cache import variant
 from flair_lib.base.seeding import rng, seed_sequence, torch_generator
-from flair_lib.irl.airl import AIRL, FusionBuffer, StateReward
+from flair_lib.irl.airl import AIRL, FusionBuffer, StateReward, policy_logp
 from flair_lib.rl.policies import GaussianMLPPolicy, MixturePolicy
 from flair_lib.rl.trpo import TRPO, TRPOConfig
 from flair_lib.sim.rollout import rollout
@@ -60,10 +71,37 @@ class MSRDConfig:
     fusion_size: int = 10000  # trajectories per strategy (a strategy from AIRL brings its own)
     fusion_steps: int = 100
     trpo: TRPOConfig = field(default_factory=TRPOConfig)
+    # the authors' choices beside ours (module docstring): each default is ours, the other value theirs
+    bcd_optimiser: str = variant("own")  # "own": a separate Adam for BCD; "shared": the discriminator's
+    adam_state: str = variant("kept")  # "kept" for the whole run; "per_round": rebuilt at every round
+    bcd_others: str = variant("all")  # "all" other demonstrations every BCD step; "one" drawn at random
+    bcd_loss: str = variant("strategy")  # "strategy": r_S_j only (the paper's Lemma 1); "with_task": + r_T
+    logp: str = variant("current")  # log pi of a buffered sample: "current" policy or "behaviour" (stored)
+    # what policy j is trained on: "combined", r_T + r_S_j (the paper's, and the authors'), or "task", r_T alone
+    # (neither's: an experiment that keeps BCD's r_S_j out of the policies, Table 6's fall)
+    policy_reward: str = variant("combined")
 
     def __post_init__(self):
-        if self.l2 not in ("sum", "mean"):
-            raise ValueError(f"l2: expected 'sum' or 'mean', got {self.l2!r}")
+        for name, allowed in OPTIONS.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name}: expected one of {allowed}, got {getattr(self, name)!r}")
+
+    @classmethod
+    def authors(cls, **changes) -> MSRDConfig:
+        """MSRD + BCD as the authors' IP model trains (``inverse_rl/models/dmsrd.py``): the shared Adam rebuilt
+        every round, one other demonstration per BCD step, behaviour log-probabilities, rllab's TRPO; the
+        discriminator's 1e-3 and BCD's lr / 10 are already ours. Table 6's loss is ``bcd_loss="with_task"``."""
+        return replace(cls().as_authors(), **changes)
+
+    def as_authors(self) -> MSRDConfig:
+        """This config with the authors' choices of ``authors`` (its budgets, sizes and ``bcd`` kept)."""
+        return replace(self, bcd_optimiser="shared", adam_state="per_round", bcd_others="one", logp="behaviour",
+                       trpo=self.trpo.as_authors())
+
+
+OPTIONS = {"l2": ("sum", "mean"), "bcd_optimiser": ("own", "shared"), "adam_state": ("kept", "per_round"),
+           "bcd_others": ("all", "one"), "bcd_loss": ("strategy", "with_task"), "logp": ("current", "behaviour"),
+           "policy_reward": ("combined", "task")}
 
 
 class MSRD:
@@ -93,22 +131,39 @@ class MSRD:
         """Strategy K: ``policy`` with its AIRL's reward (as r_S), shaping net, value baseline and
         fusion buffer; fresh nets (from the seed) without ``airl``."""
         j, cfg = len(self.policies), self.cfg
-        self.policies.append(policy)
         if airl is not None:
             rs, h, fusion = airl.disc.reward, airl.disc.shaping, airl.fusion
         else:
             rs = StateReward(self.obs_dim, cfg.reward_hidden, torch_generator(self.seed, "msrd-strategy", j))
             h = StateReward(self.obs_dim, cfg.reward_hidden, torch_generator(self.seed, "msrd-shaping", j))
-            fusion = FusionBuffer(cfg.fusion_size, cfg.fusion_steps, self.obs_dim, self.act_dim)
+            fusion = FusionBuffer(cfg.fusion_size, cfg.fusion_steps, self.obs_dim, self.act_dim,
+                                  cfg.logp == "behaviour")
+        if (fusion.lp is not None) != (cfg.logp == "behaviour"):
+            raise ValueError(f"MSRDConfig.logp is {cfg.logp!r} but strategy {j}'s fusion buffer (from its AIRL) "
+                             f"{'keeps' if fusion.lp is not None else 'has no'} behaviour log-probabilities: "
+                             "train the AIRL with the same logp")
+        self.policies.append(policy)
         self.strategy.append(rs)
         self.shaping.append(h)
         self.fusion.append(fusion)
-        self.strategy_opt.append(torch.optim.Adam([*rs.parameters(), *h.parameters()], lr=cfg.strategy_lr))
+        self.strategy_opt.append(self._adam(j))
         self.bcd_opt.append(torch.optim.Adam(rs.parameters(), lr=cfg.bcd_lr))
         trpo = TRPO(policy, cfg.trpo, generator=torch_generator(self.seed, "msrd-value", j))
         if airl is not None:
             trpo.value.load_state_dict(airl.trpo.value.state_dict())
         self.trpo.append(trpo)
+
+    def _adam(self, j: int) -> torch.optim.Adam:
+        """Strategy j's discriminator Adam (r_S_j and h_j); with ``bcd_optimiser="shared"`` BCD steps through it too."""
+        nets = [*self.strategy[j].parameters(), *self.shaping[j].parameters()]
+        return torch.optim.Adam(nets, lr=self.cfg.strategy_lr)
+
+    def _fresh_optimisers(self) -> None:
+        """Every Adam rebuilt with no moments (``adam_state="per_round"``: the authors' model is rebuilt at each
+        arrival, its optimiser with it)."""
+        self.task_opt = torch.optim.Adam(self.task.parameters(), lr=self.cfg.task_lr)
+        self.strategy_opt = [self._adam(j) for j in range(len(self.policies))]
+        self.bcd_opt = [torch.optim.Adam(rs.parameters(), lr=self.cfg.bcd_lr) for rs in self.strategy]
 
     def set_demonstrations(self, demos: list[tuple[np.ndarray, np.ndarray]], weights: np.ndarray,
                            pure: list[int]) -> None:
@@ -149,14 +204,14 @@ class MSRD:
         n_cur = b if fusion.size == 0 else b // 2
         pi, pt = r.integers(0, traj.n, size=n_cur), r.integers(0, traj.actions.shape[1], size=n_cur)
         ps, pa, ps2 = traj.states[pi, pt], traj.actions[pi, pt], traj.states[pi, pt + 1]
+        flp = None
         if n_cur < b:
-            fs, fa, fs2 = fusion.sample(b - n_cur, r)
+            fs, fa, fs2, flp = fusion.sample(b - n_cur, r)
             ps, pa, ps2 = np.concatenate([ps, fs]), np.concatenate([pa, fa]), np.concatenate([ps2, fs2])
         s = torch.as_tensor(np.concatenate([es[ei, et], ps]), dtype=torch.float32)
         s2 = torch.as_tensor(np.concatenate([es[ei, et + 1], ps2]), dtype=torch.float32)
         a = torch.as_tensor(np.concatenate([ea[ei, et], pa]), dtype=torch.float32)
-        with torch.no_grad():
-            logp = self.policies[j].log_prob(s, a)
+        logp = policy_logp(self.policies[j], s, a, b + n_cur, flp)
         r_t, r_s = self.task(s), self.strategy[j](s)
         logits = r_t + r_s + cfg.gamma_d * self.shaping[j](s2) - self.shaping[j](s) - logp
         labels = torch.cat([torch.ones(b), torch.zeros(b)])
@@ -167,25 +222,46 @@ class MSRD:
         self.strategy_opt[j].step()
         return float(((logits > 0).float() == labels).float().mean())
 
+    def _mean_rewards(self, j: int, tau: torch.Tensor, grad: bool) -> torch.Tensor:
+        """mean_t r_S_j(tau), plus the stopped mean_t r_T(tau) under ``bcd_loss="with_task"``."""
+        r_s = self.strategy[j](tau).mean() if grad else self.strategy[j](tau).mean().detach()
+        if self.cfg.bcd_loss == "with_task":
+            r_s = r_s + self.task(tau).mean().detach()
+        return r_s
+
     def _bcd(self, j: int, r: np.random.Generator) -> float:
-        """Lemma 1 on strategy j's reward against every other demonstration."""
+        """Lemma 1 on strategy j's reward against the other demonstrations (all, or one at random per step)."""
+        cfg = self.cfg
         others = [i for i in range(len(self.demos)) if i != self.pure[j]]
-        if not others or self.cfg.bcd_steps < 1:
+        if not others or cfg.bcd_steps < 1:
             return 0.0
+        # "shared": the discriminator's Adam at BCD's step size, as the authors' one TF1 optimiser fed lr / 10
+        opt = self.strategy_opt[j] if cfg.bcd_optimiser == "shared" else self.bcd_opt[j]
         pure_states = self.demos[self.pure[j]][0]
-        for _ in range(self.cfg.bcd_steps):
+        for _ in range(cfg.bcd_steps):
             tau_j = torch.as_tensor(pure_states[r.integers(0, len(pure_states))], dtype=torch.float32)
             with torch.no_grad():
-                anchor = torch.exp(self.strategy[j](tau_j).mean())
+                anchor = torch.exp(self._mean_rewards(j, tau_j, grad=False))
+            step = others if cfg.bcd_others == "all" else [others[r.integers(0, len(others))]]
             loss = torch.tensor(0.0)
-            for i in others:
+            for i in step:
                 st = self.demos[i][0]
                 tau_i = torch.as_tensor(st[r.integers(0, len(st))], dtype=torch.float32)
-                loss = loss + (torch.exp(self.strategy[j](tau_i).mean()) - self.weights[i, j] * anchor) ** 2
-            self.bcd_opt[j].zero_grad()
+                loss = loss + (torch.exp(self._mean_rewards(j, tau_i, grad=True)) - self.weights[i, j] * anchor) ** 2
+            opt.zero_grad()
             loss.backward()
-            self.bcd_opt[j].step()
+            self._step(opt, cfg.bcd_lr)
         return float(loss.item())
+
+    @staticmethod
+    def _step(opt: torch.optim.Optimizer, lr: float) -> None:
+        """One step of ``opt`` at ``lr``, its own step size restored after."""
+        kept = [g["lr"] for g in opt.param_groups]
+        for g in opt.param_groups:
+            g["lr"] = lr
+        opt.step()
+        for g, v in zip(opt.param_groups, kept, strict=True):
+            g["lr"] = v
 
     def iteration(self, i: int, tag: int = 0) -> dict[str, float]:
         """One MSRD + BCD iteration over every strategy; ``tag`` names the round (the lifelong loop:
@@ -200,10 +276,11 @@ class MSRD:
             traj = everyone.episodes(slice(j * e, (j + 1) * e))
             r = rng(self.seed, "msrd-disc", tag, i, j)
             accs += [self._disc_step(j, traj, r) for _ in range(cfg.disc_updates)]
-            self.fusion[j].add(traj.states, traj.actions, r)
+            self.fusion[j].add(traj.states, traj.actions, r, self.policies[j])
             if cfg.bcd:
                 bcd.append(self._bcd(j, r))
-            self.trpo[j].update(traj.states, traj.actions, self.rewards(traj.observations, j),
+            paid = self.rewards(traj.observations, None if cfg.policy_reward == "task" else j)
+            self.trpo[j].update(traj.states, traj.actions, paid,
                                 generator=torch_generator(self.seed, "msrd-v", tag, i, j))
             returns.append(float(traj.returns.mean()))
         self.task_opt.step()  # once per iteration, with the gradient summed over all steps and strategies
@@ -215,6 +292,8 @@ class MSRD:
         """Iterations ``start`` to ``iterations - 1`` of round ``tag``; ``after(done)`` follows every
         ``every``-th but the last, where a caller checkpoints (``state()``) to resume from ``done``."""
         out = []
+        if start == 0 and self.cfg.adam_state == "per_round":
+            self._fresh_optimisers()
         for i in range(start, iterations):
             out.append(self.iteration(i, tag))
             if after is not None and (i + 1) % every == 0 and i + 1 < iterations:

@@ -53,7 +53,11 @@ class TRPOConfig:
         """rllab's TRPO as the authors' IP code ran it (``inverse_rl/algos/irl_batch_polopt.py`` 34–38: GAE
         lambda 1, centred advantages; rllab's ``ConjugateGradientOptimizer``: damping (reg_coeff) 1e-5, 15
         backtracks of 0.8; ``LinearFeatureBaseline``, ``algos/dmsrd_algo.py`` 169)."""
-        return replace(cls(gae_lambda=1.0, cg_damping=1e-5, backtrack_iters=15, baseline="linear"), **changes)
+        return replace(cls().as_authors(), **changes)
+
+    def as_authors(self) -> TRPOConfig:
+        """This config with rllab's choices of ``authors`` (its other settings kept)."""
+        return replace(self, gae_lambda=1.0, cg_damping=1e-5, backtrack_iters=15, baseline="linear")
 
 
 class LinearBaseline(nn.Module):

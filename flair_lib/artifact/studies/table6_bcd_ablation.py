@@ -31,13 +31,14 @@ TIMING = ("*.wall_s", "known_weights.*.wall_s")  # wall-clock values: they diffe
 
 @dataclass(frozen=True)
 class Run:
-    """One lifelong run Table 6 scores in both arms: its domain, demonstrations, short name and the KL its
-    decisions use (``divergence.ESTIMATORS``)."""
+    """One lifelong run Table 6 scores in both arms: its domain, demonstrations, short name, the KL its
+    decisions use (``divergence.ESTIMATORS``) and how it trains (``experiments.TRAININGS``)."""
 
     domain: str
     demos: str
     short: str
     kl: str = "ours"
+    training: str = "ours"
 
     @property
     def title(self) -> str:
@@ -45,14 +46,16 @@ class Run:
         from flair_lib.artifact.display import title
 
         extra = [x for x, on in (("the authors' demonstrations", self.demos == "reference"),
-                                 ("deciding by the authors' KL", self.kl != "ours")) if on]
+                                 ("deciding by the authors' KL", self.kl != "ours"),
+                                 ("trained as the authors' Table 6 script", self.training == "authors_table6")) if on]
         return ", ".join([title(self.domain), *extra])
 
 
 # ours in every domain, the IP loop deciding by the authors' IP KL, and the authors' Lunar Lander set
 RUNS = [Run("inverted_pendulum", "diayn", "ip"), Run("lunar_lander", "diayn", "ll"),
         Run("bipedal_walker", "diayn", "bw"), Run("lunar_lander", "reference", "ll_reference"),
-        Run("inverted_pendulum", "diayn", "ip_kl_authors", kl="authors_ip")]
+        Run("inverted_pendulum", "diayn", "ip_kl_authors", kl="authors_ip"),
+        Run("inverted_pendulum", "diayn", "ip_training_authors", training="authors_table6")]
 ARMS = {True: "with_bcd", False: "without_bcd"}
 IP = "inverted_pendulum"  # the known-weights check's domain
 PER_DEMO = ["run", "arm", "position", "demo", "pure", "weights", "return", "log_likelihood", "kl"]
@@ -95,7 +98,7 @@ def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations
     """MSRD (``cfg``) for ``iterations`` on fresh strategy nets over copies of ``skills`` (K), with
     ``demos`` (n) of known weights ``w`` (n, K), the first K pure; resumes from ``checkpoint`` (saved
     every ``CHECK_EVERY`` iterations). Returns Equation 3's cosine distance per strategy from r_S
-    (``r_S``, K) and from r_T + r_S (``r_T + r_S``, K), and ``wall_s``."""
+    (``r_S``, K) and from r_T + r_S (``r_T + r_S``, K), ``wall_s`` and the trained ``policies``."""
     d, base = get_domain(domain), len(skills)
     pols = [copy.deepcopy(p) for p in skills]
     m = MSRD(domain, d.obs_dim, d.act_dim, cfg, seed)
@@ -118,7 +121,7 @@ def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations
                                          "msrd": m.state(), "policies": [p.state_dict() for p in pols]})
 
     m.train(iterations, start=done, after=save, every=CHECK_EVERY)
-    out = {"wall_s": time.perf_counter() - t0}
+    out = {"wall_s": time.perf_counter() - t0, "policies": pols}
     for name, combined in (("r_S", False), ("r_T + r_S", True)):
         means = np.stack([m.strategy_rewards(s[:, :-1], combined).mean(axis=(1, 2)) for s, _ in demos], 1)
         out[name] = metrics.strategy_cosine_distances(w, metrics.predicted_weights(means))
@@ -162,6 +165,67 @@ def known_weights_check(P: Profile, domain: str = IP) -> tuple[pd.DataFrame, dic
     return pd.DataFrame(rows).set_index("arm"), info
 
 
+# Why BCD made an IP strategy fall (issue 42): the known-weights check's MSRD under each way of training it, every
+# strategy's policy then scored on its own pure demonstration. (training of experiments.TRAININGS, BCD on?)
+FALL_ARMS = {"without_bcd": ("ours", False), "with_bcd": ("ours", True), "bcd_shared_adam": ("bcd_shared_adam", True),
+             "bcd_with_task": ("bcd_with_task", True), "policy_on_task": ("policy_on_task", True),
+             "authors_table6": ("authors_table6", True)}
+FALL_VERSION = 1
+
+
+def _fall_cfg(P: Profile, arm: str):
+    training, bcd = FALL_ARMS[arm]
+    return replace(experiments.config_from_profile(IP, P.name, training=training).msrd, bcd=bcd)
+
+
+def fall_key(P: Profile, arm: str, iterations: int, inputs) -> str:
+    """The key of one arm of the fall probe: its MSRD settings, iterations, seed and inputs' content."""
+    skills, demos, w = inputs
+    return artefact_key("table6_fall", FALL_VERSION,
+                        {"msrd": _fall_cfg(P, arm), "iterations": iterations, "seed": P.seed,
+                         "episodes": P.lifelong.eval_episodes, "msrd_version": MSRD_VERSION},
+                        [arrays_sha256(w, *[a for pair in demos for a in pair]),
+                         tensors_sha256({str(k): p.state_dict() for k, p in enumerate(skills)})])
+
+
+def fall_arm(P: Profile, arm: str, iterations: int, inputs=None) -> pd.DataFrame:
+    """One arm of the fall probe on Inverted Pendulum (cached, kind ``table6_fall``): the known-weights check's
+    strategies and demonstrations (``check_inputs``), MSRD for ``iterations`` as ``FALL_ARMS[arm]`` trains it
+    (0: the skills as they came), then each strategy's policy on its own pure demonstration. Rows: strategy;
+    columns: return and KL (``eval_episodes`` rollouts, the same starts in every arm), log-likelihood of the
+    demonstration, and Equation 3's cosine distance from r_S."""
+    inputs = check_inputs(P, IP) if inputs is None else inputs
+    skills, demos, w = inputs
+    seed = int_seed(P.seed, "table6-known-weights")
+
+    def build(work):
+        out = known_weights_arm(IP, _fall_cfg(P, arm), *inputs, iterations, seed, checkpoint=work / "msrd.pt")
+        cols = {"return": [], "kl": [], "log_likelihood": []}
+        for k, pol in enumerate(out["policies"]):
+            states, actions = demos[k]
+            ret, kl = metrics.policy_return_and_kl(IP, pol, states, P.lifelong.eval_episodes,
+                                                   int_seed(P.seed, "table6-fall", k))
+            cols["return"].append(ret), cols["kl"].append(kl)
+            cols["log_likelihood"].append(metrics.log_likelihood([pol], np.ones(1), states, actions))
+        cols["cosine_distance"] = list(out["r_S"])
+        tensors = {k: torch.as_tensor(v, dtype=torch.float64) for k, v in cols.items()}
+        return {"fall": tensors}, {"wall_s": out["wall_s"]}
+
+    tensors, meta, _ = load_or_build(Entry("table6_fall", fall_key(P, arm, iterations, inputs)), build)
+    df = pd.DataFrame({k: v.numpy() for k, v in tensors["fall"].items()}).rename_axis("strategy")
+    return df.assign(arm=arm, iterations=iterations, wall_s=float(meta["wall_s"]))
+
+
+def fall_probe(P: Profile, arms=tuple(FALL_ARMS), iterations=None) -> pd.DataFrame:
+    """``fall_arm`` of every arm at every budget (``iterations``, default the profile's ``check_iterations``), and
+    the strategies untrained; tidy: one row per arm, budget and strategy."""
+    inputs = check_inputs(P, IP)
+    budgets = (P.lifelong.check_iterations,) if iterations is None else tuple(iterations)
+    frames = [fall_arm(P, "without_bcd", 0, inputs).assign(arm="untrained")]
+    frames += [fall_arm(P, a, n, inputs) for n in budgets for a in arms]
+    return pd.concat(frames).reset_index()
+
+
 def _task(profile: str, bcd: bool, run: str | None) -> None:
     """One of Table 6's trainings: the lifelong run ``run`` (a short name of ``RUNS``) in one arm, or
     (``run`` None) the known-weights check's arm."""
@@ -170,7 +234,7 @@ def _task(profile: str, bcd: bool, run: str | None) -> None:
         _known_weights(P, IP, bcd, check_inputs(P, IP))
         return
     r = next(r for r in RUNS if r.short == run)
-    experiments.lifelong(r.domain, profile, bcd=bcd, demos=r.demos, progress=False, kl=r.kl)
+    experiments.lifelong(r.domain, profile, bcd=bcd, demos=r.demos, progress=False, kl=r.kl, training=r.training)
 
 
 def prepare(P: Profile, runs: list[str]) -> None:
@@ -178,7 +242,8 @@ def prepare(P: Profile, runs: list[str]) -> None:
     both arms, then the known-weights check's two arms."""
     tasks = {f"FLAIR {r.short} {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": r.short}
              for r in RUNS if r.short in runs for bcd in ARMS
-             if not experiments.lifelong_finished(r.domain, P.name, bcd=bcd, demos=r.demos, kl=r.kl)}
+             if not experiments.lifelong_finished(r.domain, P.name, bcd=bcd, demos=r.demos, kl=r.kl,
+                                                  training=r.training)}
     inputs = check_inputs(P, IP)
     tasks.update({f"known weights {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": None} for bcd in ARMS
                   if not Entry("table6_known_weights", known_weights_key(P, IP, bcd, inputs)).exists()})
@@ -199,7 +264,7 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
         raise ValueError(f"parameter runs: expected some of {[r.short for r in RUNS]}, got {runs!r}")
     prepare(P, [r.short for r in chosen])
     learners, frames, scalars, floors = {}, [], [], []
-    for domain, demos, short, kl in ((r.domain, r.demos, r.short, r.kl) for r in chosen):
+    for domain, demos, short, kl, training in ((r.domain, r.demos, r.short, r.kl, r.training) for r in chosen):
         test = demo_sets.load(domain, "test_set", profile)
         floor = metrics.untrained_reward_correlations(test, P.lifelong.floor_nets, int_seed(P.seed, "floor", short))
         floors.append({"run": short, "untrained net 0": floor[0], "mean |r| of untrained nets": np.abs(floor).mean(),
@@ -207,7 +272,8 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
         res.log(f"{short}.task_reward_floor.first", float(floor[0]))
         res.log(f"{short}.task_reward_floor.mean_abs", float(np.abs(floor).mean()))
         for bcd, arm in ARMS.items():
-            lr = learners[short, arm] = experiments.lifelong(domain, profile, bcd=bcd, demos=demos, kl=kl)
+            lr = learners[short, arm] = experiments.lifelong(domain, profile, bcd=bcd, demos=demos, kl=kl,
+                                                             training=training)
             df, sc = metrics.evaluate_learner(lr, P.lifelong.eval_episodes, int_seed(P.seed, "table6", short), test,
                                               evaluations=metrics.evaluations_for(domain))
             frames.append(df.assign(run=short, arm=arm))
