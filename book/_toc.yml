@@ -29,6 +29,7 @@ parts:
       - file: notebooks/infogail_comparison
       - file: notebooks/figure8_scalability
       - file: notebooks/table6_bcd_ablation
+      - file: notebooks/table6_bcd_fall
       - file: notebooks/figure9_threshold_roc
   - caption: Table tennis (simulated)
     chapters:

@@ -70,7 +70,7 @@ FINGERPRINTS = {
         "1f3630968cf90ea723867a34c2f9e9bc5d56ab07a70d1e957669035342f6bb76"),
     "table6_known_weights": ("flair_lib.artifact.studies.table6_bcd_ablation.KNOWN_WEIGHTS_VERSION", 1,
         "8e90c8369fa8b6184a0c0e47590115776a042449a02c9097fa75be51d41e4a3c"),
-    "table6_fall": ("flair_lib.artifact.studies.table6_bcd_ablation.FALL_VERSION", 1,
+    "table6_fall": ("flair_lib.artifact.studies.table6_bcd_fall.FALL_VERSION", 1,
         "0edb0822d899c7ebd23558e7c3147abe95dda703f6a7be659462bd96152326b2"),
     "table2_search": ("flair_lib.artifact.studies.table2_mixture_optimisers.SEARCH_VERSION", 1,
         "eb1e5e71a032f971139c62015317949b18079a87a71ceb0159f3ae6ebbc9e15f"),
@@ -177,15 +177,15 @@ def test_table6_fall():
     from dataclasses import replace
 
     from flair_lib.artifact.profiles import get_profile
-    from flair_lib.artifact.studies import table6_bcd_ablation as t6
+    from flair_lib.artifact.studies import table6_bcd_fall as fall
 
     ds = _ip_demos()
     pols = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(k)) for k in range(2)]
     P = get_profile("smoke")
     P = replace(P, lifelong=replace(P.lifelong, eval_episodes=1))
     inputs = (pols, [ds.transitions([i]) for i in range(2)], np.eye(2))
-    df = t6.fall_arm(P, "authors_table6", 1, inputs)
-    check("table6_fall", t6.FALL_VERSION, cache.arrays_sha256(df[["return", "kl", "log_likelihood",
+    df = fall.fall_arm(P, "authors_table6", 1, inputs)
+    check("table6_fall", fall.FALL_VERSION, cache.arrays_sha256(df[["return", "kl", "log_likelihood",
                                                                   "cosine_distance"]].to_numpy()))
 
 

@@ -66,11 +66,11 @@ def test_resume_after_interruption_gives_the_same_record(tmp_path, monkeypatch):
     ck = tmp_path / "flair.pt"
     real, calls = flair.Flair.observe, {"n": 0}
 
-    def dies_on_third(self, *a):
+    def dies_on_third(self, *a, **k):
         calls["n"] += 1
         if calls["n"] == 3:
             raise KeyboardInterrupt
-        return real(self, *a)
+        return real(self, *a, **k)
 
     monkeypatch.setattr(flair.Flair, "observe", dies_on_third)
     with pytest.raises(KeyboardInterrupt):

@@ -187,9 +187,12 @@ def test_the_lifelong_trainings_change_only_what_they_name():
         assert (cfg.msrd.iterations, cfg.msrd.bcd, cfg.airl.iterations, cfg.airl.reward_l2) == (
             ours.msrd.iterations, ours.msrd.bcd, ours.airl.iterations, ours.airl.reward_l2)
         assert (cfg == ours) == (name == "ours")
-        assert (cfg.airl == ours.airl) == (not name.startswith("authors"))  # MSRD's arms share the AIRL strategies
+        assert (cfg.airl == ours.airl) == (not name.startswith("authors"))  # the other arms share AIRL strategies
     t6 = experiments.config_from_profile("inverted_pendulum", "quick", training="authors_table6")
     assert t6.msrd == replace(ours.msrd.as_authors(), bcd_loss="with_task") and t6.airl == ours.airl.as_authors()
+    assert (t6.new_mixture_weights, t6.msrd_after) == ("zero_first_round", "every")  # their IP code
+    ll = experiments.config_from_profile("lunar_lander", "quick", training="authors")
+    assert (ll.new_mixture_weights, ll.msrd_after, ll.msrd.bcd_loss) == ("chosen", "new_or_last", "strategy")
     assert experiments.run_tag("inverted_pendulum", training="bcd_with_task") == \
         "inverted_pendulum_training_bcd_with_task"
     with pytest.raises(ValueError, match="training"):
@@ -200,10 +203,14 @@ def test_the_fall_probes_arms_are_trainings_and_only_the_first_has_no_bcd():
     from flair_lib.artifact import experiments
     from flair_lib.artifact.profiles import get_profile
     from flair_lib.artifact.studies import table6_bcd_ablation as t6
+    from flair_lib.artifact.studies import table6_bcd_fall as fall
 
-    assert {training for training, _ in t6.FALL_ARMS.values()} <= set(experiments.TRAININGS)
+    assert {training for training, _ in fall.ARMS.values()} <= set(experiments.TRAININGS)
+    assert set(fall.ARM_TITLES) == {"untrained", *fall.ARMS}
     P = get_profile("quick")
-    cfgs = {arm: t6._fall_cfg(P, arm) for arm in t6.FALL_ARMS}
+    cfgs = {arm: fall.arm_config(P, arm) for arm in fall.ARMS}
     assert [arm for arm, c in cfgs.items() if not c.bcd] == ["without_bcd"]
     assert cfgs["with_bcd"] == t6._check_cfg(P, t6.IP, True)  # the known-weights check's own with-BCD arm
     assert len(set(cfgs.values())) == len(cfgs)  # six different trainings
+    with pytest.raises(ValueError, match="arms"):
+        fall.compute(P, arms=["with_bdc"])

@@ -108,6 +108,13 @@ def _table6(P: Profile) -> Work:
     return [runs * 2 + check]  # both arms
 
 
+def _table6_fall(P: Profile) -> Work:
+    # the known-weights check's MSRD once per arm (IP, its strategies), side by side
+    from flair_lib.artifact.studies.table6_bcd_fall import ARMS
+
+    return [[_airl(IP, P.lifelong.check_iterations * P.demos.scalability_base) for _ in ARMS]]
+
+
 def _figure8(P: Profile, expected: bool = False) -> Work:
     S = P.scalability
     n = S.max_demos or P.demos.scalability_base + P.demos.scalability_mixtures
@@ -149,6 +156,7 @@ MODELS: dict[str, Callable[[Profile], Work]] = {
     "task_reward_correlation": _task_reward_correlation,
     "infogail_comparison": _infogail,
     "table6_bcd_ablation": _table6,
+    "table6_bcd_fall": _table6_fall,
     "figure8_scalability": _figure8,
     "figure9_threshold_roc": _figure9,
 }

@@ -61,33 +61,40 @@ def config_from_profile(domain: str, profile: str, bcd: bool = True, comparison:
     cfg = FlairConfig(airl=airl, msrd=msrd, search=SearchConfig(batch=lf.batch[domain], cap=lf.cap[domain],
                                                                 epsilon=lf.epsilon[domain]),
                       rollouts=lf.rollouts[domain], start_msrd=lf.start_msrd, kl=ESTIMATORS[kl])
-    return with_training(cfg, training)
+    return with_training(cfg, training, domain)
 
 
-def _authors(cfg: FlairConfig, table6: bool) -> FlairConfig:
+def _authors(cfg: FlairConfig, domain: str, table6: bool) -> FlairConfig:
     """``cfg`` with the authors' training (``AIRLConfig.as_authors``, ``MSRDConfig.as_authors``), its budgets and
-    sizes kept; ``table6``: with the Table 6 script's BCD loss."""
+    sizes kept: on Inverted Pendulum their IP code's zero weights for a new mixture's first MSRD round, on Lunar
+    Lander and Bipedal Walker their Garage code's MSRD only after a new strategy and at the last arrival;
+    ``table6``: with the Table 6 script's BCD loss."""
     msrd = cfg.msrd.as_authors()
-    return replace(cfg, airl=cfg.airl.as_authors(), msrd=replace(msrd, bcd_loss="with_task") if table6 else msrd)
+    ip = domain == "inverted_pendulum"
+    return replace(cfg, airl=cfg.airl.as_authors(), msrd=replace(msrd, bcd_loss="with_task") if table6 else msrd,
+                   new_mixture_weights="zero_first_round" if ip else cfg.new_mixture_weights,
+                   msrd_after=cfg.msrd_after if ip else "new_or_last")
 
 
-# How a lifelong run trains (issue 42): ours, one of the authors' choices at a time for MSRD + BCD, an
-# experiment that keeps BCD's strategy rewards out of the policies, and the authors' whole training
+# How a lifelong run trains (issue 42), ``(cfg, domain) -> cfg``: ours, one of the authors' choices at a time for
+# MSRD + BCD, an experiment that keeps BCD's strategy rewards out of the policies, and the authors' whole training
 TRAININGS = {
-    "ours": lambda cfg: cfg,
-    "bcd_shared_adam": lambda cfg: replace(cfg, msrd=replace(cfg.msrd, bcd_optimiser="shared", adam_state="per_round")),
-    "bcd_with_task": lambda cfg: replace(cfg, msrd=replace(cfg.msrd, bcd_loss="with_task")),
-    "policy_on_task": lambda cfg: replace(cfg, msrd=replace(cfg.msrd, policy_reward="task")),
-    "authors": lambda cfg: _authors(cfg, table6=False),
-    "authors_table6": lambda cfg: _authors(cfg, table6=True),
+    "ours": lambda cfg, domain: cfg,
+    "bcd_shared_adam": lambda cfg, domain: replace(cfg, msrd=replace(cfg.msrd, bcd_optimiser="shared",
+                                                                     adam_state="per_round")),
+    "bcd_with_task": lambda cfg, domain: replace(cfg, msrd=replace(cfg.msrd, bcd_loss="with_task")),
+    "policy_on_task": lambda cfg, domain: replace(cfg, msrd=replace(cfg.msrd, policy_reward="task")),
+    "zero_new_mixture": lambda cfg, domain: replace(cfg, new_mixture_weights="zero_first_round"),
+    "authors": lambda cfg, domain: _authors(cfg, domain, table6=False),
+    "authors_table6": lambda cfg, domain: _authors(cfg, domain, table6=True),
 }
 
 
-def with_training(cfg: FlairConfig, training: str) -> FlairConfig:
-    """``cfg`` trained as ``training`` names (a key of ``TRAININGS``)."""
+def with_training(cfg: FlairConfig, training: str, domain: str) -> FlairConfig:
+    """``cfg`` (of ``domain``) trained as ``training`` names (a key of ``TRAININGS``)."""
     if training not in TRAININGS:
         raise ValueError(f"training: expected one of {', '.join(TRAININGS)}, got {training!r}")
-    return TRAININGS[training](cfg)
+    return TRAININGS[training](cfg, domain)
 
 
 PROFILE = "profile"  # lifelong(max_demos=PROFILE): the profile's Lifelong.max_demos (Scalability's for that set)

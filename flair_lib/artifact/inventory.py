@@ -14,6 +14,7 @@ from flair_lib.artifact.profiles import get_profile
 from flair_lib.artifact.studies import figure9_threshold_roc as figure9
 from flair_lib.artifact.studies import table2_mixture_optimisers as table2
 from flair_lib.artifact.studies import table6_bcd_ablation as table6
+from flair_lib.artifact.studies import table6_bcd_fall as table6_fall
 from flair_lib.base.cache import Entry
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.data import DataFormatError
@@ -39,7 +40,7 @@ def current_version(kind: str) -> int:
                 "scratch": user_study.SCRATCH_VERSION, "tt_airl": robot_airl.TT_AIRL_VERSION,
                 "baseline": baselines.BASELINE_VERSION, "infogail": infogail.INFOGAIL_VERSION,
                 "selection": SELECTION_VERSION, "figure9_cases": figure9.CASES_VERSION,
-                "table6_known_weights": table6.KNOWN_WEIGHTS_VERSION, "table6_fall": table6.FALL_VERSION,
+                "table6_known_weights": table6.KNOWN_WEIGHTS_VERSION, "table6_fall": table6_fall.FALL_VERSION,
                 "table2_search": table2.SEARCH_VERSION,
                 **{f"set-{w}": v for w, v in diayn.SET_VERSIONS.items()}}
     if kind not in versions:

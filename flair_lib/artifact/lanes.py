@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 # the notebooks on FLAIR's lifelong runs (the comparison runs of table4 are cached for those after it);
 # the user study, the longest notebook at smoke, goes to the other lane
 FIRST_LANE = ("table4_policy_metrics", "task_reward_correlation", "episodes_to_likelihood", "infogail_comparison",
-              "figure8_scalability", "table6_bcd_ablation", "figure9_threshold_roc")
+              "figure8_scalability", "table6_bcd_ablation", "table6_bcd_fall", "figure9_threshold_roc")
 
 
 def split(names: Sequence[str], jobs: int) -> list[list[str]]:

@@ -16,8 +16,8 @@ from flair_lib.base.paths import repo_root
 # The order of the paper's tables and figures, for the claims page's sections (a notebook not listed goes last).
 PAPER_ORDER = ("table2_mixture_optimisers", "table4_policy_metrics", "task_reward_correlation",
                "episodes_to_likelihood", "infogail_comparison", "figure8_scalability", "table6_bcd_ablation",
-               "figure9_threshold_roc", "table1_user_study", "kl_estimator_validation", "airl_learning_curves",
-               "demonstrations", "reference_demonstrations")
+               "table6_bcd_fall", "figure9_threshold_roc", "table1_user_study", "kl_estimator_validation",
+               "airl_learning_curves", "demonstrations", "reference_demonstrations")
 HEADLINE = ("ABS.returns", "ABS.episodes")  # the abstract's two numbers
 
 

@@ -327,6 +327,7 @@ NOTEBOOK_SECTIONS: dict[str, tuple[str, ...]] = {
     "airl_learning_curves": _DOMAIN_STUDY,
     "table2_mixture_optimisers": _DOMAIN_STUDY,
     "table6_bcd_ablation": _DOMAIN_STUDY,
+    "table6_bcd_fall": _DOMAIN_STUDY,
     "figure9_threshold_roc": _DOMAIN_STUDY,
     "table4_policy_metrics": (*_DOMAIN_STUDY, "comparison"),
     "task_reward_correlation": (*_DOMAIN_STUDY, "comparison"),
@@ -340,8 +341,8 @@ NOTEBOOK_SECTIONS: dict[str, tuple[str, ...]] = {
 # when one changes (Table 6's runs and known-weights check live in ``lifelong`` beside Figure 9's pools)
 FIELD_READERS: dict[tuple[str, str], tuple[str, ...]] = {
     ("lifelong", "table6_runs"): ("table6_bcd_ablation",),
-    ("lifelong", "check_mixtures"): ("table6_bcd_ablation",),
-    ("lifelong", "check_iterations"): ("table6_bcd_ablation",),
+    ("lifelong", "check_mixtures"): ("table6_bcd_ablation", "table6_bcd_fall"),
+    ("lifelong", "check_iterations"): ("table6_bcd_ablation", "table6_bcd_fall"),
 }
 
 

@@ -53,6 +53,19 @@ class FlairConfig:
     start_msrd: int = 3
     # the KL of the decision: ours (forward, every recording) or the authors' IP form (``divergence``)
     kl: KLEstimator = variant(OURS)
+    # when MSRD runs (from start_msrd strategies on): after "every" arrival (ours; the authors' IP code) or only
+    # after a new strategy and at the last arrival, "new_or_last" (their LL/BW code, G src/airl/dmsrd.py 458)
+    msrd_after: str = variant("every")
+    # a mixture's weights in the MSRD round right after it arrived: the "chosen" ones, or all zero as the
+    # authors' IP code has them ("zero_first_round": algos/dmsrd_algo.py builds the weights array at line 176,
+    # before mixture_optimize writes the new row at 358-359), so BCD pushes every r_S_j down on its states
+    new_mixture_weights: str = variant("chosen")
+
+    def __post_init__(self):
+        for name, allowed in (("msrd_after", ("every", "new_or_last")),
+                              ("new_mixture_weights", ("chosen", "zero_first_round"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name}: expected one of {allowed}, got {getattr(self, name)!r}")
 
 
 @dataclass
@@ -87,12 +100,14 @@ class Flair:
         return model
 
     def observe(self, demo_id: int, states: np.ndarray, actions: np.ndarray,
-                save: Callable[[dict], None] | None = None) -> dict:
+                save: Callable[[dict], None] | None = None, last: bool = False) -> dict:
         """Process one demonstration: ``states`` (N, H + 1, d), ``actions`` (N, H, a); ``save``: see
-        ``_finish``."""
+        ``_finish``; ``last``: the run's last arrival (``msrd_after="new_or_last"`` runs MSRD after it)."""
         cfg, t0 = self.cfg, time.perf_counter()
         rec = {"demo": int(demo_id), "strategies_before": len(self.strategies), "candidates": [], "kl": [],
                "mixture_episodes": 0, "airl_episodes": 0}
+        if cfg.msrd_after != "every":  # kept in the record, which a resumed arrival finishes from
+            rec["last"] = bool(last)
         self.demos.append((states, actions))
         self.demo_ids.append(int(demo_id))
         if not self.strategies:
@@ -135,12 +150,16 @@ class Flair:
         """MSRD + BCD from iteration ``done`` (after every ``MSRD_CHECKPOINT_EVERY``, ``save`` gets
         what ``resume`` needs), then the arrival's record."""
         cfg = self.cfg
-        if len(self.strategies) >= cfg.start_msrd:
+        scheduled = cfg.msrd_after == "every" or rec["decision"] == "new strategy" or rec.get("last", False)
+        if len(self.strategies) >= cfg.start_msrd and scheduled:
             def chunk(d):
                 if save is not None:
                     save({"rec": rec, "msrd_done": d, "wall_s": time.perf_counter() - t0})
 
-            self.msrd.set_demonstrations(self.demos, np.stack(self.weights), self.pure)
+            weights = np.stack(self.weights)
+            if cfg.new_mixture_weights == "zero_first_round" and rec["decision"] == "mixture":
+                weights[-1] = 0.0
+            self.msrd.set_demonstrations(self.demos, weights, self.pure)
             self.msrd.train(cfg.msrd.iterations, tag=rec["demo"], start=done, after=chunk, every=MSRD_CHECKPOINT_EVERY)
             rec["msrd_episodes"] = cfg.msrd.iterations * cfg.msrd.episodes_per_iteration * len(self.strategies)
         rec.update(weights=self.weights[-1].tolist(), strategies_after=len(self.strategies),
@@ -215,8 +234,9 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
         learner.resume(pending, save)
         save()
         bar.update(1)
-    for i in order[len(learner.records):]:
-        rec = learner.observe(i, *ds.transitions(i), save)
+    for pos in range(len(learner.records), len(order)):
+        i = order[pos]
+        rec = learner.observe(i, *ds.transitions(i), save, last=pos == len(order) - 1)
         bar.update(1)
         bar.set_postfix({"K": len(learner.strategies), "last": rec["decision"]}, refresh=False)
         save()

@@ -16,9 +16,10 @@ from importlib import import_module
 from typing import Any
 
 STUDIES = ("kl_estimator_validation", "reference_demonstrations", "rollout_throughput", "table_tennis_vision",
-           "table2_mixture_optimisers", "table6_bcd_ablation", "figure9_threshold_roc", "table_tennis_strikes",
-           "table1_user_study", "demonstrations", "airl_learning_curves", "table4_policy_metrics",
-           "task_reward_correlation", "episodes_to_likelihood", "infogail_comparison", "figure8_scalability")
+           "table2_mixture_optimisers", "table6_bcd_ablation", "table6_bcd_fall", "figure9_threshold_roc",
+           "table_tennis_strikes", "table1_user_study", "demonstrations", "airl_learning_curves",
+           "table4_policy_metrics", "task_reward_correlation", "episodes_to_likelihood", "infogail_comparison",
+           "figure8_scalability")
 
 
 @dataclass

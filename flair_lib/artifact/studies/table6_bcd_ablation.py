@@ -165,67 +165,6 @@ def known_weights_check(P: Profile, domain: str = IP) -> tuple[pd.DataFrame, dic
     return pd.DataFrame(rows).set_index("arm"), info
 
 
-# Why BCD made an IP strategy fall (issue 42): the known-weights check's MSRD under each way of training it, every
-# strategy's policy then scored on its own pure demonstration. (training of experiments.TRAININGS, BCD on?)
-FALL_ARMS = {"without_bcd": ("ours", False), "with_bcd": ("ours", True), "bcd_shared_adam": ("bcd_shared_adam", True),
-             "bcd_with_task": ("bcd_with_task", True), "policy_on_task": ("policy_on_task", True),
-             "authors_table6": ("authors_table6", True)}
-FALL_VERSION = 1
-
-
-def _fall_cfg(P: Profile, arm: str):
-    training, bcd = FALL_ARMS[arm]
-    return replace(experiments.config_from_profile(IP, P.name, training=training).msrd, bcd=bcd)
-
-
-def fall_key(P: Profile, arm: str, iterations: int, inputs) -> str:
-    """The key of one arm of the fall probe: its MSRD settings, iterations, seed and inputs' content."""
-    skills, demos, w = inputs
-    return artefact_key("table6_fall", FALL_VERSION,
-                        {"msrd": _fall_cfg(P, arm), "iterations": iterations, "seed": P.seed,
-                         "episodes": P.lifelong.eval_episodes, "msrd_version": MSRD_VERSION},
-                        [arrays_sha256(w, *[a for pair in demos for a in pair]),
-                         tensors_sha256({str(k): p.state_dict() for k, p in enumerate(skills)})])
-
-
-def fall_arm(P: Profile, arm: str, iterations: int, inputs=None) -> pd.DataFrame:
-    """One arm of the fall probe on Inverted Pendulum (cached, kind ``table6_fall``): the known-weights check's
-    strategies and demonstrations (``check_inputs``), MSRD for ``iterations`` as ``FALL_ARMS[arm]`` trains it
-    (0: the skills as they came), then each strategy's policy on its own pure demonstration. Rows: strategy;
-    columns: return and KL (``eval_episodes`` rollouts, the same starts in every arm), log-likelihood of the
-    demonstration, and Equation 3's cosine distance from r_S."""
-    inputs = check_inputs(P, IP) if inputs is None else inputs
-    skills, demos, w = inputs
-    seed = int_seed(P.seed, "table6-known-weights")
-
-    def build(work):
-        out = known_weights_arm(IP, _fall_cfg(P, arm), *inputs, iterations, seed, checkpoint=work / "msrd.pt")
-        cols = {"return": [], "kl": [], "log_likelihood": []}
-        for k, pol in enumerate(out["policies"]):
-            states, actions = demos[k]
-            ret, kl = metrics.policy_return_and_kl(IP, pol, states, P.lifelong.eval_episodes,
-                                                   int_seed(P.seed, "table6-fall", k))
-            cols["return"].append(ret), cols["kl"].append(kl)
-            cols["log_likelihood"].append(metrics.log_likelihood([pol], np.ones(1), states, actions))
-        cols["cosine_distance"] = list(out["r_S"])
-        tensors = {k: torch.as_tensor(v, dtype=torch.float64) for k, v in cols.items()}
-        return {"fall": tensors}, {"wall_s": out["wall_s"]}
-
-    tensors, meta, _ = load_or_build(Entry("table6_fall", fall_key(P, arm, iterations, inputs)), build)
-    df = pd.DataFrame({k: v.numpy() for k, v in tensors["fall"].items()}).rename_axis("strategy")
-    return df.assign(arm=arm, iterations=iterations, wall_s=float(meta["wall_s"]))
-
-
-def fall_probe(P: Profile, arms=tuple(FALL_ARMS), iterations=None) -> pd.DataFrame:
-    """``fall_arm`` of every arm at every budget (``iterations``, default the profile's ``check_iterations``), and
-    the strategies untrained; tidy: one row per arm, budget and strategy."""
-    inputs = check_inputs(P, IP)
-    budgets = (P.lifelong.check_iterations,) if iterations is None else tuple(iterations)
-    frames = [fall_arm(P, "without_bcd", 0, inputs).assign(arm="untrained")]
-    frames += [fall_arm(P, a, n, inputs) for n in budgets for a in arms]
-    return pd.concat(frames).reset_index()
-
-
 def _task(profile: str, bcd: bool, run: str | None) -> None:
     """One of Table 6's trainings: the lifelong run ``run`` (a short name of ``RUNS``) in one arm, or
     (``run`` None) the known-weights check's arm."""
