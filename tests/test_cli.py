@@ -57,3 +57,11 @@ def test_each_papermill_kernel_has_sockets_of_its_own():
     a, b = cls(kernel_name="python3"), cls(kernel_name="python3")
     assert a.transport == b.transport == "ipc"
     assert a.connection_file != b.connection_file and a.ip != b.ip and a.ip.endswith("-ipc")
+
+
+def test_flair_lifelong_offers_every_training():
+    from flair_lib.artifact import cli, experiments
+
+    assert cli.TRAINING_NAMES == tuple(experiments.TRAININGS)
+    with pytest.raises(SystemExit):
+        cli.main(["lifelong", "--domain", "inverted_pendulum", "--training", "theirs"])

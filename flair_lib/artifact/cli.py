@@ -29,6 +29,10 @@ import os
 import sys
 from pathlib import Path
 
+# experiments.TRAININGS' names, here without importing torch for the parser (tests/test_cli.py holds them equal)
+TRAINING_NAMES = ("ours", "bcd_shared_adam", "bcd_with_task", "policy_on_task", "zero_new_mixture", "authors",
+                  "authors_table6")
+
 
 def _cmd_data_check(args) -> int:
     from flair_lib.data import DataFormatError, load_demoset
@@ -273,10 +277,11 @@ def _cmd_lifelong(args) -> int:
     from flair_lib.artifact.profiles import get_profile
     from flair_lib.artifact.results import Run
 
-    tag = experiments.run_tag(args.domain, not args.no_bcd, args.demos, args.kl)
+    tag = experiments.run_tag(args.domain, not args.no_bcd, args.demos, args.kl, args.training)
     # provenance (profile, seed, commit, versions)
     run = Run(f"lifelong_{tag}", get_profile(args.profile), execution="flair run")
-    learner = experiments.lifelong(args.domain, args.profile, bcd=not args.no_bcd, demos=args.demos, kl=args.kl)
+    learner = experiments.lifelong(args.domain, args.profile, bcd=not args.no_bcd, demos=args.demos, kl=args.kl,
+                                   training=args.training)
     run.log("order", learner.demo_ids)
     run.log("strategies", len(learner.strategies))
     run.log("records", learner.records)
@@ -414,6 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ours (DIAYN), the scalability set (Figure 8) or, on lunar_lander, the original authors'")
     p.add_argument("--kl", default="ours", choices=["ours", "authors_ip"],
                    help="the decision's KL: ours (forward, every recording) or the authors' IP form")
+    p.add_argument("--training", default="ours", choices=TRAINING_NAMES,
+                   help="how MSRD, BCD and AIRL train: ours, one of the authors' choices, or theirs (book/settings.md)")
     p.set_defaults(fn=_cmd_lifelong)
     p = sub.add_parser("run", help="regenerate a table or figure's results without its notebook")
     p.add_argument("notebook", nargs="*", help="one or more notebooks")
