@@ -199,7 +199,7 @@ def test_the_lifelong_trainings_change_only_what_they_name():
         experiments.config_from_profile("inverted_pendulum", "quick", training="theirs")
 
 
-def test_the_fall_probes_arms_are_trainings_and_only_the_first_has_no_bcd():
+def test_the_fall_probes_arms_are_trainings_and_only_the_controls_have_no_bcd():
     from flair_lib.artifact import experiments
     from flair_lib.artifact.profiles import get_profile
     from flair_lib.artifact.studies import table6_bcd_ablation as t6
@@ -209,8 +209,59 @@ def test_the_fall_probes_arms_are_trainings_and_only_the_first_has_no_bcd():
     assert set(fall.ARM_TITLES) == {"untrained", *fall.ARMS}
     P = get_profile("quick")
     cfgs = {arm: fall.arm_config(P, arm) for arm in fall.ARMS}
-    assert [arm for arm, c in cfgs.items() if not c.bcd] == ["without_bcd"]
+    assert [arm for arm, c in cfgs.items() if not c.bcd] == ["without_bcd", "policy_on_task_no_bcd"]  # controls
     assert cfgs["with_bcd"] == t6._check_cfg(P, t6.IP, True)  # the known-weights check's own with-BCD arm
-    assert len(set(cfgs.values())) == len(cfgs)  # six different trainings
+    assert len(set(cfgs.values())) == len(cfgs)  # seven different trainings
     with pytest.raises(ValueError, match="arms"):
         fall.compute(P, arms=["with_bdc"])
+
+
+def _loop(monkeypatch, epsilon: float, **options):
+    """A three-arrival lifelong run on IP with tiny budgets; what MSRD was given, round by round."""
+    from flair_lib import flair
+    from flair_lib.data import DemoSet
+    from flair_lib.flair.mixture import SearchConfig
+    from flair_lib.rl.policies import MixturePolicy
+    from flair_lib.sim.rollout import rollout
+
+    pols = [GaussianMLPPolicy(4, 1, init_log_std=-2, generator=torch.Generator().manual_seed(k)) for k in range(3)]
+    tr = rollout("inverted_pendulum", MixturePolicy.for_candidates(pols, np.eye(3)), 3, 0)
+    ds = DemoSet(name="t", domain="inverted_pendulum", observations=tr.observations,
+                 next_observations=tr.next_observations, actions=tr.actions, demo_index=np.arange(3),
+                 provenance={"source": "tests"})
+    cfg = flair.FlairConfig(airl=AIRLConfig(iterations=1, episodes_per_iteration=1, fusion_size=4),
+                            msrd=MSRDConfig(iterations=1, episodes_per_iteration=1, bcd_steps=1),
+                            search=SearchConfig(batch=2, cap=2, epsilon=epsilon), start_msrd=1, **options)
+    rounds = []
+    real = MSRD.set_demonstrations
+    monkeypatch.setattr(MSRD, "set_demonstrations", lambda self, demos, weights, pure: (
+        rounds.append(np.array(weights)), real(self, demos, weights, pure)))
+    monkeypatch.setattr(MSRD, "train", lambda self, iterations, tag=0, **k: rounds.append(("trained", tag)))
+    learner = flair.run("inverted_pendulum", ds, [0, 1, 2], cfg, seed=0, progress=False)
+    return learner, [r for r in rounds if isinstance(r, tuple)], [r for r in rounds if not isinstance(r, tuple)]
+
+
+def test_msrd_after_new_or_last_skips_the_rounds_after_a_mixture_but_the_last(monkeypatch):
+    from flair_lib import flair
+
+    with pytest.raises(ValueError, match="msrd_after"):
+        flair.FlairConfig(airl=AIRLConfig(), msrd=MSRDConfig(), search=None, msrd_after="sometimes")
+    ours = flair.FlairConfig(airl=AIRLConfig(), msrd=MSRDConfig(), search=None)
+    assert not {"msrd_after", "new_mixture_weights"} & set(keyed_asdict(ours))  # ours keeps its keys
+    learner, trained, _ = _loop(monkeypatch, epsilon=1e9)  # every arrival after the first is a mixture
+    assert [r["decision"] for r in learner.records] == ["new strategy", "mixture", "mixture"]
+    assert [tag for _, tag in trained] == [0, 1, 2]  # ours: after every arrival
+    learner, trained, _ = _loop(monkeypatch, epsilon=1e9, msrd_after="new_or_last")
+    assert [tag for _, tag in trained] == [0, 2]  # the new strategy's arrival and the last one
+    assert "msrd_episodes" not in learner.records[1] and "msrd_episodes" in learner.records[2]
+
+
+def test_zero_first_round_gives_a_new_mixture_no_weight_in_the_round_after_it(monkeypatch):
+    learner, _, ours = _loop(monkeypatch, epsilon=1e9)
+    _, _, theirs = _loop(monkeypatch, epsilon=1e9, new_mixture_weights="zero_first_round")
+    chosen = np.stack(learner.weights)
+    assert chosen[1].sum() == pytest.approx(1.0)
+    np.testing.assert_array_equal(ours[-1], chosen)
+    np.testing.assert_array_equal(theirs[1], chosen[:2] * [[1], [0]])  # arrival 1's round: its row all zero
+    np.testing.assert_array_equal(theirs[2][:2], chosen[:2])  # the next round has its weights
+    assert not theirs[2][2].any()

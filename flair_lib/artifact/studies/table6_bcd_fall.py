@@ -4,8 +4,9 @@ At paper, with BCD, strategy 2's policy let the pendulum fall (return −105.5 o
 without BCD; ``book/settings.md``). The probe isolates MSRD + BCD from the lifelong loop: Table 6's known-weights
 check (the scalability set's base skills as strategies, their pure demonstrations and mixtures of known weights,
 fresh reward nets, no search and no AIRL), trained under each way of training it (``ARMS``: without BCD, ours, and
-one of the authors' choices at a time, ``experiments.TRAININGS``), then every strategy's policy scored on its own
-pure demonstration with the same rollout starts in every arm.
+one of the authors' choices at a time, ``experiments.TRAININGS``; the policies paid r_T alone, with and without
+BCD, as its control), then every strategy's policy scored on its own pure demonstration with the same rollout starts
+in every arm.
 """
 
 from __future__ import annotations
@@ -28,10 +29,11 @@ from flair_lib.irl.msrd import MSRD_VERSION
 # arm -> (training of experiments.TRAININGS, BCD on?)
 ARMS = {"without_bcd": ("ours", False), "with_bcd": ("ours", True), "bcd_shared_adam": ("bcd_shared_adam", True),
         "bcd_with_task": ("bcd_with_task", True), "policy_on_task": ("policy_on_task", True),
-        "authors_table6": ("authors_table6", True)}
+        "policy_on_task_no_bcd": ("policy_on_task", False), "authors_table6": ("authors_table6", True)}
 ARM_TITLES = {"untrained": "untrained", "without_bcd": "without BCD", "with_bcd": "BCD, ours",
               "bcd_shared_adam": "BCD, shared Adam", "bcd_with_task": "BCD, Table 6 loss",
-              "policy_on_task": "BCD, policies paid r_T", "authors_table6": "authors' Table 6 training"}
+              "policy_on_task": "BCD, policies paid r_T", "policy_on_task_no_bcd": "no BCD, policies paid r_T",
+              "authors_table6": "authors' Table 6 training"}
 FALL_VERSION = 1  # what an arm computes (kind table6_fall): bump when its numbers change
 # an IP policy "falls" below this return (-sum |theta|): balancing policies score about -2 to -4 over the horizon
 FALLS_BELOW = -50.0
