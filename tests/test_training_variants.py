@@ -94,7 +94,9 @@ def test_bcd_others_one_takes_one_random_other_demonstration_per_step():
         m = _msrd(MSRDConfig(bcd_others=others, bcd_steps=4))
         calls = []
         real = m._mean_rewards
-        m._mean_rewards = lambda j, tau, grad, calls=calls, real=real: (calls.append(grad), real(j, tau, grad))[1]
+        # True: a term of the loss; False: the anchor, computed without gradients
+        m._mean_rewards = lambda j, tau, calls=calls, real=real: (calls.append(torch.is_grad_enabled()),
+                                                                  real(j, tau))[1]
         m._bcd(0, np.random.default_rng(0))
         assert calls.count(True) == 4 * per_step and calls.count(False) == 4  # one anchor each step
 
@@ -104,13 +106,13 @@ def test_the_table6_bcd_loss_adds_the_stopped_task_reward():
     tau = torch.as_tensor(_demo(1)[0][0])
     with torch.no_grad():
         want = m.strategy[0](tau).mean() + m.task(tau).mean()
-    torch.testing.assert_close(m._mean_rewards(0, tau, grad=True), want)
+    torch.testing.assert_close(m._mean_rewards(0, tau), want)
     m.task.zero_grad()
     m._bcd(0, np.random.default_rng(0))
     assert all(p.grad is None or not p.grad.any() for p in m.task.parameters())  # r_T is not trained by BCD
     ours = _msrd(MSRDConfig())
     with torch.no_grad():
-        torch.testing.assert_close(ours._mean_rewards(0, tau, grad=False), ours.strategy[0](tau).mean())
+        torch.testing.assert_close(ours._mean_rewards(0, tau), ours.strategy[0](tau).mean())
 
 
 def test_behaviour_logp_keeps_a_buffered_samples_log_probability_when_the_policy_changes():

@@ -222,9 +222,9 @@ class MSRD:
         self.strategy_opt[j].step()
         return float(((logits > 0).float() == labels).float().mean())
 
-    def _mean_rewards(self, j: int, tau: torch.Tensor, grad: bool) -> torch.Tensor:
+    def _mean_rewards(self, j: int, tau: torch.Tensor) -> torch.Tensor:
         """mean_t r_S_j(tau), plus the stopped mean_t r_T(tau) under ``bcd_loss="with_task"``."""
-        r_s = self.strategy[j](tau).mean() if grad else self.strategy[j](tau).mean().detach()
+        r_s = self.strategy[j](tau).mean()
         if self.cfg.bcd_loss == "with_task":
             r_s = r_s + self.task(tau).mean().detach()
         return r_s
@@ -241,13 +241,13 @@ class MSRD:
         for _ in range(cfg.bcd_steps):
             tau_j = torch.as_tensor(pure_states[r.integers(0, len(pure_states))], dtype=torch.float32)
             with torch.no_grad():
-                anchor = torch.exp(self._mean_rewards(j, tau_j, grad=False))
+                anchor = torch.exp(self._mean_rewards(j, tau_j))
             step = others if cfg.bcd_others == "all" else [others[r.integers(0, len(others))]]
             loss = torch.tensor(0.0)
             for i in step:
                 st = self.demos[i][0]
                 tau_i = torch.as_tensor(st[r.integers(0, len(st))], dtype=torch.float32)
-                loss = loss + (torch.exp(self._mean_rewards(j, tau_i, grad=True)) - self.weights[i, j] * anchor) ** 2
+                loss = loss + (torch.exp(self._mean_rewards(j, tau_i)) - self.weights[i, j] * anchor) ** 2
             opt.zero_grad()
             loss.backward()
             self._step(opt, cfg.bcd_lr)

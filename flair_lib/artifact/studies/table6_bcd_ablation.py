@@ -82,15 +82,20 @@ def _check_cfg(P: Profile, domain: str, bcd: bool):
     return replace(experiments.config_from_profile(domain, P.name).msrd, bcd=bcd)
 
 
+def inputs_digests(inputs) -> list[str]:
+    """The content of the check's ``inputs`` (``check_inputs``: strategies, demonstrations, weights), for a key."""
+    skills, demos, w = inputs
+    return [arrays_sha256(w, *[a for pair in demos for a in pair]),
+            tensors_sha256({str(k): p.state_dict() for k, p in enumerate(skills)})]
+
+
 def known_weights_key(P: Profile, domain: str, bcd: bool, inputs) -> str:
     """The key of one trained arm of the check: MSRD's settings and iterations, the seed, and the
-    content of its ``inputs`` (``check_inputs``: strategies, demonstrations, weights)."""
-    skills, demos, w = inputs
+    content of its ``inputs`` (``inputs_digests``)."""
     return artefact_key("table6_known_weights", KNOWN_WEIGHTS_VERSION,
                         {"domain": domain, "msrd": _check_cfg(P, domain, bcd),
                          "iterations": P.lifelong.check_iterations, "seed": P.seed, "msrd_version": MSRD_VERSION},
-                        [arrays_sha256(w, *[a for pair in demos for a in pair]),
-                         tensors_sha256({str(k): p.state_dict() for k, p in enumerate(skills)})])
+                        inputs_digests(inputs))
 
 
 def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations: int, seed: int,

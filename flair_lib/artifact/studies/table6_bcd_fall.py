@@ -20,8 +20,8 @@ import torch
 from flair_lib.artifact import experiments, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import Result
-from flair_lib.artifact.studies.table6_bcd_ablation import IP, check_inputs, known_weights_arm
-from flair_lib.base.cache import Entry, arrays_sha256, artefact_key, load_or_build, tensors_sha256
+from flair_lib.artifact.studies.table6_bcd_ablation import IP, check_inputs, inputs_digests, known_weights_arm
+from flair_lib.base.cache import Entry, artefact_key, load_or_build
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair import metrics
 from flair_lib.irl.msrd import MSRD_VERSION
@@ -48,12 +48,10 @@ def arm_config(P: Profile, arm: str):
 
 def arm_key(P: Profile, arm: str, iterations: int, inputs) -> str:
     """The key of one arm: its MSRD settings, iterations, seed, scoring episodes and its inputs' content."""
-    skills, demos, w = inputs
     return artefact_key("table6_fall", FALL_VERSION,
                         {"msrd": arm_config(P, arm), "iterations": iterations, "seed": P.seed,
                          "episodes": P.lifelong.eval_episodes, "msrd_version": MSRD_VERSION},
-                        [arrays_sha256(w, *[a for pair in demos for a in pair]),
-                         tensors_sha256({str(k): p.state_dict() for k, p in enumerate(skills)})])
+                        inputs_digests(inputs))
 
 
 def fall_arm(P: Profile, arm: str, iterations: int, inputs=None) -> pd.DataFrame:
