@@ -47,22 +47,24 @@ def _params(net) -> list[torch.Tensor]:
 
 
 def test_defaults_are_ours_and_keep_their_keys_and_the_presets_are_theirs():
-    for cfg, names in ((MSRDConfig(), [n for n in OPTIONS if n != "l2"]), (AIRLConfig(), ["logp"])):
+    for cfg, names in ((MSRDConfig(), [n for n in OPTIONS if n != "l2"]), (AIRLConfig(), ["logp", "fusion_eviction"])):
         plain = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg) if f.name not in names}
         assert not set(names) & set(keyed_asdict(cfg))
         assert artefact_key("x", 1, cfg) == artefact_key("x", 1, plain)
     m = MSRDConfig.authors()
-    assert (m.bcd_optimiser, m.adam_state, m.bcd_others, m.bcd_loss, m.logp) == ("shared", "per_round", "one",
-                                                                                 "strategy", "behaviour")
+    assert (m.bcd_optimiser, m.adam_state, m.bcd_others, m.bcd_loss, m.logp, m.fusion_eviction) == (
+        "shared", "per_round", "one", "strategy", "behaviour", "keep_old")
     assert m.trpo == TRPOConfig.authors() and (m.strategy_lr, m.bcd_lr) == (1e-3, 1e-4)  # theirs: lr and lr / 10
     a = AIRLConfig.authors()
-    assert (a.disc_lr, a.logp, a.trpo) == (1e-3, "behaviour", TRPOConfig.authors())
+    assert (a.disc_lr, a.logp, a.fusion_eviction, a.trpo) == (1e-3, "behaviour", "keep_old", TRPOConfig.authors())
     assert artefact_key("x", 1, m) != artefact_key("x", 1, MSRDConfig())
     for name in OPTIONS:
         with pytest.raises(ValueError, match=name):
             MSRDConfig(**{name: "other"})
     with pytest.raises(ValueError, match="logp"):
         AIRLConfig(logp="stale")
+    with pytest.raises(ValueError, match="fusion_eviction"):
+        AIRLConfig(fusion_eviction="lifo")
 
 
 def _bcd_step_sizes(optimiser: str) -> tuple[np.ndarray, MSRD]:
@@ -153,6 +155,57 @@ def test_airl_and_msrd_buffers_follow_logp_and_must_agree():
         m.add_strategy(current.policy, current)
     m.add_strategy(_policy(1))
     assert m.fusion[0].lp is not None
+
+
+def _filled(eviction: str, adds: int, seed: int = 0) -> FusionBuffer:
+    """A 5-trajectory buffer (2 steps each) after ``adds`` adds of 3 trajectories; each trajectory's states all
+    equal its number (1, 2, ...), so a stored row says which trajectory it came from."""
+    buf, r = FusionBuffer(5, 2, 1, 1, eviction=eviction), np.random.default_rng(seed)
+    for i in range(adds):
+        ids = np.arange(3 * i + 1, 3 * i + 4, dtype=np.float32)
+        buf.add(np.broadcast_to(ids[:, None, None], (3, 5, 1)).copy(), np.zeros((3, 4, 1), np.float32), r)
+    return buf
+
+
+def _kept(buf: FusionBuffer) -> list[int]:
+    rows = buf.s[: buf.size, 0].reshape(-1, 2)
+    assert (rows[:, 0] == rows[:, 1]).all()  # a slot holds one trajectory's steps
+    return sorted(int(x) for x in rows[:, 0])
+
+
+def test_keep_old_eviction_drops_newer_trajectories_and_keeps_old_ones():
+    assert _kept(_filled("fifo", 4)) == [8, 9, 10, 11, 12]  # the newest five
+    assert _kept(_filled("keep_old", 1)) == [1, 2, 3] and _kept(_filled("fifo", 1)) == [1, 2, 3]
+    survived = np.zeros(13)
+    for seed in range(200):
+        kept = _kept(_filled("keep_old", 4, seed))
+        assert len(kept) == 5
+        survived[kept] += 1
+    # the authors' drop probability grows with the position in the list: of one add, the first trajectory stays
+    # most often, and it outlives the newest add's (about 75% against 43% over 4,000 seeds; 5 s.d. margins at 200
+    # seeds); with FIFO the first would never be kept
+    assert survived[1] > survived[2] > survived[3] and survived[1] > 120 and survived[1] > survived[12] + 30
+    # under capacity both keep everything in the same rows, so a run that never fills its buffer is the same
+    a, b = _filled("keep_old", 1), _filled("fifo", 1)
+    np.testing.assert_array_equal(a.s[: a.size], b.s[: b.size])
+
+
+def test_keep_old_buffers_round_trip_and_must_agree_with_msrd():
+    buf = _filled("keep_old", 3)
+    back = FusionBuffer(5, 2, 1, 1, eviction="keep_old")
+    back.load_state(buf.state())
+    np.testing.assert_array_equal(back.order, buf.order)
+    r1, r2 = np.random.default_rng(1), np.random.default_rng(1)
+    ids = np.full((3, 5, 1), 99, np.float32)
+    for b, r in ((buf, r1), (back, r2)):
+        b.add(ids, np.zeros((3, 4, 1), np.float32), r)
+    np.testing.assert_array_equal(back.s[: back.size], buf.s[: buf.size])
+    with pytest.raises(ValueError, match="slot order"):
+        FusionBuffer(5, 2, 1, 1, eviction="keep_old").load_state(_filled("fifo", 1).state())
+    states, actions = _demo(0)
+    fifo = AIRL("inverted_pendulum", states, actions, AIRLConfig(fusion_size=4), 0)
+    with pytest.raises(ValueError, match="fusion_eviction"):
+        MSRD("inverted_pendulum", D, 1, MSRDConfig(fusion_eviction="keep_old"), seed=0).add_strategy(fifo.policy, fifo)
 
 
 def test_per_round_adam_state_starts_every_round_afresh():

@@ -57,8 +57,12 @@ class AIRLConfig:
     # log pi(a|s) of a fusion-buffer sample in the logit: "current" (ours, the AIRL paper's D) or "behaviour",
     # the policy's that took it, stored with it (the authors' ``imitation_learning.py`` 30–31, 47)
     logp: str = variant("current")
+    # a full fusion buffer: "fifo" drops the oldest (ours) or "keep_old", the authors' (``FusionBuffer``)
+    fusion_eviction: str = variant("fifo")
 
     def __post_init__(self):
+        if self.fusion_eviction not in FusionBuffer.EVICTIONS:
+            raise ValueError(f"fusion_eviction: expected one of {FusionBuffer.EVICTIONS}, got {self.fusion_eviction!r}")
         if self.policy_reward not in ("r", "r_next", "logit"):
             raise ValueError(f"policy_reward: expected 'r', 'r_next' or 'logit', got {self.policy_reward!r}")
         if self.logp not in ("current", "behaviour"):
@@ -67,12 +71,13 @@ class AIRLConfig:
     @classmethod
     def authors(cls, **changes) -> AIRLConfig:
         """AIRL as the authors' IP code trains a new strategy: the discriminator at 1e-3
-        (``inverse_rl/algos/irl_batch_polopt.py`` 54), behaviour log-probabilities, rllab's TRPO."""
+        (``inverse_rl/algos/irl_batch_polopt.py`` 54), behaviour log-probabilities, their fusion buffer's eviction
+        (``algos/dmsrd_algo.py`` 170), rllab's TRPO."""
         return replace(cls().as_authors(), **changes)
 
     def as_authors(self) -> AIRLConfig:
         """This config with the authors' choices of ``authors`` (its budgets, sizes and other settings kept)."""
-        return replace(self, disc_lr=1e-3, logp="behaviour", trpo=self.trpo.as_authors())
+        return replace(self, disc_lr=1e-3, logp="behaviour", fusion_eviction="keep_old", trpo=self.trpo.as_authors())
 
 
 class StateReward(nn.Module):
@@ -104,10 +109,20 @@ class AIRLDiscriminator(nn.Module):
 
 class FusionBuffer:
     """Past policy transitions: up to ``capacity`` trajectories, ``steps`` random steps of each; with
-    ``logp``, also each step's log pi(a|s) under the policy that took it (the authors' behaviour log-probabilities)."""
+    ``logp``, also each step's log pi(a|s) under the policy that took it (the authors' behaviour log-probabilities).
 
-    def __init__(self, capacity: int, steps: int, obs_dim: int, act_dim: int, logp: bool = False):
-        self.capacity, self.steps = capacity, steps
+    ``eviction`` once full: ``"fifo"`` overwrites the oldest transitions (ours); ``"keep_old"`` is the authors'
+    ``RamFusionDistr.add_paths`` (``inverse_rl/models/fusion_manager.py`` 84-96): the new trajectories join the
+    end of the list, then while it is over capacity one entry is dropped with probability proportional to its
+    position + 1, so the newest are the likeliest to go and old ones stay. A slot holds one trajectory's steps."""
+
+    EVICTIONS = ("fifo", "keep_old")
+
+    def __init__(self, capacity: int, steps: int, obs_dim: int, act_dim: int, logp: bool = False,
+                 eviction: str = "fifo"):
+        if eviction not in self.EVICTIONS:
+            raise ValueError(f"eviction: expected one of {self.EVICTIONS}, got {eviction!r}")
+        self.capacity, self.steps, self.eviction = capacity, steps, eviction
         n = capacity * steps
         self.s = np.zeros((n, obs_dim), np.float32)
         self.a = np.zeros((n, act_dim), np.float32)
@@ -115,6 +130,7 @@ class FusionBuffer:
         self.lp = np.zeros(n, np.float32) if logp else None
         self.size = 0  # transitions stored
         self.cursor = 0
+        self.order = np.zeros(0, np.int64)  # keep_old: the slots in insertion order (oldest first)
 
     def add(self, states: np.ndarray, actions: np.ndarray, r: np.random.Generator,
             policy: GaussianMLPPolicy | None = None) -> None:
@@ -127,7 +143,11 @@ class FusionBuffer:
         block = (states[rows, t].reshape(-1, states.shape[-1]), actions[rows, t].reshape(-1, actions.shape[-1]),
                  states[rows, t + 1].reshape(-1, states.shape[-1]))
         m = block[0].shape[0]
-        idx = (self.cursor + np.arange(m)) % len(self.s)
+        if self.eviction == "fifo":
+            idx = (self.cursor + np.arange(m)) % len(self.s)
+        else:
+            keep, idx = self._keep_old(n, k, r)
+            block = tuple(x.reshape(n, k, -1)[keep].reshape(-1, x.shape[-1]) for x in block)
         self.s[idx], self.a[idx], self.s2[idx] = block
         if self.lp is not None:
             if policy is None:
@@ -135,8 +155,30 @@ class FusionBuffer:
             with torch.no_grad():
                 self.lp[idx] = policy.log_prob(torch.as_tensor(block[0], dtype=torch.float32),
                                                torch.as_tensor(block[1], dtype=torch.float32)).numpy()
-        self.cursor = int((self.cursor + m) % len(self.s))
-        self.size = int(min(self.size + m, len(self.s)))
+        if self.eviction == "fifo":
+            self.cursor = int((self.cursor + m) % len(self.s))
+            self.size = int(min(self.size + m, len(self.s)))
+
+    def _keep_old(self, n: int, k: int, r: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """The authors' eviction for ``n`` new trajectories of ``k`` steps: which of them stay (bool (n,)) and
+        the rows they go to. Written by hand: each drop depends on the list the last one left, so the loop
+        (at most ``n`` drops of one draw each) cannot be one vectorised call."""
+        slots = len(self.s) // k
+        if self.size and self.size != len(self.order) * k:
+            raise ValueError(f"FusionBuffer: keep_old slots hold {self.size // max(len(self.order), 1)} steps, "
+                             f"these trajectories {k}")
+        ids = list(self.order) + [-1 - j for j in range(n)]  # negative: the j-th new trajectory
+        while len(ids) > slots:
+            p = np.arange(1, len(ids) + 1, dtype=np.float64)
+            ids.pop(int(r.choice(len(ids), p=p / p.sum())))
+        free = iter(sorted(set(range(len(ids))) - {i for i in ids if i >= 0}))
+        placed = {j: next(free) for j in sorted(-1 - i for i in ids if i < 0)}
+        self.order = np.array([i if i >= 0 else placed[-1 - i] for i in ids], np.int64)
+        self.size = len(ids) * k
+        keep = np.zeros(n, bool)
+        keep[list(placed)] = True
+        idx = (np.array([placed[j] for j in sorted(placed)], np.int64)[:, None] * k + np.arange(k)).reshape(-1)
+        return keep, idx
 
     def sample(self, n: int, r: np.random.Generator):
         """``n`` stored transitions at random: (s, a, s', log pi at the time, or None without ``logp``)."""
@@ -149,6 +191,8 @@ class FusionBuffer:
               "capacity": self.capacity, "steps": self.steps}
         if self.lp is not None:
             st["lp"] = torch.from_numpy(self.lp[: self.size].copy())
+        if self.eviction == "keep_old":
+            st["order"] = torch.from_numpy(self.order.copy())
         return st
 
     def load_state(self, st: dict) -> None:
@@ -156,7 +200,7 @@ class FusionBuffer:
         whose sizes may differ from MSRD's; states saved before they were recorded keep this buffer's)."""
         if "capacity" in st and (st["capacity"], st["steps"]) != (self.capacity, self.steps):
             self.__init__(int(st["capacity"]), int(st["steps"]), self.s.shape[1], self.a.shape[1],
-                          self.lp is not None)
+                          self.lp is not None, self.eviction)
         if self.lp is not None and "lp" not in st:
             raise ValueError("FusionBuffer.load_state: this buffer keeps behaviour log-probabilities (logp="
                              "'behaviour') but the saved one has none; train it again under the same setting")
@@ -165,11 +209,16 @@ class FusionBuffer:
         if self.lp is not None:
             self.lp[:n] = st["lp"].numpy()
         self.size, self.cursor = n, int(st["cursor"])
+        if self.eviction == "keep_old":
+            if "order" not in st:
+                raise ValueError("FusionBuffer.load_state: this buffer evicts as the authors' (keep_old) but the saved "
+                                 "one has no slot order; train it again under the same setting")
+            self.order = st["order"].numpy().astype(np.int64)
 
     def tensors(self) -> tuple[dict[str, torch.Tensor], int]:
         """``({"s", "a", "s2"[, "lp"]}, cursor)``: the stored transitions, for a cache entry."""
         st = self.state()
-        return {k: st[k] for k in ("s", "a", "s2", "lp") if k in st}, int(st["cursor"])
+        return {k: st[k] for k in ("s", "a", "s2", "lp", "order") if k in st}, int(st["cursor"])
 
 
 def policy_logp(policy: GaussianMLPPolicy, s: torch.Tensor, a: torch.Tensor, n_current: int,
@@ -206,7 +255,8 @@ class AIRL:
         self.trpo = TRPO(self.policy, cfg.trpo, generator=torch_generator(seed, "airl-value"))
         self.disc = AIRLDiscriminator(obs_dim, cfg, torch_generator(seed, "airl-disc"))
         self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=cfg.disc_lr)
-        self.fusion = FusionBuffer(cfg.fusion_size, cfg.fusion_steps, obs_dim, act_dim, cfg.logp == "behaviour")
+        self.fusion = FusionBuffer(cfg.fusion_size, cfg.fusion_steps, obs_dim, act_dim, cfg.logp == "behaviour",
+                                   cfg.fusion_eviction)
 
     @torch.no_grad()
     def reward(self, states: np.ndarray) -> np.ndarray:

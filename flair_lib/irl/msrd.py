@@ -80,6 +80,9 @@ class MSRDConfig:
     # what policy j is trained on: "combined", r_T + r_S_j (the paper's, and the authors'), or "task", r_T alone
     # (neither's: an experiment that keeps BCD's r_S_j out of the policies, Table 6's fall)
     policy_reward: str = variant("combined")
+    # a full fusion buffer: "fifo" (ours) or "keep_old" (the authors', ``airl.FusionBuffer``); a strategy from
+    # AIRL brings its buffer, which must evict the same way
+    fusion_eviction: str = variant("fifo")
 
     def __post_init__(self):
         for name, allowed in OPTIONS.items():
@@ -89,19 +92,20 @@ class MSRDConfig:
     @classmethod
     def authors(cls, **changes) -> MSRDConfig:
         """MSRD + BCD as the authors' IP model trains (``inverse_rl/models/dmsrd.py``): the shared Adam rebuilt
-        every round, one other demonstration per BCD step, behaviour log-probabilities, rllab's TRPO; the
+        every round, one other demonstration per BCD step, behaviour log-probabilities, their fusion buffer's
+        eviction, rllab's TRPO; the
         discriminator's 1e-3 and BCD's lr / 10 are already ours. Table 6's loss is ``bcd_loss="with_task"``."""
         return replace(cls().as_authors(), **changes)
 
     def as_authors(self) -> MSRDConfig:
         """This config with the authors' choices of ``authors`` (its budgets, sizes and ``bcd`` kept)."""
         return replace(self, bcd_optimiser="shared", adam_state="per_round", bcd_others="one", logp="behaviour",
-                       trpo=self.trpo.as_authors())
+                       fusion_eviction="keep_old", trpo=self.trpo.as_authors())
 
 
 OPTIONS = {"l2": ("sum", "mean"), "bcd_optimiser": ("own", "shared"), "adam_state": ("kept", "per_round"),
            "bcd_others": ("all", "one"), "bcd_loss": ("strategy", "with_task"), "logp": ("current", "behaviour"),
-           "policy_reward": ("combined", "task")}
+           "policy_reward": ("combined", "task"), "fusion_eviction": FusionBuffer.EVICTIONS}
 
 
 class MSRD:
@@ -137,11 +141,14 @@ class MSRD:
             rs = StateReward(self.obs_dim, cfg.reward_hidden, torch_generator(self.seed, "msrd-strategy", j))
             h = StateReward(self.obs_dim, cfg.reward_hidden, torch_generator(self.seed, "msrd-shaping", j))
             fusion = FusionBuffer(cfg.fusion_size, cfg.fusion_steps, self.obs_dim, self.act_dim,
-                                  cfg.logp == "behaviour")
+                                  cfg.logp == "behaviour", cfg.fusion_eviction)
         if (fusion.lp is not None) != (cfg.logp == "behaviour"):
             raise ValueError(f"MSRDConfig.logp is {cfg.logp!r} but strategy {j}'s fusion buffer (from its AIRL) "
                              f"{'keeps' if fusion.lp is not None else 'has no'} behaviour log-probabilities: "
                              "train the AIRL with the same logp")
+        if fusion.eviction != cfg.fusion_eviction:
+            raise ValueError(f"MSRDConfig.fusion_eviction is {cfg.fusion_eviction!r} but strategy {j}'s fusion buffer "
+                             f"(from its AIRL) evicts {fusion.eviction!r}: train that AIRL with the same setting")
         self.policies.append(policy)
         self.strategy.append(rs)
         self.shaping.append(h)
