@@ -350,3 +350,21 @@ def test_the_claims_page_groups_by_the_papers_tables_and_the_front_page_gives_th
     assert "1 from `quick`" in front
     assert "| FLAIR's policy returns are on average 57% better than the baselines' | 57 | 50.0 at quick" in front
     assert "FLAIR needs on average 78% fewer episodes" in front and "not yet run |" in front
+
+
+def test_the_table6_run_variants_name_runs_that_differ_from_ours_as_their_cause_says():
+    # a [[variant]] reading another run's values (prefix "<run>.") is dead if no run has that name, and its cause
+    # must be what that run changes: here its training alone
+    from flair_lib.artifact.claims import load_rules
+    from flair_lib.artifact.studies.table6_bcd_ablation import RUNS
+
+    runs = {r.short: r for r in RUNS}
+    seen = set()
+    for rule in load_rules().variants:
+        if rule.evidence != "table6_bcd_ablation" or rule.prefix.startswith("variants."):
+            continue
+        r = runs[rule.prefix.rstrip(".")]
+        assert (r.domain, r.demos) == ("inverted_pendulum", "diayn")
+        assert rule.cause == "training" and r.training != "ours" and r.kl == "ours"
+        seen.add(r.short)
+    assert seen == {"ip_training_authors"}

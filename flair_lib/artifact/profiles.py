@@ -406,7 +406,7 @@ PROFILES: dict[str, Profile] = {
                           eval_episodes=2, roc_pools=1, roc_max_pool=2, start_msrd=2, max_demos=3,
                           epsilon=_per_domain(-1e9, -1e9, -1e9),  # smoke: always try a new strategy
                           floor_nets=2, check_mixtures=1, check_iterations=1,
-                          table6_runs=("ip", "ip_kl_authors")),
+                          table6_runs=("ip", "ip_kl_authors", "ip_training_authors")),
         # the wiring of every domain is the same; one keeps make test short
         comparison=Comparison(domains=("inverted_pendulum",), seeds=2, eval_episodes=2, bootstrap=100,
                               steiger_trials=40, parallel=False),
@@ -431,13 +431,14 @@ PROFILES: dict[str, Profile] = {
         demos=Demos(skill_iterations=_per_domain(100, 100, 100), diversity_weight=_DIVERSITY, max_kl=_SKILL_MAX_KL,
                     test_trajectories=4),
         mixture_optimisers=MixtureOptimisers(cap=300, seeds=3),
-        # Table 6 at quick: Inverted Pendulum (the paper's table) only, and its first six arrivals: a new
+        # Table 6 at quick: Inverted Pendulum (the paper's table) and Lunar Lander, their first six arrivals: a new
         # strategy's 400 AIRL iterations took 17 minutes here beside other jobs, and MSRD runs over all strategies.
         # MSRD from 2 strategies (the code's 3): at this AIRL budget the first six IP arrivals made 2, so with 3
-        # MSRD never ran and both BCD arms were one run (book/settings.md)
+        # MSRD never ran and both BCD arms were one run (book/settings.md). The IP loop also trained as the
+        # authors' Table 6 script (issue 42): its AIRL strategies are its own, so it costs a second IP loop
         lifelong=Lifelong(airl_iterations=_per_domain(400, 200, 200), msrd_iterations=_per_domain(20, 10, 10),
                           cap=_per_domain(300, 90, 90), max_demos=6, start_msrd=2,
-                          table6_runs=("ip", "ip_kl_authors", "ll", "ll_reference")),
+                          table6_runs=("ip", "ip_kl_authors", "ll", "ll_reference", "ip_training_authors")),
         # Figure 8 at quick: the 5 base skills and 15 mixtures per domain, with the comparison's short FLAIR
         # (BW's 30 AIRL iterations keep its run near the comparison's hour); all 100 arrivals are the paper
         # profile's (book/settings.md)
