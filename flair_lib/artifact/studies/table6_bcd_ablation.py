@@ -182,10 +182,11 @@ def _task(profile: str, bcd: bool, run: str | None) -> None:
 
 
 def prepare(P: Profile, runs: list[str]) -> None:
-    """Every training of Table 6 not cached yet, side by side (``Comparison.parallel``): each run in
-    both arms, then the known-weights check's two arms."""
+    """Every training of Table 6 not cached yet, side by side (``Comparison.parallel``): every run with BCD,
+    then every run without, then the known-weights check's two arms. Runs before arms: a run's two arms share
+    their AIRL strategies up to the first MSRD, so side by side one would wait on the other's cache lock."""
     tasks = {f"FLAIR {r.short} {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": r.short}
-             for r in RUNS if r.short in runs for bcd in ARMS
+             for bcd in ARMS for r in RUNS if r.short in runs
              if not experiments.lifelong_finished(r.domain, P.name, bcd=bcd, demos=r.demos, kl=r.kl,
                                                   training=r.training)}
     inputs = check_inputs(P, IP)
