@@ -72,8 +72,8 @@ FINGERPRINTS = {
         "8e90c8369fa8b6184a0c0e47590115776a042449a02c9097fa75be51d41e4a3c"),
     "table6_fall": ("flair_lib.artifact.studies.table6_bcd_fall.FALL_VERSION", 1,
         "0edb0822d899c7ebd23558e7c3147abe95dda703f6a7be659462bd96152326b2"),
-    "table2_search": ("flair_lib.artifact.studies.table2_mixture_optimisers.SEARCH_VERSION", 1,
-        "eb1e5e71a032f971139c62015317949b18079a87a71ceb0159f3ae6ebbc9e15f"),
+    "table2_search": ("flair_lib.artifact.studies.table2_mixture_optimisers.SEARCH_VERSION", 2,
+        "416f935d31265ed74d5347444a3b1d963fbd892d9b4c26b769f0da901c6b30d3"),
     "tt_airl": ("flair_lib.tabletennis.robot_airl.TT_AIRL_VERSION", 1,
         "2e17f4b4b9df392465ea10d0cd7b07d6dd3adb0c06eac94bcce3baa1f6990323"),
 }

@@ -41,6 +41,11 @@ class BenchSettings:
     numerics_repeats: int = 4  # runs of each arm, alternating; the fastest counts, the slowest is kept (spread)
     engine_airl_iterations: int = 3  # AIRL iterations per domain timed with the fast engine, then the reference ...
     engine_repeats: int = 2  # ... this many times each, alternating, on one core; the fastest counts
+    gpo_points: tuple[int, ...] = (300, 1200, 2000)  # GPO's cost per batch after this many points seen ...
+    gpo_batch: int = 30  # ... for a batch of this many (ours in full) ...
+    gpo_baseline_suggestions: int = 3  # ... from this many of the refit-every baseline's, scaled to the batch
+    gpo_strategies: int = 5  # K
+    gpo_searches: int = 40  # the paper profile's GPO searches (5 seeds x 8 tests), each to gpo_points[-1]
     seed: int = 0
 
 
@@ -89,6 +94,46 @@ def engine_airl_seconds(domain: str, engine: str, iterations: int, seed: int) ->
     finally:
         rollout.ENGINE, rollout.DEFAULT_WORKERS = saved[:2]
         torch.set_num_threads(saved[2])
+
+
+def gpo_batch_cpu_s(kind: str, points: int, k: int, batch: int, suggestions: int, seed: int) -> float:
+    """CPU seconds for a batch of ``batch`` GPO suggestions after ``points`` points of a smooth noisy objective on
+    the simplex: ``kind`` "ours" (``mixture.GPO``, timed in full) or "refit_every" (``RefitEveryGPO``: its
+    optimiser rebuilt from the points, then ``suggestions`` suggestions, each a refit, scaled to ``batch``; each
+    costs about the same, since a batch adds at most ``batch`` to thousands of points). CPU time of this
+    process, so other jobs on the machine move it little."""
+    import time
+
+    from flair_lib.flair.mixture import GPO, RefitEveryGPO, to_simplex
+
+    r = np.random.default_rng(seed)
+    target = to_simplex(r.uniform(size=(1, k)))[0]
+    x = r.uniform(size=(points, k))
+    kl = 10 * ((to_simplex(x) - target) ** 2).sum(1) + r.normal(0, 0.05, points)
+    if kind == "ours":
+        opt = GPO(k, seed)
+        opt.tell(x, kl)
+        t0 = time.process_time()
+        opt.ask(batch)
+        return time.process_time() - t0
+    opt = RefitEveryGPO(k, seed)
+    opt.tell(x, kl)
+    t0 = time.process_time()
+    built = opt._optimiser()
+    t1 = time.process_time()
+    lie = -float(kl.max())
+    for _ in range(suggestions):
+        p = built.suggest()
+        built.register(params=np.array([p[f"x{i}"] for i in range(k)]), target=lie)
+    return (t1 - t0) + (time.process_time() - t1) * batch / suggestions
+
+
+def gpo_searches_cpu_h(per_batch: dict[int, float], cap: int, batch: int, searches: int) -> float:
+    """CPU-hours of ``searches`` GPO searches to ``cap`` points from the per-batch costs measured at a few
+    point counts (``{points: s}``): linear between them and from 0 at 0 points."""
+    n = np.arange(0, cap, batch)
+    pts = np.array([0, *per_batch]), np.array([0.0, *per_batch.values()])
+    return float(np.interp(n, *pts).sum() * searches / 3600)
 
 
 def run(s: BenchSettings = BenchSettings()) -> dict:
@@ -147,6 +192,17 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
                 arms[mode].append(engine_airl_seconds(domain, mode, s.engine_airl_iterations, s.seed))
         for mode, times in arms.items():
             v[f"{key}_airl_iteration_{mode}_s"] = min(times)
+    print(f"GPO: CPU seconds for a batch of {s.gpo_batch} suggestions after {', '.join(map(str, s.gpo_points))} "
+          f"points, ours (fitted once a batch) against the refit-every baseline ({s.gpo_baseline_suggestions} of "
+          "its suggestions, scaled) ...")
+    for n in s.gpo_points:
+        for kind in ("ours", "refit_every"):
+            v[f"gpo_{n}_{kind}_batch_cpu_s"] = gpo_batch_cpu_s(kind, n, s.gpo_strategies, s.gpo_batch,
+                                                               s.gpo_baseline_suggestions, s.seed)
+    for kind in ("ours", "refit_every"):
+        v[f"gpo_{s.gpo_searches}_searches_{kind}_cpu_h"] = gpo_searches_cpu_h(
+            {n: v[f"gpo_{n}_{kind}_batch_cpu_s"] for n in s.gpo_points}, s.gpo_points[-1], s.gpo_batch,
+            s.gpo_searches)
     ratios = {
         "ip_physics_limit_over_engine": v["ip_physics_limit_steps_per_s"] / v["ip_engine_mixture_steps_per_s"],
         "ip_engine_over_naive": v["ip_engine_mixture_steps_per_s"] / v["ip_naive_steps_per_s"],
@@ -171,6 +227,8 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         / v["numerics_native_mixture_step_s"],
         **{f"{key}_airl_fast_over_reference": v[f"{key}_airl_iteration_reference_s"] / v[f"{key}_airl_iteration_fast_s"]
            for key in ENGINE_DOMAINS.values()},
+        **{f"gpo_{n}_refit_every_over_ours": v[f"gpo_{n}_refit_every_batch_cpu_s"] / v[f"gpo_{n}_ours_batch_cpu_s"]
+           for n in s.gpo_points},
     }
     targets = {
         "ip_physics_limit_over_engine": ("<=", 1.5),
@@ -183,6 +241,7 @@ def run(s: BenchSettings = BenchSettings()) -> dict:
         "numerics_native_over_pinned": ("<=", 1.1),  # pinning costs at most about 10%
         "bw_airl_fast_over_reference": (">=", 1.5),  # issue 47
         "ll_airl_fast_over_reference": (">=", 1.3),
+        f"gpo_{s.gpo_points[-1]}_refit_every_over_ours": (">=", 3.0),  # issue 43: 40 searches under about 40 CPU-h
     }
     met = {k: (ratios[k] <= t if op == "<=" else ratios[k] >= t) for k, (op, t) in targets.items()}
     return {"values": v, "ratios": ratios, "targets": {k: list(t) for k, t in targets.items()}, "met": met}
@@ -196,7 +255,7 @@ def main(out: Path = Path("results/bench.json"), settings: BenchSettings = Bench
     print(f"\n{'measurement':40s} {'value':>12s}")
     for k, val in res["values"].items():
         unit = next((u for end, u in (("steps_per_s", "steps/s"), ("calls_per_s", "calls/s"), ("_s", "s"),
-                                      ("_s_slowest", "s")) if k.endswith(end)), "episodes")
+                                      ("_s_slowest", "s"), ("_cpu_h", "CPU-h")) if k.endswith(end)), "episodes")
         print(f"{k:40s} {val:12,.1f} {unit}")
     print(f"\n{'ratio':40s} {'value':>8s}  target")
     for k, val in res["ratios"].items():

@@ -39,7 +39,7 @@ def bootstrap_ci(vals: np.ndarray, resamples: int, seed: int) -> list[float]:
 
 
 # one search of the table (kind table2_search): bump when a search's candidates or KLs change
-SEARCH_VERSION = 1
+SEARCH_VERSION = 2  # 2: GPO keeps its model through a batch (mixture.GPO; issue 43)
 
 
 @functools.lru_cache(maxsize=2)
