@@ -73,7 +73,7 @@ FINGERPRINTS = {
     "table6_fall": ("flair_lib.artifact.studies.table6_bcd_fall.FALL_VERSION", 1,
         "0edb0822d899c7ebd23558e7c3147abe95dda703f6a7be659462bd96152326b2"),
     "table2_search": ("flair_lib.artifact.studies.table2_mixture_optimisers.SEARCH_VERSION", 2,
-        "416f935d31265ed74d5347444a3b1d963fbd892d9b4c26b769f0da901c6b30d3"),
+        "982e91ac2f8b27cae33ce07e22fc02cff305ae4693c0f78c0852a7081d1eff48"),
     "tt_airl": ("flair_lib.tabletennis.robot_airl.TT_AIRL_VERSION", 1,
         "2e17f4b4b9df392465ea10d0cd7b07d6dd3adb0c06eac94bcce3baa1f6990323"),
 }
@@ -198,7 +198,7 @@ def test_table2_search():
     P = replace(get_profile("smoke"), mixture_optimisers=MixtureOptimisers(cap=6, seeds=1, batch=3))
     pols = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(k)) for k in range(2)]
     states = np.random.default_rng(0).normal(size=(50, 4))
-    outs = [t2._search(P, name, 0, 0, pols, states) for name in t2.OPTIMISERS]
+    outs = [t2._search(P, name, 0, 0, pols, states) for name in t2.SEARCHED]
     check("table2_search", t2.SEARCH_VERSION, cache.arrays_sha256(*[a for o in outs for a in (o.weights, o.kl)]))
 
 

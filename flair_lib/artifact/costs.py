@@ -95,8 +95,10 @@ def _airl_learning_curves(P: Profile) -> Work:
 
 
 def _table2(P: Profile) -> Work:
-    T = P.mixture_optimisers
-    return [[Counter({("candidate", IP): T.cap}) for _ in range(4 * T.seeds * (T.mixtures + T.novel))]]
+    from flair_lib.artifact.studies.table2_mixture_optimisers import SEARCHED
+
+    T = P.mixture_optimisers  # every search at its cap (the authors' run to it; ours may stop early)
+    return [[Counter({("candidate", IP): T.cap}) for _ in range(len(SEARCHED) * T.seeds * (T.mixtures + T.novel))]]
 
 
 def _table6(P: Profile) -> Work:

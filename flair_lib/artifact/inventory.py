@@ -182,7 +182,7 @@ def _table2_searches(p, skills_cached: bool) -> list[dict]:
                      "waits for the IP skills, demonstrations and scalability set (make data)")]
     return [_entry("table2_search", f"Table 2: {name} seed {s}, {label}",
                    table2.search_key(p, name, s, d, pool, states))
-            for name in table2.OPTIMISERS for s in range(p.mixture_optimisers.seeds)
+            for name in table2.SEARCHED for s in range(p.mixture_optimisers.seeds)
             for d, (label, states, _) in enumerate(tests)]
 
 

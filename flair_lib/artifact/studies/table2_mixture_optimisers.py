@@ -16,6 +16,7 @@ from flair_lib.base.cache import Entry, arrays_sha256, artefact_key, load_or_bui
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair.metrics import cosine_distance
 from flair_lib.flair.mixture import (
+    AUTHORS_OPTIMISERS,
     OPTIMISERS,
     MixtureObjective,
     SearchConfig,
@@ -28,6 +29,11 @@ TIMING = ("*.wall_s",)  # wall-clock values: they differ from run to run
 
 DOMAIN = "inverted_pendulum"
 NAMES = {"random": "random_search", "pso": "pso", "gpo": "gpo", "cmaes": "cmaes"}
+# the authors' optimisers as their Table 2 script ran them (mixture.AUTHORS_OPTIMISERS) -> the column they stand
+# beside; GPO has none (theirs is not in their repository)
+THEIRS = {"random_authors": "random", "pso_authors": "pso", "cmaes_authors": "cmaes"}
+SEARCHED = OPTIMISERS + tuple(THEIRS)
+assert set(THEIRS) == set(AUTHORS_OPTIMISERS)
 
 
 def bootstrap_ci(vals: np.ndarray, resamples: int, seed: int) -> list[float]:
@@ -67,9 +73,11 @@ def inputs(P: Profile):
     return _inputs(P.name, keys)
 
 
-def _config(P: Profile) -> SearchConfig:
+def _config(P: Profile, name: str = "random") -> SearchConfig:
+    """The profile's search; the authors' optimisers without the early stop (their script runs each to its
+    budget) at the same cap."""
     T = P.mixture_optimisers
-    return SearchConfig(batch=T.batch, cap=T.cap, epsilon=T.epsilon)
+    return SearchConfig(batch=T.batch, cap=T.cap, epsilon=-np.inf if name in THEIRS else T.epsilon)
 
 
 def _seeds(P: Profile, name: str, s: int, d: int) -> tuple[int, int]:
@@ -81,7 +89,7 @@ def search_key(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) 
     and the content of the pool and of the test's states."""
     T = P.mixture_optimisers
     return artefact_key("table2_search", SEARCH_VERSION,
-                        {"domain": DOMAIN, "optimiser": name, "search": _config(P),
+                        {"domain": DOMAIN, "optimiser": name, "search": _config(P, name),
                          "rollouts": T.rollouts, "seeds": list(_seeds(P, name, s, d))},
                         [arrays_sha256(states), tensors_sha256({str(k): p.state_dict() for k, p in enumerate(pool)})])
 
@@ -93,13 +101,16 @@ def _search(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) -> 
 
     def build(_work):
         obj = MixtureObjective(DOMAIN, pool, states, rollouts=T.rollouts, seed=obj_seed)
-        out = search(obj, make_optimiser(name, len(pool), opt_seed, batch=T.batch), _config(P))
+        cfg = _config(P, name)
+        out = search(obj, make_optimiser(name, len(pool), opt_seed, batch=T.batch, cap=cfg.cap), cfg)
         return ({"search": {"weights": torch.as_tensor(out.weights), "kl": torch.as_tensor(out.kl)}},
-                {"episodes": out.episodes, "stopped_early": out.stopped_early, "wall_s": out.wall_s})
+                {"episodes": out.episodes, "stopped_early": out.stopped_early, "wall_s": out.wall_s,
+                 "reported": out.reported})
 
     tensors, meta, _ = load_or_build(Entry("table2_search", search_key(P, name, s, d, pool, states)), build)
     return SearchResult(tensors["search"]["weights"].numpy(), tensors["search"]["kl"].numpy(),
-                        int(meta["episodes"]), bool(meta["stopped_early"]), float(meta["wall_s"]))
+                        int(meta["episodes"]), bool(meta["stopped_early"]), float(meta["wall_s"]),
+                        meta.get("reported"))
 
 
 def _task(profile: str, name: str, s: int, d: int) -> None:
@@ -112,7 +123,7 @@ def prepare(P: Profile) -> None:
     """Every search not cached yet, side by side (``Comparison.parallel``); ``compute`` then loads them."""
     pool, tests = inputs(P)
     tasks = {f"{name} seed {s} {label}": {"profile": P.name, "name": name, "s": s, "d": d}
-             for name in OPTIMISERS for s in range(P.mixture_optimisers.seeds)
+             for name in SEARCHED for s in range(P.mixture_optimisers.seeds)
              for d, (label, states, _) in enumerate(tests)
              if not Entry("table2_search", search_key(P, name, s, d, pool, states)).exists()}
     parallel.runner(P.comparison.parallel)(_task, tasks, "Table 2 searches")
@@ -127,12 +138,13 @@ def compute(P: Profile) -> Result:
     prepare(P)
     pool, tests = inputs(P)
     rows, traces = [], {}
-    for name in OPTIMISERS:
+    for name in SEARCHED:
         for s in range(T.seeds):
             for d, (label, states, true_w) in enumerate(tests):
                 out = _search(P, name, s, d, pool, states)
                 cos = float(cosine_distance(out.best_weights, true_w)[0]) if true_w is not None else np.nan
                 rows.append({"optimiser": name, "seed": s, "demonstration": label, "best KL": out.best_kl,
+                             "reported KL": out.best_kl if out.reported is None else out.reported,
                              "candidates": len(out.kl), "episodes": out.episodes, "stopped_early": out.stopped_early,
                              "wall s": out.wall_s, "cosine distance to true w": cos})
                 traces[name, s, d] = out.best_kl_by_candidate
@@ -152,5 +164,18 @@ def compute(P: Profile) -> Result:
     for name in ("pso", "gpo", "cmaes"):
         res.log(f"relative_pct.{name}", 100 * (avg[name] - avg["random"]) / abs(avg["random"]))
     res.log("ordering", [NAMES[n] for n in sorted(OPTIMISERS, key=lambda n: avg[n])])
+    # the authors' optimisers, under the ledger's [[variant]] prefixes: what their script reported
+    # (variants.authors.) and the best of every candidate they tried (variants.authors_best.); GPO is ours in both
+    for prefix, column in (("authors", "reported KL"), ("authors_best", "best KL")):
+        theirs = {col: float(runs[runs.optimiser == name].groupby("demonstration")[column].mean().mean())
+                  for name, col in THEIRS.items()}
+        theirs["gpo"] = avg["gpo"]
+        for col, v in theirs.items():
+            res.log(f"variants.{prefix}.average_kl.{NAMES[col]}", v)
+        for col in ("pso", "gpo", "cmaes"):
+            res.log(f"variants.{prefix}.relative_pct.{col}", 100 * (theirs[col] - theirs["random"])
+                    / abs(theirs["random"]))
+    for name in THEIRS:
+        res.log(f"episodes.{name}", float(runs[runs.optimiser == name]["episodes"].mean()))
     res.tables.update(runs=runs, tests=tests, traces=traces, average=avg)
     return res
