@@ -43,8 +43,9 @@ def test_table2_declares_its_searches_once_and_then_loads_them(tiny, monkeypatch
     monkeypatch.setattr(study.parallel, "run_tasks", serially)
     monkeypatch.setattr(study.parallel, "run_serially", serially)
     study.prepare(P)
-    expected = len(study.OPTIMISERS) * P.mixture_optimisers.seeds * len(tests)
-    assert len(declared[0]) == expected and "gpo seed 0 mixture 1" in declared[0]
+    expected = len(study.SEARCHED) * P.mixture_optimisers.seeds * len(tests)  # ours and the authors' variants
+    assert len(declared[0]) == expected and {"gpo seed 0 mixture 1", "cmaes_authors seed 0 mixture 1"} <= set(
+        declared[0])
     searched, search = [], study.search
     monkeypatch.setattr(study, "search", lambda *a: searched.append(a) or search(*a))
     res = study.compute(P)
@@ -54,13 +55,14 @@ def test_table2_declares_its_searches_once_and_then_loads_them(tiny, monkeypatch
 
 def test_a_cached_search_is_the_search_and_order_does_not_matter(tiny):
     P, (pool, tests) = tiny
-    order = [("cmaes", 1), ("random", 0), ("gpo", 1), ("pso", 0)]
+    order = [("cmaes", 1), ("random", 0), ("gpo", 1), ("pso", 0), ("pso_authors", 1), ("cmaes_authors", 0)]
     first = {(n, d): study._search(P, n, 0, d, pool, tests[d][1]) for n, d in order}
     again = {(n, d): study._search(P, n, 0, d, pool, tests[d][1]) for n, d in reversed(order)}
     for k, out in first.items():
         np.testing.assert_array_equal(again[k].weights, out.weights)
         np.testing.assert_array_equal(again[k].kl, out.kl)
-        assert (again[k].episodes, again[k].stopped_early) == (out.episodes, out.stopped_early)
+        assert (again[k].episodes, again[k].stopped_early, again[k].reported) == (out.episodes, out.stopped_early,
+                                                                                   out.reported)
     assert len({study.search_key(P, n, 0, d, pool, tests[d][1]) for n, d in order}) == len(order)
     # the pool's weights are part of the key
     other = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(9)), pool[1]]
