@@ -368,3 +368,16 @@ def test_the_table6_run_variants_name_runs_that_differ_from_ours_as_their_cause_
         assert rule.cause == "training" and r.training != "ours" and r.kl == "ours"
         seen.add(r.short)
     assert seen == {"ip_training_authors"}
+
+
+def test_a_variant_found_only_at_another_profile_is_shown_but_is_no_cause(tmp_path):
+    from flair_lib.artifact.claims import Cause, Variant
+
+    theirs = Variant(claims=("T6.*",), name="their training", prefix="theirs.", cause="training", evidence="e")
+    told = Cause(claims=("T6.*",), cause="estimator", why="our KL", evidence="t")
+    _write(tmp_path, "demo_nb", {"w": 20.0}, profile="paper")  # the ledger's profile: no variant value
+    _write(tmp_path, "demo_nb", {"w": 30.0, "theirs.w": 10.5}, profile="quick")  # reproduced, at another budget
+    (a,) = ledger([_claim(id="T6.a", notebook="demo_nb", key="w")], results_root=tmp_path, rules=([], [told], [theirs]))
+    assert (a.profile, a.ours, a.variants) == ("paper", 20.0, ())
+    assert a.elsewhere == (("their training", 10.5, "reproduced", "quick"),)
+    assert a.cause == "estimator" and a.why == "our KL; at quick, their training gives 10.5 (reproduced)"

@@ -69,6 +69,9 @@ class Assessment:
     why: str | None = None  # the cause's evidence, one sentence
     evidence: str | None = None  # the notebook page that shows it
     variants: tuple[tuple[str, float, str], ...] = ()  # (variant, its value, its verdict): claims.toml's [[variant]]
+    # a variant this profile has no value for, found at another: (variant, value, verdict, profile); shown in
+    # ``why``, never a cause (a value at another budget does not explain this one)
+    elsewhere: tuple[tuple[str, float, str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -302,6 +305,7 @@ def ledger(claims: list[Claim] | None = None, results_root: Path | None = None,
                 break
         if best.profile is not None:
             best = _with_variants(best, variants, doc_of(claim.notebook, best.profile).get("values", {}))
+            best = _variants_elsewhere(best, variants, doc_of)
         out.append(_attribute(best, competence, causes, doc_of, variants))
     return out
 
@@ -332,6 +336,21 @@ def _with_variants(a: Assessment, variants: list[Variant], values: dict) -> Asse
     return dataclasses.replace(a, variants=tuple(found))
 
 
+def _variants_elsewhere(a: Assessment, variants: list[Variant], doc_of) -> Assessment:
+    """``a`` with the matching variants its own profile has no value for, from the next profile that has one."""
+    have, found = {v[0] for v in a.variants}, []
+    for rule in variants:
+        if rule.name in have or not _matches(a.claim.id, rule.claims):
+            continue
+        for prof in PROFILE_PREFERENCE:
+            doc = doc_of(a.claim.notebook, prof) if prof != a.profile else None
+            v = assess_under(a.claim, doc.get("values", {}), prof, rule.prefix) if doc else None
+            if v is not None and v.ours is not None:
+                found.append((rule.name, v.ours, v.verdict, prof))
+                break
+    return dataclasses.replace(a, elsewhere=tuple(found))
+
+
 def _attribute(a: Assessment, competence: list[Competence], causes: list[Cause], doc_of,
                variants: list[Variant] = ()) -> Assessment:
     """``a`` with its cause: ``underpowered`` (verdict too) where a competence rule fails at its profile,
@@ -359,13 +378,14 @@ def _attribute(a: Assessment, competence: list[Competence], causes: list[Cause],
                     "policy, 1: the weakest demonstration)")
     if a.verdict == "reproduced":
         return a
-    beside = "; ".join(f"{name} gives {_fmt(v)} ({verdict})" for name, v, verdict in a.variants)
+    beside = "; ".join([f"{name} gives {_fmt(v)} ({verdict})" for name, v, verdict in a.variants]
+                       + [f"at {prof}, {name} gives {_fmt(v)} ({verdict})" for name, v, verdict, prof in a.elsewhere])
     for rule in variants:
         hit = next((v for v in a.variants if v[0] == rule.name and v[2] == "reproduced"), None)
         if hit and _matches(a.claim.id, rule.claims):
             return dataclasses.replace(a, cause=rule.cause, evidence=rule.evidence,
                                        why=f"{rule.name} gives {_fmt(hit[1])}, within the tolerance" +
-                                           (f" ({beside})" if len(a.variants) > 1 else ""))
+                                           (f" ({beside})" if len(a.variants) + len(a.elsewhere) > 1 else ""))
     for rule in causes:
         if _matches(a.claim.id, rule.claims) and (not rule.profiles or a.profile in rule.profiles):
             return dataclasses.replace(a, cause=rule.cause, evidence=rule.evidence,
