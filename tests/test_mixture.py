@@ -133,11 +133,17 @@ def test_the_authors_cmaes_is_told_normalised_points_and_reports_its_last_genera
     assert res.reported == res.kl[-8:].min() and res.reported >= res.best_kl
 
 
-def test_the_authors_pso_broadcasts_the_first_personal_best_and_keeps_numpys_global_state():
+def test_the_authors_pso_broadcasts_the_first_personal_best_and_keeps_numpys_global_state(tmp_path, monkeypatch):
+    import logging
+
     from flair_lib.flair.mixture import PSOAuthors
 
+    monkeypatch.chdir(tmp_path)
+    root = (logging.getLogger().level, list(logging.getLogger().handlers))
     before = np.random.get_state()[1].copy()
     a, b = PSOAuthors(3, seed=4), PSOAuthors(3, seed=4)
+    # pyswarms' reporters left the root logger alone and wrote no report.log here
+    assert (logging.getLogger().level, list(logging.getLogger().handlers)) == root and not list(tmp_path.iterdir())
     x = a.ask(40)
     np.testing.assert_array_equal(x, b.ask(40))
     assert x.shape == (40, 3) and np.array_equal(x[:20], x[20:])  # positions, then personal bests (the same at first)

@@ -99,10 +99,13 @@ def engine_airl_seconds(domain: str, engine: str, iterations: int, seed: int) ->
 def gpo_batch_cpu_s(kind: str, points: int, k: int, batch: int, suggestions: int, seed: int) -> float:
     """CPU seconds for a batch of ``batch`` GPO suggestions after ``points`` points of a smooth noisy objective on
     the simplex: ``kind`` "ours" (``mixture.GPO``, timed in full) or "refit_every" (``RefitEveryGPO``: its
-    optimiser rebuilt from the points, then ``suggestions`` suggestions, each a refit, scaled to ``batch``; each
+    optimiser's rebuild from the points, then ``suggestions`` suggestions, each a refit, scaled to ``batch``; each
     costs about the same, since a batch adds at most ``batch`` to thousands of points). CPU time of this
     process, so other jobs on the machine move it little."""
     import time
+
+    import bayes_opt  # noqa: F401  imported here, so that neither timed arm pays for the libraries' import
+    import sklearn.gaussian_process  # noqa: F401
 
     from flair_lib.flair.mixture import GPO, RefitEveryGPO, to_simplex
 
@@ -119,13 +122,11 @@ def gpo_batch_cpu_s(kind: str, points: int, k: int, batch: int, suggestions: int
     opt = RefitEveryGPO(k, seed)
     opt.tell(x, kl)
     t0 = time.process_time()
-    built = opt._optimiser()
+    opt._optimiser()  # the rebuild each of its batches starts with, timed alone ...
     t1 = time.process_time()
-    lie = -float(kl.max())
-    for _ in range(suggestions):
-        p = built.suggest()
-        built.register(params=np.array([p[f"x{i}"] for i in range(k)]), target=lie)
-    return (t1 - t0) + (time.process_time() - t1) * batch / suggestions
+    opt.ask(suggestions)  # ... then the rebuild again and the suggestions
+    build, asked = t1 - t0, time.process_time() - t1
+    return build + (asked - build) * batch / suggestions
 
 
 def gpo_searches_cpu_h(per_batch: dict[int, float], cap: int, batch: int, searches: int) -> float:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -321,16 +322,21 @@ class PSOAuthors:
     20 positions and re-evaluates the 20 personal bests, of which the first's value stands for all
     (``rollout(...)[0]``, line 194), so it asks 40 candidates; new positions are normalised to the simplex. The
     script reports the swarm's ``best_cost``, a minimum over noisy evaluations (``reported``). pyswarms draws
-    from NumPy's global generator: each call runs on this optimiser's own saved state, the caller's restored."""
+    from NumPy's global generator: each call runs on this optimiser's own saved state, the caller's restored. Its
+    reporters, made at import and with the topology, would set up the root logger with a ``report.log`` in the
+    working directory; ``LOG_CFG`` points them at a configuration that sets up nothing."""
 
     whole_batches = True
     particles = 20
 
     def __init__(self, k: int, seed: int):
-        import pyswarms.backend as ps
-        from pyswarms.backend.topology import Star
+        from flair_lib.base.paths import environ
 
-        self.ps, self.topology = ps, Star()
+        with environ(LOG_CFG=str(Path(__file__).parents[1] / "assets" / "pyswarms_logging.yaml")):
+            import pyswarms.backend as ps
+            from pyswarms.backend.topology import Star
+
+            self.ps, self.topology = ps, Star()
         self.state = np.random.RandomState(np.random.default_rng(seed).integers(2**31)).get_state()
         self.swarm = self._global(lambda: ps.create_swarm(
             n_particles=self.particles, dimensions=k, options={"c1": 0.5, "c2": 1.5, "w": 0.6},

@@ -29,11 +29,10 @@ TIMING = ("*.wall_s",)  # wall-clock values: they differ from run to run
 
 DOMAIN = "inverted_pendulum"
 NAMES = {"random": "random_search", "pso": "pso", "gpo": "gpo", "cmaes": "cmaes"}
-# the authors' optimisers as their Table 2 script ran them (mixture.AUTHORS_OPTIMISERS) -> the column they stand
+# the authors' optimisers as their Table 2 script ran them (mixture.AUTHORS_OPTIMISERS) -> the one of ours they stand
 # beside; GPO has none (theirs is not in their repository)
-THEIRS = {"random_authors": "random", "pso_authors": "pso", "cmaes_authors": "cmaes"}
-SEARCHED = OPTIMISERS + tuple(THEIRS)
-assert set(THEIRS) == set(AUTHORS_OPTIMISERS)
+THEIRS = {name: name.removesuffix("_authors") for name in AUTHORS_OPTIMISERS}
+SEARCHED = OPTIMISERS + AUTHORS_OPTIMISERS
 
 
 def bootstrap_ci(vals: np.ndarray, resamples: int, seed: int) -> list[float]:
@@ -73,7 +72,7 @@ def inputs(P: Profile):
     return _inputs(P.name, keys)
 
 
-def _config(P: Profile, name: str = "random") -> SearchConfig:
+def _config(P: Profile, name: str) -> SearchConfig:
     """The profile's search; the authors' optimisers without the early stop (their script runs each to its
     budget) at the same cap."""
     T = P.mixture_optimisers
@@ -149,11 +148,18 @@ def compute(P: Profile) -> Result:
                              "wall s": out.wall_s, "cosine distance to true w": cos})
                 traces[name, s, d] = out.best_kl_by_candidate
     runs = pd.DataFrame(rows)
+
+    def average(name: str, column: str = "best KL") -> float:  # the table's: per demonstration, then over them
+        return float(runs[runs.optimiser == name].groupby("demonstration")[column].mean().mean())
+
+    def relative_pct(a: float, random: float) -> float:
+        return 100 * (a - random) / abs(random)
+
     avg = {}
     for name in OPTIMISERS:
         mine = runs[runs.optimiser == name]
         per_seed = mine.pivot(index="seed", columns="demonstration", values="best KL").mean(axis=1)
-        avg[name] = float(mine.groupby("demonstration")["best KL"].mean().mean())
+        avg[name] = average(name)
         res.log(f"average_kl.{NAMES[name]}", avg[name])
         res.log(f"average_kl_ci.{NAMES[name]}", bootstrap_ci(mine["best KL"].to_numpy(), T.bootstrap,
                                                              int_seed(P.seed, "table2", "bootstrap", name)))
@@ -162,19 +168,16 @@ def compute(P: Profile) -> Result:
         res.log(f"per_demonstration.{NAMES[name]}", mine.groupby("demonstration")["best KL"].mean().to_dict())
         res.log(f"weight_cosine_distance.{NAMES[name]}", float(mine["cosine distance to true w"].mean()))
     for name in ("pso", "gpo", "cmaes"):
-        res.log(f"relative_pct.{name}", 100 * (avg[name] - avg["random"]) / abs(avg["random"]))
+        res.log(f"relative_pct.{name}", relative_pct(avg[name], avg["random"]))
     res.log("ordering", [NAMES[n] for n in sorted(OPTIMISERS, key=lambda n: avg[n])])
     # the authors' optimisers, under the ledger's [[variant]] prefixes: what their script reported
     # (variants.authors.) and the best of every candidate they tried (variants.authors_best.); GPO is ours in both
     for prefix, column in (("authors", "reported KL"), ("authors_best", "best KL")):
-        theirs = {col: float(runs[runs.optimiser == name].groupby("demonstration")[column].mean().mean())
-                  for name, col in THEIRS.items()}
-        theirs["gpo"] = avg["gpo"]
+        theirs = {col: average(name, column) for name, col in THEIRS.items()} | {"gpo": avg["gpo"]}
         for col, v in theirs.items():
             res.log(f"variants.{prefix}.average_kl.{NAMES[col]}", v)
         for col in ("pso", "gpo", "cmaes"):
-            res.log(f"variants.{prefix}.relative_pct.{col}", 100 * (theirs[col] - theirs["random"])
-                    / abs(theirs["random"]))
+            res.log(f"variants.{prefix}.relative_pct.{col}", relative_pct(theirs[col], theirs["random"]))
     for name in THEIRS:
         res.log(f"episodes.{name}", float(runs[runs.optimiser == name]["episodes"].mean()))
     res.tables.update(runs=runs, tests=tests, traces=traces, average=avg)

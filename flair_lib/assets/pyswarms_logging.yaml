@@ -1,0 +1,2 @@
+version: 1
+disable_existing_loggers: false
