@@ -142,7 +142,7 @@ def test_a_loader_never_trains_a_missing_set_is_an_error_naming_make_data(tmp_pa
     from flair_lib.data import DataFormatError
 
     monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(demo_sets, "skills", lambda *a, **k: pytest.fail("the loader trained skills"))
+    monkeypatch.setattr(demo_sets, "train_or_load_skills", lambda *a, **k: pytest.fail("the loader trained skills"))
     with pytest.raises(DataFormatError, match=r"missing; run `make data PROFILE=smoke`"):
         demo_sets.load("inverted_pendulum", "scalability", "smoke")
     assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").rglob("*.npz"))

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from flair_lib.artifact import registry
+from flair_lib.base.resume import CheckpointMismatch
 from flair_lib.demos import diayn
 from flair_lib.demos.diayn import SkillConfig, SkillTrainer
 from flair_lib.rl.policies import GaussianMLPPolicy
@@ -213,11 +214,12 @@ def test_an_interrupted_selection_resumes_after_its_last_finished_chunk(tmp_path
     fail[0] = False
     assert selection.select_successful(fake, 0.0, 1.0, 0.9, 2, seed=0, progress=False, checkpoint=ck) == [2, -1]
     assert rolled == [["s0", "s1"], ["s2", "s3"], ["f0", "f1"]]  # the first two chunks were not rolled again
-    # a checkpoint of another selection (other rollouts per candidate) is not used
+    # a checkpoint of another selection (other rollouts per candidate) is refused, and kept
     rolled.clear()
-    with pytest.warns(UserWarning, match="episodes"):
-        assert selection.select_successful(fake, 0.0, 1.0, 0.9, 1, seed=0, progress=False, checkpoint=ck) == [2, -1]
-    assert len(rolled) == 3
+    with pytest.raises(CheckpointMismatch, match=r"another snapshot selection .*field 'meta.episodes': expected 1, "
+                                                 r"found 2; delete the file"):
+        selection.select_successful(fake, 0.0, 1.0, 0.9, 1, seed=0, progress=False, checkpoint=ck)
+    assert not rolled and ck.exists()
 
 
 def test_the_profiles_selection_is_made_once_and_a_choice_that_does_not_fit_is_refused(tmp_path, monkeypatch):

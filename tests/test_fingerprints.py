@@ -210,7 +210,7 @@ def test_msrd():
     for p in pols:
         m.add_strategy(p)
     m.set_demonstrations([ds.transitions([i]) for i in range(2)], np.eye(2), [0, 1])
-    m.train(2)
+    m.train()
     tensors = {"task": m.task.state_dict(), "strategy": m.strategy.state_dict(), "shaping": m.shaping.state_dict(),
                "policies": {str(j): p.state_dict() for j, p in enumerate(pols)}}
     check("msrd", MSRD_VERSION, cache.tensors_sha256(tensors))

@@ -8,6 +8,7 @@ import torch
 
 from flair_lib import flair
 from flair_lib.artifact import experiments
+from flair_lib.base.resume import CheckpointMismatch
 from flair_lib.data import DemoSet
 from flair_lib.flair.metrics import cosine_distance, predicted_weights, strategy_cosine_distances
 from flair_lib.flair.mixture import SearchConfig
@@ -79,7 +80,7 @@ def test_resume_after_interruption_gives_the_same_record(tmp_path, monkeypatch):
     resumed = flair.run("inverted_pendulum", ds, order, _cfg(), seed=1, checkpoint=ck, progress=False)
     strip = lambda recs: [{k: v for k, v in r.items() if k != "wall_s"} for r in recs]  # noqa: E731
     assert strip(resumed.records) == strip(full.records)
-    with pytest.raises(ValueError, match="another run"):
+    with pytest.raises(CheckpointMismatch, match=r"another FLAIR lifelong run \(\w+\): field 'meta.order'"):
         flair.run("inverted_pendulum", ds, [2, 1, 0], _cfg(), seed=1, checkpoint=ck, progress=False)
 
 

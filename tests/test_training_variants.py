@@ -210,12 +210,12 @@ def test_keep_old_buffers_round_trip_and_must_agree_with_msrd():
 
 def test_per_round_adam_state_starts_every_round_afresh():
     for state, want in (("kept", 2), ("per_round", 1)):
-        m = _msrd(MSRDConfig(adam_state=state, bcd=False, disc_updates=1), k=2)
+        m = _msrd(MSRDConfig(adam_state=state, bcd=False, disc_updates=1, iterations=1), k=2)
         m.iteration = lambda i, tag=0, m=m: (m.strategy_opt[0].zero_grad(),
                                              m.strategy[0](torch.ones(1, D)).sum().backward(),
                                              m.strategy_opt[0].step())
-        m.train(1, tag=0)
-        m.train(1, tag=1)
+        m.train(tag=0)
+        m.train(tag=1)
         first = next(iter(m.strategy[0].parameters()))
         assert int(m.strategy_opt[0].state[first]["step"]) == want
 
@@ -291,7 +291,7 @@ def _loop(monkeypatch, epsilon: float, **options):
     real = MSRD.set_demonstrations
     monkeypatch.setattr(MSRD, "set_demonstrations", lambda self, demos, weights, pure: (
         rounds.append(np.array(weights)), real(self, demos, weights, pure)))
-    monkeypatch.setattr(MSRD, "train", lambda self, iterations, tag=0, **k: rounds.append(("trained", tag)))
+    monkeypatch.setattr(MSRD, "train", lambda self, tag=0, **k: rounds.append(("trained", tag)))
     learner = flair.run("inverted_pendulum", ds, [0, 1, 2], cfg, seed=0, progress=False)
     return learner, [r for r in rounds if isinstance(r, tuple)], [r for r in rounds if not isinstance(r, tuple)]
 

@@ -139,8 +139,9 @@ def expert_and_reference_returns(domain: str, profile: str, progress: bool = Tru
     return (expert, *reference_returns(domain, expert, p.learning.eval_episodes, p.seed))
 
 
-def skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills:
-    """The profile's skills of ``domain`` (warm-started from the profile's TRPO expert); cached.
+def train_or_load_skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills:
+    """The profile's skills of ``domain`` (warm-started from the profile's TRPO expert), from the cache,
+    trained first (with their expert) when the cache has none: at paper, hours.
 
     Each skill is then its *last snapshot that still solves the task* (``select_successful``):
     the diversity reward keeps pushing skills apart during training and, on Inverted Pendulum,
@@ -216,7 +217,7 @@ def load(domain: str, which: str, profile: str, make: bool = False, progress: bo
     if not make:
         raise DataFormatError(f"{path}: missing; run `make data PROFILE={profile}` (flair data make --profile "
                               f"{profile}) to make it")
-    ds = _record(skills(domain, profile, progress), which, domain, profile)
+    ds = _record(train_or_load_skills(domain, profile, progress), which, domain, profile)
     save_demoset(ds, path)
     note_use(f"set-{which}", ds.provenance["key"])
     return ds
@@ -237,7 +238,7 @@ def make_all(profile: str, overwrite: bool = False, domains=CONTROL_DOMAINS) -> 
         if not todo:
             continue
         t0 = time.perf_counter()
-        sk = skills(domain, profile)
+        sk = train_or_load_skills(domain, profile)
         t_skills = time.perf_counter() - t0
         for which, stale in todo.items():
             path = set_path(domain, which, profile)

@@ -12,6 +12,7 @@ import fnmatch
 import json
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -20,6 +21,7 @@ import yaml
 from flair_lib.artifact import committed
 from flair_lib.artifact.names import check_names
 from flair_lib.artifact.profiles import get_profile
+from flair_lib.base import progress
 from flair_lib.base.paths import environ, repo_root
 
 
@@ -118,7 +120,6 @@ def reuse_committed(profile: str, names: list[str], root: Path | None = None) ->
 def ipc_kernel_manager():
     """The kernel manager papermill starts kernels with: over Unix sockets (IPC), not TCP. The kernels
     are this machine's own, so no port is opened and ipykernel has no unencrypted-TCP warning to print."""
-    import tempfile
     import uuid
 
     from jupyter_client.manager import AsyncKernelManager
@@ -146,11 +147,14 @@ def _run_each(names: list[str], profile: str, root: Path, out_dir: Path, paramet
         src, dst = root / "notebooks" / f"{name}.ipynb", out_dir / f"{name}.ipynb"
         t0 = time.perf_counter()
         try:
-            pm.execute_notebook(
-                str(src), str(dst), parameters={**(parameters or {}), "profile": profile}, cwd=str(root / "notebooks"),
-                kernel_name="python3", progress_bar=False, report_mode=False,
-                kernel_manager_class=ipc_kernel_manager(),
-            )
+            # the kernel and its task workers publish their bars (flair_lib.base.progress); shown here
+            with (tempfile.TemporaryDirectory(prefix="flair-progress-") as where,
+                  environ(**{progress.VARIABLE: where}), progress.Watcher(Path(where))):
+                pm.execute_notebook(
+                    str(src), str(dst), parameters={**(parameters or {}), "profile": profile},
+                    cwd=str(root / "notebooks"), kernel_name="python3", progress_bar=False, report_mode=False,
+                    kernel_manager_class=ipc_kernel_manager(),
+                )
         except pm.PapermillExecutionError as e:
             cell = _source_cell_index(dst, e.cell_index)
             first_line = (e.source or "").strip().splitlines()[:1]
@@ -195,8 +199,6 @@ def verify(notebooks: list[str], profile: str, root: Path | None = None, empty_c
     ``results/<profile>/<notebook>.json``. ``empty_cache``: a folder to use as the cache, emptied first
     (every artefact is trained again; the profile's data sets are made first). Returns the differences
     per notebook."""
-    import tempfile
-
     from flair_lib.artifact import lanes
     from flair_lib.artifact.results import diff_values, load_results
     from flair_lib.artifact.studies import timing_patterns

@@ -16,9 +16,9 @@ import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-from tqdm.auto import tqdm
-
+from flair_lib.base import progress
 from flair_lib.base.cputime import add_task_cpu, timed
+from flair_lib.base.progress import tqdm
 from flair_lib.base.seeding import positive_int_from_env
 
 VARIABLE = "FLAIR_TASK_WORKERS"
@@ -73,12 +73,13 @@ def _init_worker(env: dict[str, str] | None = None) -> None:
 
 def run_serially(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "tasks") -> None:
     """``run_tasks`` in this process, in order."""
-    for name, kw in tqdm(tasks.items(), desc=desc, disable=len(tasks) < 2):
+    for k, (name, kw) in enumerate(tqdm(tasks.items(), desc=desc, disable=len(tasks) < 2), 1):
         try:
             fn(**kw)
         except Exception as e:
             e.add_note(f"in task {name}")
             raise
+        progress.note(f"  {desc}: {name} finished ({k} of {len(tasks)})")
 
 
 def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "tasks") -> None:
@@ -102,7 +103,8 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "task
                              initargs=(dict(os.environ),)) as pool:
         futures = {pool.submit(timed, fn, kw): name for name, kw in tasks.items()}
         try:
-            for fut in tqdm(as_completed(futures), total=len(futures), desc=f"{desc} ({workers} processes)"):
+            for k, fut in enumerate(tqdm(as_completed(futures), total=len(futures),
+                                         desc=f"{desc} ({workers} processes)"), 1):
                 try:
                     used = fut.result()
                     if not children:
@@ -110,6 +112,7 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "task
                 except Exception as e:
                     e.add_note(f"in task {futures[fut]}")
                     raise
+                progress.note(f"  {desc}: {futures[fut]} finished ({k} of {len(futures)})")
         except BaseException:
             for f in futures:
                 f.cancel()

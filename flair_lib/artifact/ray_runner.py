@@ -29,11 +29,10 @@ from collections.abc import Callable
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
-from tqdm.auto import tqdm
-
-from flair_lib.base import numerics
+from flair_lib.base import numerics, progress
 from flair_lib.base.cputime import add_task_cpu, timed
 from flair_lib.base.paths import cache_dir, repo_root
+from flair_lib.base.progress import tqdm
 from flair_lib.base.provenance import used_since
 
 RETRIES = 3  # re-runs of a task whose worker died (not of one that raised)
@@ -170,6 +169,7 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str, addres
             logs.mkdir(parents=True, exist_ok=True)
             (logs / f"{_safe(name)}.log").write_text(out["log"])
             bar.update()
+            progress.note(f"  {desc}: {name} finished ({bar.n} of {len(refs)}, on Ray)")
 
 
 def _safe(name: str) -> str:

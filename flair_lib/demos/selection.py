@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
-from flair_lib.base.cache import load_checkpoint, save_checkpoint
+from flair_lib.base.progress import tqdm
+from flair_lib.base.resume import Checkpoint, CheckpointMismatch
 from flair_lib.base.seeding import seed_sequence
 from flair_lib.data import DataFormatError, DemoSet
 from flair_lib.demos.diayn import Skills
@@ -37,7 +36,9 @@ def select_successful(sk: Skills, random: float, expert: float, threshold: float
     and a call that finds them resumes after the last one."""
     k = len(sk.policies)
     cands = sk.snapshots + sk.policies  # the final policies last
-    returns = _resume(checkpoint, len(cands), episodes)
+    ck = Checkpoint(checkpoint, {"candidates": len(cands), "episodes": episodes, "chunk": SELECTION_CHUNK},
+                    f"snapshot selection ({sk.domain})")
+    returns = _resume(ck, len(cands), episodes)
     chunks = range(0, len(cands), SELECTION_CHUNK)
     bar = tqdm(total=len(chunks), initial=len(returns), desc=f"selection {sk.domain}", unit="chunk",
                disable=not progress, leave=False)
@@ -47,9 +48,7 @@ def select_successful(sk: Skills, random: float, expert: float, threshold: float
         traj = rollout(sk.domain, MixturePolicy.for_candidates(part, np.eye(len(part)), repeats=episodes),
                        len(part) * episodes, stream)
         returns.append(traj.returns.reshape(len(part), episodes))
-        if checkpoint is not None:
-            save_checkpoint(checkpoint, {"candidates": len(cands), "episodes": episodes, "chunk": SELECTION_CHUNK,
-                                         "returns": [torch.from_numpy(r) for r in returns]})
+        ck.save({"returns": [torch.from_numpy(r) for r in returns]})
         bar.update()
     bar.close()
     passes = (normalised(np.concatenate(returns), random, expert) >= threshold).sum(axis=1)
@@ -68,21 +67,17 @@ def select_successful(sk: Skills, random: float, expert: float, threshold: float
     return chosen
 
 
-def _resume(checkpoint: Path | None, candidates: int, episodes: int) -> list[np.ndarray]:
-    """The chunks' returns a checkpoint holds, or none when there is none or it is of another selection."""
-    state = load_checkpoint(checkpoint) if checkpoint is not None else None
-    if state is None:
+def _resume(ck: Checkpoint, candidates: int, episodes: int) -> list[np.ndarray]:
+    """The chunks' returns the selection's checkpoint holds (none when there is none)."""
+    if (state := ck.load()) is None:
         return []
-    want = {"candidates": candidates, "episodes": episodes, "chunk": SELECTION_CHUNK}
-    got = {f: state.get(f) for f in want}
     parts = state.get("returns")
     sizes = [min(SELECTION_CHUNK, candidates - c) for c in range(0, candidates, SELECTION_CHUNK)]
-    shapes_ok = isinstance(parts, list) and len(parts) <= len(sizes) and all(
+    fits = isinstance(parts, list) and len(parts) <= len(sizes) and all(
         isinstance(r, torch.Tensor) and tuple(r.shape) == (n, episodes) for r, n in zip(parts, sizes, strict=False))
-    if got != want or not shapes_ok:
-        warnings.warn(f"{checkpoint}: fields {sorted(want)}: expected {want} and one (chunk, {episodes}) array of "
-                      f"returns per finished chunk, found {got}; starting the selection over", stacklevel=3)
-        return []
+    if not fits:
+        raise CheckpointMismatch(f"{ck.path}: field 'returns': expected one (chunk size, {episodes}) array "
+                                 "of returns per finished chunk; delete the file to start the selection over")
     return [r.numpy() for r in parts]
 
 

@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from flair_lib.base.cache import arrays_sha256, artefact_key, keyed_asdict, load_checkpoint, save_checkpoint, variant
+from flair_lib.base.cache import arrays_sha256, artefact_key, keyed_asdict, variant
+from flair_lib.base.resume import Checkpoint
 from flair_lib.base.seeding import int_seed, rng
 from flair_lib.data.domains import get_domain
 from flair_lib.flair.divergence import OURS, KLEstimator
@@ -160,7 +161,7 @@ class Flair:
             if cfg.new_mixture_weights == "zero_first_round" and rec["decision"] == "mixture":
                 weights[-1] = 0.0
             self.msrd.set_demonstrations(self.demos, weights, self.pure)
-            self.msrd.train(cfg.msrd.iterations, tag=rec["demo"], start=done, after=chunk, every=MSRD_CHECKPOINT_EVERY)
+            self.msrd.train(tag=rec["demo"], start=done, after=chunk, every=MSRD_CHECKPOINT_EVERY)
             rec["msrd_episodes"] = cfg.msrd.iterations * cfg.msrd.episodes_per_iteration * len(self.strategies)
         rec.update(weights=self.weights[-1].tolist(), strategies_after=len(self.strategies),
                    wall_s=time.perf_counter() - t0, horizon=get_domain(self.domain).horizon)
@@ -211,23 +212,18 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
         progress: bool = True) -> Flair:
     """FLAIR over the demonstrations of ``ds`` in ``order``, checkpointing after each one and
     resuming from ``checkpoint`` if it exists (with the same data, order and configuration)."""
-    from tqdm.auto import tqdm
+    from flair_lib.base.progress import tqdm
 
     learner = Flair(domain, cfg, seed)
-    checkpoint = None if checkpoint is None else Path(checkpoint)
-    ck = None if checkpoint is None else load_checkpoint(checkpoint)
     meta = {"order": [int(i) for i in order], "config": repr(keyed_asdict(cfg)), "seed": seed,
             "torch_threads": torch.get_num_threads(), "version": LIFELONG_VERSION, "msrd_version": MSRD_VERSION}
-    if ck is not None:
-        if ck["meta"] != meta:
-            raise ValueError(f"{checkpoint}: a checkpoint of another run (order, configuration, seed or thread "
-                             "count differ); delete it or pass another path")
-        learner.load_state(ck["learner"], [ds.transitions(i) for i in ck["learner"]["demo_ids"]])
-    pending = None if ck is None else ck["learner"].get("pending")
+    ck = Checkpoint(checkpoint, meta, f"FLAIR lifelong run ({domain})")
+    if (saved := ck.load()) is not None:
+        learner.load_state(saved["learner"], [ds.transitions(i) for i in saved["learner"]["demo_ids"]])
+    pending = None if saved is None else saved["learner"].get("pending")
 
     def save(p: dict | None = None) -> None:
-        if checkpoint is not None:
-            save_checkpoint(checkpoint, {"learner": {**learner.state(), "pending": p}, "meta": meta})
+        ck.save({"learner": {**learner.state(), "pending": p}})
 
     bar = tqdm(order, desc=f"FLAIR {domain}", disable=not progress, initial=len(learner.records), total=len(order))
     if pending is not None:  # an arrival interrupted in its MSRD

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flair_lib.base.cache import load_checkpoint, save_checkpoint
+from flair_lib.base.resume import Checkpoint, CheckpointMismatch
 from flair_lib.base.seeding import int_seed, rng
 from flair_lib.flair.lifelong import FlairConfig
 from flair_lib.flair.mixture import MixtureObjective, SearchConfig, make_optimiser, search
@@ -39,8 +39,9 @@ def threshold_cases(domain: str, demos: list[tuple[np.ndarray, np.ndarray]], str
     new_kl = [float(objective(i, [strategies[i]], "new")(np.ones((1, 1)))[0]) for i in range(n)]
     no_stop = SearchConfig(batch=cfg.search.batch, cap=cfg.search.cap, epsilon=float("-inf"))
     pick = rng(seed, "figure9", "pools")
-    state = load_checkpoint(checkpoint) if checkpoint is not None else None
-    rows = list(state["rows"]) if state is not None else []
+    ck = Checkpoint(checkpoint, {"demonstrations": n, "pools": pools, "max_pool": max_pool, "seed": seed},
+                    "Figure 9 case search")
+    rows = list(state["rows"]) if (state := ck.load()) is not None else []
     for i in range(n):
         others = [j for j in range(n) if j != i]
         for p in range(pools):
@@ -48,14 +49,14 @@ def threshold_cases(domain: str, demos: list[tuple[np.ndarray, np.ndarray]], str
             pool = sorted(int(j) for j in pick.choice(others, size=size, replace=False))
             if i * pools + p < len(rows):  # done before: the pool draws above still keep the stream in step
                 if rows[i * pools + p]["pool"] != pool:
-                    raise ValueError(f"{checkpoint}: field 'rows': case {i * pools + p} has pool "
-                                     f"{rows[i * pools + p]['pool']}, expected {pool}; delete the file")
+                    raise CheckpointMismatch(
+                        f"{checkpoint}: a checkpoint of another {ck.what}: field 'rows[{i * pools + p}].pool': "
+                        f"expected {pool}, found {rows[i * pools + p]['pool']}; delete the file to start over")
                 continue
             res = search(objective(i, [strategies[j] for j in pool], "pool", p),
                          make_optimiser(cfg.optimiser, size, int_seed(seed, "figure9", "opt", i, p),
                                         batch=cfg.search.batch), no_stop)
             rows.append({"demo": i, "pool": pool, "best mixture KL": res.best_kl, "new strategy KL": new_kl[i],
                          "new is better": bool(new_kl[i] < res.best_kl), "episodes": int(res.episodes)})
-            if checkpoint is not None:
-                save_checkpoint(checkpoint, {"rows": rows})
+            ck.save({"rows": rows})
     return rows

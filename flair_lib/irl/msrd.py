@@ -115,7 +115,7 @@ class MSRD:
     ``set_demonstrations`` gives every demonstration so far as ``(states (N, H + 1, d), actions
     (N, H, a))``, ``weights`` (n_demos, K): each demonstration's mixture weights (one-hot for a
     strategy's pure demonstration), and ``pure[j]``: the index in ``demos`` of strategy j's pure
-    demonstration; ``train(iterations, tag)`` runs MSRD + BCD."""
+    demonstration; ``train(tag)`` runs ``cfg.iterations`` of MSRD + BCD."""
 
     def __init__(self, domain: str, obs_dim: int, act_dim: int, cfg: MSRDConfig, seed: int):
         self.domain, self.obs_dim, self.act_dim, self.cfg, self.seed = domain, obs_dim, act_dim, cfg, seed
@@ -294,16 +294,16 @@ class MSRD:
         return {"return": float(np.mean(returns)), "disc_acc": float(np.mean(accs)),
                 "bcd_loss": float(np.mean(bcd)) if bcd else 0.0}
 
-    def train(self, iterations: int, tag: int = 0, start: int = 0, after: Callable[[int], None] | None = None,
+    def train(self, tag: int = 0, start: int = 0, after: Callable[[int], None] | None = None,
               every: int = 25) -> list[dict[str, float]]:
-        """Iterations ``start`` to ``iterations - 1`` of round ``tag``; ``after(done)`` follows every
+        """Iterations ``start`` to ``cfg.iterations - 1`` of round ``tag``; ``after(done)`` follows every
         ``every``-th but the last, where a caller checkpoints (``state()``) to resume from ``done``."""
         out = []
         if start == 0 and self.cfg.adam_state == "per_round":
             self._fresh_optimisers()
-        for i in range(start, iterations):
+        for i in range(start, self.cfg.iterations):
             out.append(self.iteration(i, tag))
-            if after is not None and (i + 1) % every == 0 and i + 1 < iterations:
+            if after is not None and (i + 1) % every == 0 and i + 1 < self.cfg.iterations:
                 after(i + 1)
         return out
 

@@ -11,9 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Protocol
 
-from tqdm.auto import tqdm
-
-from flair_lib.base.cache import load_checkpoint, save_checkpoint
+from flair_lib.base.progress import tqdm
+from flair_lib.base.resume import Checkpoint
 
 
 class Trainer(Protocol):
@@ -26,19 +25,21 @@ def run(trainer: Trainer, iterations: int, checkpoint: Path | None = None, every
         desc: str = "training", show: tuple[str, ...] = ("return", "disc_acc"),
         progress: bool = True) -> list[dict[str, float]]:
     """Run ``iterations`` iterations, checkpointing to ``checkpoint`` every ``every`` of them and
-    resuming from it if present. Returns the per-iteration statistics."""
+    resuming from it if present (``resume.Checkpoint``: one of a run to another total is refused).
+    Returns the per-iteration statistics."""
     history: list[dict[str, float]] = []
     start = 0
-    if checkpoint is not None and (ck := load_checkpoint(checkpoint)) is not None:
-        trainer.load_state(ck["trainer"])
-        history, start = list(ck["history"]), int(ck["iteration"])
+    ck = Checkpoint(checkpoint, {"iterations": iterations}, f"training ({desc})")
+    if (saved := ck.load()) is not None:
+        trainer.load_state(saved["trainer"])
+        history, start = list(saved["history"]), int(saved["iteration"])
     bar = tqdm(range(start, iterations), desc=desc, initial=start, total=iterations, disable=not progress,
                mininterval=2.0)
     for i in bar:
         stats = trainer.iteration(i)
         history.append(stats)
         bar.set_postfix({k: f"{stats[k]:.3g}" for k in show if k in stats}, refresh=False)
-        if checkpoint is not None and ((i + 1) % every == 0 or i + 1 == iterations):
-            save_checkpoint(checkpoint, {"trainer": trainer.state(), "history": history, "iteration": i + 1})
+        if ck.due(i + 1, iterations, every):
+            ck.save({"trainer": trainer.state(), "history": history, "iteration": i + 1})
     bar.close()
     return history

@@ -20,8 +20,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from tqdm.auto import tqdm
 
+from flair_lib.base.progress import tqdm
 from flair_lib.base.seeding import rng, torch_generator
 from flair_lib.tabletennis.environment import TableTennisEnv
 from flair_lib.tabletennis.strike_policies import StrikePolicy, WarmStart, fit_policy, launch_seed, mixture, play

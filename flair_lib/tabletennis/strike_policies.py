@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from torch import nn
-from tqdm.auto import tqdm
 
+from flair_lib.base.progress import tqdm
 from flair_lib.base.seeding import int_seed, rng, torch_generator
 from flair_lib.rl.policies import mlp
 from flair_lib.tabletennis.environment import TableTennisEnv

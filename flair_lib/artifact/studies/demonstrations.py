@@ -53,7 +53,7 @@ def compute(P: Profile) -> Result:
     D, res, profile = P.demos, Result(timing=TIMING), P.name
     sets, skills, summary, kls, weak_rows, floor_rows = {}, {}, [], {}, [], []
     for domain in demo_sets.CONTROL_DOMAINS:
-        sk = demo_sets.skills(domain, profile)
+        sk = demo_sets.train_or_load_skills(domain, profile)
         ds = demo_sets.load(domain, "diayn", profile)
         test = demo_sets.load(domain, "test_set", profile)
         scal = demo_sets.load(domain, "scalability", profile)

@@ -7,10 +7,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
 
 from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import Result
+from flair_lib.base.progress import tqdm
 from flair_lib.base.seeding import int_seed, rng
 from flair_lib.flair.divergence import kl_knn
 from flair_lib.flair.mixture import RandomSearch, to_simplex

@@ -53,7 +53,7 @@ def _inputs(profile: str, keys: tuple[str, ...]):
     (of the skills and sets) name the content, so that data made again is loaded again."""
     P = get_profile(profile)
     T = P.mixture_optimisers
-    sk = demo_sets.skills(DOMAIN, profile, progress=False)
+    sk = demo_sets.train_or_load_skills(DOMAIN, profile, progress=False)
     demos = demo_sets.load(DOMAIN, "diayn", profile)
     scal = demo_sets.load(DOMAIN, "scalability", profile)
     base = P.demos.scalability_base

@@ -17,11 +17,10 @@ from flair_lib.base.cache import (
     Entry,
     arrays_sha256,
     artefact_key,
-    load_checkpoint,
     load_or_build,
-    save_checkpoint,
     tensors_sha256,
 )
+from flair_lib.base.resume import Checkpoint
 from flair_lib.base.seeding import int_seed
 from flair_lib.data.domains import get_domain
 from flair_lib.flair import metrics
@@ -73,7 +72,7 @@ def check_inputs(P: Profile, domain: str):
     then ``Lifelong.check_mixtures`` mixtures) as ``(states, actions)``, and their weights (n, K)."""
     ds = demo_sets.load(domain, "scalability", P.name)
     base = ds.mixture_weights.shape[1]
-    skills = demo_sets.skills(domain, P.name, progress=False).policies[:base]
+    skills = demo_sets.train_or_load_skills(domain, P.name, progress=False).policies[:base]
     which = list(range(base)) + list(range(base, base + P.lifelong.check_mixtures))
     return skills, [ds.transitions([i]) for i in which], np.asarray(ds.mixture_weights, dtype=np.float64)[which]
 
@@ -106,14 +105,15 @@ def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations
     (``r_S``, K) and from r_T + r_S (``r_T + r_S``, K), ``wall_s`` and the trained ``policies``."""
     d, base = get_domain(domain), len(skills)
     pols = [copy.deepcopy(p) for p in skills]
-    m = MSRD(domain, d.obs_dim, d.act_dim, cfg, seed)
-    done, wall, meta = 0, 0.0, {"iterations": iterations, "cfg": repr(cfg), "seed": seed}
-    ck = None if checkpoint is None else load_checkpoint(checkpoint)
-    if ck is not None and ck["meta"] == meta:
-        for p, sd in zip(pols, ck["policies"], strict=True):
+    m = MSRD(domain, d.obs_dim, d.act_dim, replace(cfg, iterations=iterations), seed)  # the check's own budget
+    done, wall = 0, 0.0
+    ck = Checkpoint(checkpoint, {"iterations": iterations, "cfg": repr(cfg), "seed": seed},
+                    f"known-weights MSRD ({domain})")
+    if (saved := ck.load()) is not None:
+        for p, sd in zip(pols, saved["policies"], strict=True):
             p.load_state_dict(sd)
-        m.load_state(ck["msrd"], pols)
-        done, wall = int(ck["done"]), float(ck["wall_s"])
+        m.load_state(saved["msrd"], pols)
+        done, wall = int(saved["done"]), float(saved["wall_s"])
     else:
         for p in pols:
             m.add_strategy(p)
@@ -121,11 +121,10 @@ def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations
     t0 = time.perf_counter() - wall
 
     def save(d: int) -> None:
-        if checkpoint is not None:
-            save_checkpoint(checkpoint, {"meta": meta, "done": d, "wall_s": time.perf_counter() - t0,
-                                         "msrd": m.state(), "policies": [p.state_dict() for p in pols]})
+        ck.save({"done": d, "wall_s": time.perf_counter() - t0, "msrd": m.state(),
+                 "policies": [p.state_dict() for p in pols]})
 
-    m.train(iterations, start=done, after=save, every=CHECK_EVERY)
+    m.train(start=done, after=save, every=CHECK_EVERY)
     out = {"wall_s": time.perf_counter() - t0, "policies": pols}
     for name, combined in (("r_S", False), ("r_T + r_S", True)):
         means = np.stack([m.strategy_rewards(s[:, :-1], combined).mean(axis=(1, 2)) for s, _ in demos], 1)
