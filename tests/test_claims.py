@@ -165,12 +165,13 @@ def test_a_result_goes_stale_only_when_a_profile_section_its_notebook_reads_chan
 
     from flair_lib.artifact.inventory import stale_reasons
     from flair_lib.artifact.notebooks import toc_notebooks
-    from flair_lib.artifact.profiles import NOTEBOOK_SECTIONS, Profile
+    from flair_lib.artifact.profiles import Profile
+    from flair_lib.artifact.studies import declared
 
     sections = {f.name for f in fields(Profile)}
     for nb in toc_notebooks():
-        assert nb in NOTEBOOK_SECTIONS, f"{nb}: declare the profile sections it reads"
-        assert set(NOTEBOOK_SECTIONS[nb]) <= sections
+        assert declared(nb).reads is not None, f"{nb}: declare the profile sections it reads"
+        assert set(declared(nb).reads) <= sections
     doc = json.loads(Run("kl_estimator_validation", get_profile("quick"), root=tmp_path).save().read_text())
     other = {**doc["settings"], "demos": {**doc["settings"]["demos"], "selection_episodes": -1}}
     assert stale_reasons({**doc, "settings": other}) == []
@@ -183,14 +184,17 @@ def test_a_result_goes_stale_only_when_a_profile_section_its_notebook_reads_chan
 def test_a_field_only_table6_reads_leaves_the_other_readers_of_its_section_current():
     from dataclasses import fields
 
-    from flair_lib.artifact import profiles
+    from flair_lib.artifact import profiles, studies
 
     settings = profiles.get_profile("paper").to_dict()
-    for (section, name), readers in profiles.FIELD_READERS.items():
+    owners = studies.field_readers()
+    assert owners[("lifelong", "table6_runs")] == ("table6_bcd_ablation",)
+    assert owners[("lifelong", "check_iterations")] == ("table6_bcd_ablation", "table6_bcd_fall")
+    for (section, name), readers in owners.items():
         assert name in {f.name for f in fields(type(getattr(profiles.get_profile("paper"), section)))}
         changed = {**settings, section: {**settings[section], name: "another value"}}
         for nb in ("figure9_threshold_roc", *readers):
-            same = profiles.settings_read_by(nb, changed) == profiles.settings_read_by(nb, settings)
+            same = studies.settings_read_by(nb, changed) == studies.settings_read_by(nb, settings)
             assert same == (nb not in readers), (section, name, nb)
 
 

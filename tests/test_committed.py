@@ -114,7 +114,9 @@ def test_results_of_an_older_study_version_are_stale(results, monkeypatch):
 
     doc = load_results(NB, "smoke")
     assert doc["study_version"] == 1 and not any("study" in r for r in stale_reasons(doc))
-    monkeypatch.setattr(studies.study(NB), "VERSION", 2, raising=False)  # the study now computes otherwise
+    from dataclasses import replace
+
+    monkeypatch.setattr(studies.study(NB), "STUDY", replace(studies.declared(NB), version=2))  # computes otherwise
     assert f"study {NB}: made at version 1, the code declares 2" in stale_reasons(doc)
     del doc["study_version"]  # a file from before study versions counts as version 1
     assert f"study {NB}: made at version 1, the code declares 2" in stale_reasons(doc)

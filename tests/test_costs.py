@@ -10,6 +10,8 @@ from flair_lib.artifact import costs
 from flair_lib.artifact.book import estimates_markdown
 from flair_lib.artifact.profiles import Lifelong, get_profile
 from flair_lib.artifact.results import Run
+from flair_lib.artifact.studies import cost_models
+from flair_lib.artifact.studies import figure8_scalability as figure8
 from flair_lib.flair import baselines
 
 IP = "inverted_pendulum"
@@ -30,7 +32,7 @@ def test_a_lifelong_run_counts_every_arrival_as_new_and_msrd_over_the_strategies
 def test_the_baselines_get_the_iterations_table4_gives_them():
     P = get_profile("quick")
     lf, n = P.comparison.lifelong, P.comparison.demonstrations
-    flair, baselines_stage = costs._comparison(P, IP, batch=True)
+    flair, baselines_stage = costs.comparison(P, IP, batch=True)
     episodes = costs.flair_episodes(flair[0], lf, IP, P.learning.episodes)
     its = baselines.matched_iterations(int(episodes), n, P.learning.episodes)
     seeds = P.comparison.seeds
@@ -48,7 +50,7 @@ def test_wall_time_is_bounded_by_the_longest_training_of_each_stage():
 
 
 def test_the_page_says_it_extrapolates_and_from_what(tmp_path):
-    names = list(costs.MODELS) + ["kl_estimator_validation"]
+    names = list(cost_models()) + ["kl_estimator_validation"]
     assert "No `rollout_throughput` results with cost units yet" in estimates_markdown(names, tmp_path)
     old = Run("rollout_throughput", get_profile("quick"), root=tmp_path / "quick")  # made before the units
     old.log("inverted_pendulum.engine_single_steps_per_s", 1.0)
@@ -86,10 +88,21 @@ def test_a_run_that_missed_its_task_workers_cpu_says_so():
 def test_figure8_expected_trains_one_strategy_per_base_skill_and_is_below_its_bound():
     P = get_profile("paper")
     base, S = P.demos.scalability_base, P.scalability
-    bound, expected = costs._figure8(P)[0], costs._figure8_expected(P)[0]
+    bound, expected = figure8.cost(P)[0], figure8.cost(P, expected=True)[0]
     lf = S.lifelong or P.lifelong
     for b, e, d in zip(bound, expected, S.domains, strict=True):
         # the same MSRD and searches; AIRL for the base skills only
         assert b[("airl", d)] - e[("airl", d)] == (S.max_demos or base + P.demos.scalability_mixtures) * \
             lf.airl_iterations[d] - base * lf.airl_iterations[d]
         assert b[("candidate", d)] == e[("candidate", d)]
+
+
+def test_every_study_with_a_training_declares_its_cost_and_the_models_are_collected_from_them():
+    from flair_lib.artifact.studies import STUDIES, declared, study
+
+    models = cost_models()
+    assert set(models) == {"demonstrations", "airl_learning_curves", "table2_mixture_optimisers",
+                           "table4_policy_metrics", "task_reward_correlation", "infogail_comparison",
+                           "table6_bcd_ablation", "table6_bcd_fall", "figure8_scalability", "figure9_threshold_roc"}
+    assert all(models[nb] is study(nb).cost for nb in models)
+    assert [nb for nb in STUDIES if declared(nb).expected_cost] == ["figure8_scalability"]

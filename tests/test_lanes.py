@@ -13,9 +13,10 @@ def test_split_keeps_book_order_and_the_lifelong_notebooks_together():
     assert lanes.split(names, 1) == [names]
     first, rest = lanes.split(names, 2)
     assert sorted(first + rest) == sorted(names)
-    assert first == [n for n in names if n in lanes.FIRST_LANE] and rest == [n for n in names if n not in first]
-    assert {"table4_policy_metrics", "task_reward_correlation", "table6_bcd_ablation"} <= set(first)
-    assert not set(lanes.FIRST_LANE) - set(names), "FIRST_LANE names a notebook the book does not list"
+    assert first == [n for n in names if lanes.on_lifelong(n)] and rest == [n for n in names if n not in first]
+    assert first == ["table4_policy_metrics", "task_reward_correlation", "episodes_to_likelihood",
+                     "infogail_comparison", "figure8_scalability", "table6_bcd_ablation", "table6_bcd_fall",
+                     "figure9_threshold_roc"]  # every study that reads FLAIR's lifelong runs (Study.lifelong)
     assert lanes.split(["kl_estimator_validation"], 2) == [["kl_estimator_validation"]]
     with pytest.raises(ValueError, match="jobs"):
         lanes.split(names, 0)

@@ -157,12 +157,13 @@ def costs_markdown(names: list[str], results_root: Path) -> str:
 
 
 def estimates_markdown(names: list[str], results_root: Path) -> str:
-    """The Reproducing page's estimated costs: per notebook with a cost model (``costs.MODELS``) and
+    """The Reproducing page's estimated costs: per notebook with a cost model (its study's ``cost``) and
     profile, the CPU hours of its trainings from an empty cache, extrapolated from the units the last
     ``rollout_throughput`` run measured, and the least wall time that implies at ``paper``."""
     from flair_lib.artifact import costs
     from flair_lib.artifact.profiles import ABBREVIATION, PROFILE_NAMES, get_profile
     from flair_lib.artifact.results import load_results
+    from flair_lib.artifact.studies import cost_models, declared
 
     head = ["", "## What each notebook would cost, estimated", ""]
     for prof in ("quick", "paper", "smoke"):  # the first rollout_throughput run that measured the units
@@ -179,7 +180,8 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
     commit = str(doc.get("environment", {}).get("git", {}).get("commit", "?"))[:8]
     lines = head + [
         "**Extrapolated, not measured**: the AIRL iterations and mixture candidates each notebook's settings ask "
-        "for (`flair_lib/artifact/costs.py`, which says what it counts and leaves out), priced with the per-domain "
+        "for (each study's `cost`, built with `flair_lib/artifact/costs.py`, which says what it counts and leaves "
+        "out), priced with the per-domain "
         f"units {{doc}}`notebooks/rollout_throughput` measured at `{doc.get('profile')}` on "
         f"{str(doc.get('started', '?'))[:10]} (commit `{commit}`): an AIRL "
         "iteration " + ", ".join(f"{ABBREVIATION[d]} {units['airl', d]:.2f} s" for d in costs.CONTROL)
@@ -198,20 +200,20 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
         cpu = " | ".join(f"{est[p]['cpu_s'] / 3600:.2f}" for p in PROFILE_NAMES)
         walls = " / ".join(f"{est['paper'][f'wall_s_{n}'] / 3600:.1f} h" for n in (2, 16, 64))
         return f"| {label} | {cpu} | {walls} |"
+    models = cost_models()
     for name in names:
-        if name not in costs.MODELS:
+        if name not in models:
             continue
-        est = {p: costs.estimate(costs.MODELS[name](get_profile(p)), units) for p in PROFILE_NAMES}
+        est = {p: costs.estimate(models[name](get_profile(p)), units) for p in PROFILE_NAMES}
         for p in PROFILE_NAMES:
             total[p] += est[p]["cpu_s"]
         lines.append(row(name, est))
-        if name in costs.EXPECTED:  # the same notebook when FLAIR decides as the paper expects
-            what, model = costs.EXPECTED[name]
-            lines.append(row(f"… expected ({what})",
-                             {p: costs.estimate(model(get_profile(p)), units) for p in PROFILE_NAMES}))
+        if what := declared(name).expected_cost:  # the same notebook when FLAIR decides as the paper expects
+            lines.append(row(f"… expected ({what})", {p: costs.estimate(models[name](get_profile(p), expected=True),
+                                                                        units) for p in PROFILE_NAMES}))
     sums = " | ".join(f"{total[p] / 3600:.1f}" for p in PROFILE_NAMES)
     lines.append(f"| all of the above (upper bounds) | {sums} | |")
-    rest = [n for n in names if n not in costs.MODELS]
+    rest = [n for n in names if n not in models]
     lines += ["", "Not modelled (their cost is not AIRL iterations or mixture candidates; the measured table above "
               "has them): " + ", ".join(rest) + ".", ""]
     return "\n".join(lines)

@@ -143,7 +143,7 @@ def _cmd_run(args) -> int:
     from flair_lib.artifact.results import Run, diff_values, load_results
     from flair_lib.artifact.studies import STUDIES, study
 
-    names = list(STUDIES) if args.all else list(args.notebook)
+    names = [n for n in toc_notebooks() if n in STUDIES] if args.all else list(args.notebook)  # book order
     if not names:
         raise SystemExit("error: name a notebook, or --all")
     check_names(names, toc_notebooks())

@@ -1,6 +1,7 @@
 """Each notebook's training cost at a profile, estimated for the Reproducing page: the AIRL iterations
 and mixture candidates its settings ask for, priced with the units ``rollout_throughput`` measured on
-this machine (``units.<domain>.airl_iteration_s``, ``units.<domain>.candidate_s``).
+this machine (``units.<domain>.airl_iteration_s``, ``units.<domain>.candidate_s``). Each study states its
+own cost, ``cost(profile) -> Work``, in its module, from the helpers here (``studies.cost_models()``).
 
 A notebook's work is a list of stages (a stage waits for the one before: the comparison's baselines
 for FLAIR's episodes), each a list of independent tasks (one training each), so that the wall time on
@@ -20,7 +21,6 @@ at the paper's cap exceeds its rollouts by far (measured: book/reproducing.md).
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Callable
 
 from flair_lib.artifact.profiles import Lifelong, Profile
 
@@ -32,7 +32,8 @@ CONTROL = (IP, LL, BW)
 SET_SIZE = 10  # demonstrations in each domain's DIAYN set and in the authors' Lunar Lander set
 
 
-def _airl(domain: str, n: float) -> Task:
+def airl(domain: str, n: float) -> Task:
+    """One training of ``n`` AIRL iterations (or their equivalent) on ``domain``."""
     return Counter({("airl", domain): n})
 
 
@@ -53,7 +54,7 @@ def flair_episodes(task: Task, lf: Lifelong, domain: str, episodes: int) -> floa
     return task[("airl", domain)] * episodes + task[("candidate", domain)] * lf.rollouts[domain]
 
 
-def _comparison(P: Profile, domain: str, batch: bool) -> Work:
+def comparison(P: Profile, domain: str, batch: bool) -> Work:
     """FLAIR, then the baselines at its episodes: an AIRL per demonstration and MSRD over all of them,
     each for episodes / (n x Learning.episodes) iterations (times n strategies for MSRD), and with
     ``batch`` AIRL on all demonstrations pooled for all of FLAIR's episodes."""
@@ -65,109 +66,14 @@ def _comparison(P: Profile, domain: str, batch: bool) -> Work:
     flair = lifelong_run(lf, domain, n)
     episodes = round(flair_episodes(flair, lf, domain, e))
     its, pooled = matched_iterations(episodes, n, e), matched_iterations(episodes, 1, e)
-    per_seed = [_airl(domain, its) for _ in range(n)] + [_airl(domain, its * n)]  # AIRL each, MSRD over n
-    return [[flair] * seeds, per_seed * seeds + ([_airl(domain, pooled)] if batch else [])]
+    per_seed = [airl(domain, its) for _ in range(n)] + [airl(domain, its * n)]  # AIRL each, MSRD over n
+    return [[flair] * seeds, per_seed * seeds + ([airl(domain, pooled)] if batch else [])]
 
 
-def _merge(works: list[Work]) -> Work:
+def merge(works: list[Work]) -> Work:
     """Works that run side by side: their k-th stages together."""
     depth = max((len(w) for w in works), default=0)
     return [[t for w in works if k < len(w) for t in w[k]] for k in range(depth)]
-
-
-def _table4(P: Profile) -> Work:
-    return _merge([_comparison(P, d, batch=False) for d in P.comparison.domains])
-
-
-def _task_reward_correlation(P: Profile) -> Work:
-    # its own training: the pooled AIRL baseline of each domain, at the comparison run's episodes
-    return [[_comparison(P, d, batch=True)[1][-1] for d in P.comparison.domains]]
-
-
-def _infogail(P: Profile) -> Work:
-    return [[_comparison(P, IP, batch=True)[1][-1]]]  # one InfoGAIL iteration as one AIRL iteration
-
-
-def _airl_learning_curves(P: Profile) -> Work:
-    L = P.learning
-    tasks = [_airl(d, L.airl_iterations[d]) for d in CONTROL for _ in range(2 * (L.seeds if d == IP else 1))]
-    return [tasks + [_airl(IP, L.expert_iterations[IP])]]  # Single and Batch, and IP's second expert
-
-
-def _table2(P: Profile) -> Work:
-    from flair_lib.artifact.studies.table2_mixture_optimisers import SEARCHED
-
-    T = P.mixture_optimisers  # every search at its cap (the authors' run to it; ours may stop early)
-    return [[Counter({("candidate", IP): T.cap}) for _ in range(len(SEARCHED) * T.seeds * (T.mixtures + T.novel))]]
-
-
-def _table6(P: Profile) -> Work:
-    from flair_lib.artifact.studies.table6_bcd_ablation import RUNS
-
-    L = P.lifelong
-    runs = [lifelong_run(L, r.domain, L.max_demos or SET_SIZE) for r in RUNS if r.short in L.table6_runs]
-    check = [_airl(IP, L.check_iterations * P.demos.scalability_base) for _ in range(2)]
-    return [runs * 2 + check]  # both arms
-
-
-def _table6_fall(P: Profile) -> Work:
-    # the known-weights check's MSRD once per arm (IP, its strategies), side by side
-    from flair_lib.artifact.studies.table6_bcd_fall import ARMS
-
-    return [[_airl(IP, P.lifelong.check_iterations * P.demos.scalability_base) for _ in ARMS]]
-
-
-def _figure8(P: Profile, expected: bool = False) -> Work:
-    S = P.scalability
-    n = S.max_demos or P.demos.scalability_base + P.demos.scalability_mixtures
-    # the set is mixtures of its base skills: a FLAIR that works keeps one strategy per base skill;
-    # ``expected``: and trains only those, every mixture explained by a mixture of them (the searches
-    # still charged to their caps)
-    base = min(P.demos.scalability_base, n)
-    return [[lifelong_run(S.lifelong or P.lifelong, d, n, base, new=base if expected else None)
-             for d in S.domains]]
-
-
-def _figure8_expected(P: Profile) -> Work:
-    return _figure8(P, expected=True)
-
-
-def _figure9(P: Profile) -> Work:
-    L = P.lifelong
-    airl = [_airl(IP, L.airl_iterations[IP]) for _ in range(SET_SIZE)]
-    from flair_lib.artifact.studies.figure9_threshold_roc import KLS  # the cases, once per estimator
-
-    return [airl, [Counter({("candidate", IP): len(KLS) * SET_SIZE * L.roc_pools * L.cap[IP]})]]
-
-
-def _demonstrations(P: Profile) -> Work:
-    # make data: the expert (and, for a domain with a teacher, the run from scratch), then the skills
-    from flair_lib.artifact.demo_sets import TEACHERS
-
-    L, D = P.learning, P.demos
-    experts = [_airl(d, L.expert_iterations[d] * (2 if d in TEACHERS else 1)) for d in CONTROL]
-    skills = [_airl(d, D.skill_iterations[d] * D.skills * D.episodes_per_skill / L.episodes) for d in CONTROL]
-    return [experts, skills]
-
-
-MODELS: dict[str, Callable[[Profile], Work]] = {
-    "demonstrations": _demonstrations,
-    "airl_learning_curves": _airl_learning_curves,
-    "table2_mixture_optimisers": _table2,
-    "table4_policy_metrics": _table4,
-    "task_reward_correlation": _task_reward_correlation,
-    "infogail_comparison": _infogail,
-    "table6_bcd_ablation": _table6,
-    "table6_bcd_fall": _table6_fall,
-    "figure8_scalability": _figure8,
-    "figure9_threshold_roc": _figure9,
-}
-
-
-# Second rows of the Reproducing page's table: a notebook's cost when FLAIR decides as the paper expects
-EXPECTED: dict[str, tuple[str, Callable[[Profile], Work]]] = {
-    "figure8_scalability": ("one new strategy per base skill", _figure8_expected),
-}
 
 
 def units_from(values: dict) -> dict:

@@ -52,7 +52,8 @@ def stale_reasons(doc: dict) -> list[str]:
     """Why a results document no longer matches what the code makes (empty: current). A document
     is stale when an artefact it used was made at another version than the code declares, when a
     dataset it used is not the one the code would make now, or when its profile's settings differ."""
-    from flair_lib.artifact.profiles import PROFILE_NAMES, settings_read_by
+    from flair_lib.artifact.profiles import PROFILE_NAMES
+    from flair_lib.artifact.studies import settings_read_by
 
     if "artefacts" not in doc:
         return ["it predates results that record their artefacts"]

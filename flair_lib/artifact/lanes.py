@@ -13,20 +13,23 @@ import subprocess
 import sys
 from collections.abc import Callable, Sequence
 
-# the notebooks on FLAIR's lifelong runs (the comparison runs of table4 are cached for those after it);
-# the user study, the longest notebook at smoke, goes to the other lane
-FIRST_LANE = ("table4_policy_metrics", "task_reward_correlation", "episodes_to_likelihood", "infogail_comparison",
-              "figure8_scalability", "table6_bcd_ablation", "table6_bcd_fall", "figure9_threshold_roc")
+
+def on_lifelong(name: str) -> bool:
+    """Whether notebook ``name``'s study reads FLAIR's lifelong runs (``Study.lifelong``): those share a lane."""
+    from flair_lib.artifact.studies import STUDIES, declared
+
+    return name in STUDIES and declared(name).lifelong
 
 
 def split(names: Sequence[str], jobs: int) -> list[list[str]]:
-    """``names`` in lanes, each in the given order: one lane for ``jobs`` 1, else ``FIRST_LANE``'s and
-    the rest (empty lanes dropped)."""
+    """``names`` in lanes, each in the given order: one lane for ``jobs`` 1, else the notebooks on FLAIR's
+    lifelong runs (``on_lifelong``; the comparison's runs are cached for those after it) and the rest
+    (empty lanes dropped)."""
     if jobs < 1:
         raise ValueError(f"jobs: expected a positive number, got {jobs}")
     if jobs == 1:
         return [list(names)]
-    lanes = [[n for n in names if n in FIRST_LANE], [n for n in names if n not in FIRST_LANE]]
+    lanes = [[n for n in names if on_lifelong(n)], [n for n in names if not on_lifelong(n)]]
     return [lane for lane in lanes if lane]
 
 

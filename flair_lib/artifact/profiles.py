@@ -312,52 +312,6 @@ class Profile:
         return asdict(self)
 
 
-# The profile sections each notebook reads (directly or through the library), so that a change to
-# one section leaves the other notebooks' results current. A notebook not listed depends on all of
-# them. The control-domain studies read the data and expert settings through ``demo_sets``.
-_DOMAIN_STUDY = ("learning", "demos", "mixture_optimisers", "lifelong")
-NOTEBOOK_SECTIONS: dict[str, tuple[str, ...]] = {
-    "kl_estimator_validation": ("kl_validation",),
-    "reference_demonstrations": ("reference_demos",),
-    "rollout_throughput": ("throughput",),
-    "table_tennis_vision": ("table_tennis",),
-    "table_tennis_strikes": ("table_tennis",),
-    "table1_user_study": ("table_tennis", "user_study"),
-    "demonstrations": ("learning", "demos"),
-    "airl_learning_curves": _DOMAIN_STUDY,
-    "table2_mixture_optimisers": _DOMAIN_STUDY,
-    "table6_bcd_ablation": _DOMAIN_STUDY,
-    "table6_bcd_fall": _DOMAIN_STUDY,
-    "figure9_threshold_roc": _DOMAIN_STUDY,
-    "table4_policy_metrics": (*_DOMAIN_STUDY, "comparison"),
-    "task_reward_correlation": (*_DOMAIN_STUDY, "comparison"),
-    "episodes_to_likelihood": (*_DOMAIN_STUDY, "comparison"),
-    "infogail_comparison": (*_DOMAIN_STUDY, "comparison"),
-    "figure8_scalability": (*_DOMAIN_STUDY, "comparison", "scalability"),
-}
-
-
-# fields of a shared section that only these notebooks read: the section's other readers stay current
-# when one changes (Table 6's runs and known-weights check live in ``lifelong`` beside Figure 9's pools)
-FIELD_READERS: dict[tuple[str, str], tuple[str, ...]] = {
-    ("lifelong", "table6_runs"): ("table6_bcd_ablation",),
-    ("lifelong", "check_mixtures"): ("table6_bcd_ablation", "table6_bcd_fall"),
-    ("lifelong", "check_iterations"): ("table6_bcd_ablation", "table6_bcd_fall"),
-}
-
-
-def settings_read_by(notebook: str, settings: dict) -> dict:
-    """The part of a profile's ``settings`` (``Profile.to_dict()``) that ``notebook`` depends on:
-    its seed and the sections ``NOTEBOOK_SECTIONS`` lists (all of them for a notebook not listed),
-    without the fields ``FIELD_READERS`` gives to other notebooks."""
-    keep = NOTEBOOK_SECTIONS.get(notebook)
-    out = {k: v for k, v in settings.items() if keep is None or k in ("name", "seed") or k in keep}
-    for (section, name), readers in FIELD_READERS.items():
-        if notebook not in readers and isinstance(out.get(section), dict) and name in out[section]:
-            out[section] = {k: v for k, v in out[section].items() if k != name}
-    return out
-
-
 class PerDomain(dict):
     """A setting's value per domain: a plain dict (JSON, cache keys and comparisons see one) that a page
     prints as "IP 400, LL 200, BW 200" rather than as a Python dict."""

@@ -7,9 +7,9 @@ import numpy as np
 import pandas as pd
 import torch
 
-from flair_lib.artifact import demo_sets, parallel
+from flair_lib.artifact import costs, demo_sets, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.base.cache import Entry
 from flair_lib.base.seeding import int_seed, seed_sequence
 from flair_lib.data.domains import DOMAINS
@@ -21,6 +21,8 @@ from flair_lib.rl.experts import expert_demonstrations, expert_key, normalised, 
 from flair_lib.rl.policies import UniformRandomPolicy
 from flair_lib.sim.envs import make_base
 from flair_lib.sim.rollout import rollout
+
+STUDY = Study(reads=CONTROL_READS)
 
 BACKBONE_DOMAINS = ["inverted_pendulum", "lunar_lander", "bipedal_walker"]
 IP_STATE = ["cart position", "pole angle", "cart velocity", "pole angular velocity"]  # gymnasium's order
@@ -86,6 +88,14 @@ def prepare(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> None:
     if not Entry("expert", expert_key(ip, demo_sets.expert_config(ip, P.name), P.seed + 1)).exists():
         tasks["second expert"] = {"profile": P.name, "domain": ip, "variant": "second expert", "k": 1}
     parallel.runner(P.comparison.parallel)(_train_task, tasks, "AIRL trainings")
+
+
+def cost(P: Profile) -> costs.Work:
+    """AIRL Single and Batch per domain (IP's per seed), and IP's second expert."""
+    L = P.learning
+    tasks = [costs.airl(d, L.airl_iterations[d]) for d in costs.CONTROL
+             for _ in range(2 * (L.seeds if d == costs.IP else 1))]
+    return [tasks + [costs.airl(costs.IP, L.expert_iterations[costs.IP])]]
 
 
 def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from flair_lib.artifact import demo_sets
+from flair_lib.artifact import costs, demo_sets
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import Result, Study
 from flair_lib.base.paths import repo_root
 from flair_lib.base.seeding import seed_sequence
 from flair_lib.data import load_demoset
@@ -18,7 +18,7 @@ from flair_lib.rl.experts import normalised
 from flair_lib.rl.policies import MixturePolicy
 from flair_lib.sim.rollout import rollout
 
-TIMING = ("*.make_wall_s.*",)  # wall-clock values: they differ from run to run
+STUDY = Study(reads=("learning", "demos"), timing=("*.make_wall_s.*",))
 
 WEAK_COLUMNS = ["domain", "demonstration", "trajectories below threshold", "of", "worst return", "worst normalised"]
 FAILED, SOLVED = 0.5, 0.9  # normalised return of a test trajectory: below FAILED it failed, from SOLVED on it solved
@@ -45,12 +45,21 @@ def lander_contact(ds) -> dict:
     return {"leg_contact_share": legs, "at_rest_share": rest}
 
 
+def cost(P: Profile) -> costs.Work:
+    """``make data``: the experts (and, for a domain with a teacher, the run from scratch), then the skills."""
+    L, D = P.learning, P.demos
+    experts = [costs.airl(d, L.expert_iterations[d] * (2 if d in demo_sets.TEACHERS else 1)) for d in costs.CONTROL]
+    skills = [costs.airl(d, D.skill_iterations[d] * D.skills * D.episodes_per_skill / L.episodes)
+              for d in costs.CONTROL]
+    return [experts, skills]
+
+
 def compute(P: Profile) -> Result:
     """Per domain: returns, pairwise KL and near-duplicates, failing trajectories, the KL between
     two recordings of one skill (the estimator's floor); the same KL summary for the authors' Lunar
     Lander set. Tables: ``sets`` (domain -> (demonstrations, test set, scalability set)),
     ``skills``, ``summary``, ``kls``, ``weak``, ``floor``, ``reference`` ((DemoSet, KL matrix))."""
-    D, res, profile = P.demos, Result(timing=TIMING), P.name
+    D, res, profile = P.demos, Result(timing=STUDY.timing), P.name
     sets, skills, summary, kls, weak_rows, floor_rows = {}, {}, [], {}, [], []
     for domain in demo_sets.CONTROL_DOMAINS:
         sk = demo_sets.train_or_load_skills(domain, profile)

@@ -15,9 +15,11 @@ import numpy as np
 import pandas as pd
 
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.artifact.studies import table4_policy_metrics as table4
 from flair_lib.flair import baselines, metrics
+
+STUDY = Study(reads=(*CONTROL_READS, "comparison"), lifelong=True)
 
 FIGURE_DOMAINS = ("lunar_lander", "bipedal_walker")  # the paper's Figure 7
 

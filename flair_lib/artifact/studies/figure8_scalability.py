@@ -16,15 +16,16 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import nnls
 
-from flair_lib.artifact import demo_sets, experiments
+from flair_lib.artifact import costs, demo_sets, experiments
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.artifact.studies import table4_policy_metrics as table4
 from flair_lib.artifact.studies import task_reward_correlation as trc
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair import metrics
 
-TIMING = ("*.wall_s",)  # wall-clock values: they differ from run to run
+STUDY = Study(reads=(*CONTROL_READS, "comparison", "scalability"), timing=("*.wall_s",), lifelong=True,
+              expected_cost="one new strategy per base skill")
 
 METRICS = ("return", "log_likelihood", "kl")
 
@@ -74,10 +75,21 @@ def reference(P: Profile, domain: str, test) -> dict:
             for m in table4.METHODS}
 
 
+def cost(P: Profile, expected: bool = False) -> costs.Work:
+    """FLAIR over each domain's scalability set. The set is mixtures of its base skills: a FLAIR that
+    works keeps one strategy per base skill; ``expected``: and trains only those, every mixture explained
+    by a mixture of them (the searches still charged to their caps)."""
+    S = P.scalability
+    n = S.max_demos or P.demos.scalability_base + P.demos.scalability_mixtures
+    base = min(P.demos.scalability_base, n)
+    return [[costs.lifelong_run(S.lifelong or P.lifelong, d, n, base, new=base if expected else None)
+             for d in S.domains]]
+
+
 def compute(P: Profile, domains: list[str] | None = None) -> Result:
     """Tables: ``arrivals`` (tidy, one row per domain and arrival: metrics, strategies, weight errors,
     decisions), ``summary`` (per domain) and ``reference`` (domain -> Table 4's means)."""
-    S, res = P.scalability, Result(timing=TIMING)
+    S, res = P.scalability, Result(timing=STUDY.timing)
     domains = list(S.domains) if domains is None else domains
     unknown = [d for d in domains if d not in table4.SHORT]
     if unknown:

@@ -2,18 +2,22 @@
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 import pandas as pd
 import torch
 from sklearn.metrics import roc_auc_score, roc_curve
 
-from flair_lib.artifact import experiments, parallel
+from flair_lib.artifact import costs, experiments, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.base.cache import Entry, artefact_key, load_or_build
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair.threshold import threshold_cases
 from flair_lib.irl.train import airl_key, train_airl
+
+STUDY = Study(reads=CONTROL_READS, lifelong=True)
 
 DOMAIN = "inverted_pendulum"
 # the version of what ``_cases`` computes (its cache entries: kind "figure9_cases")
@@ -111,6 +115,13 @@ def _roc(res: Result, cases: pd.DataFrame, eps: float, seed: int, prefix: str = 
                                                        "fpr": float((score[~y] > eps).mean())})
     res.log(f"{prefix}roc", {"fpr": fpr, "tpr": tpr, "threshold": np.where(np.isfinite(thr), thr, np.nan)})
     return fpr, tpr
+
+
+def cost(P: Profile) -> costs.Work:
+    """An AIRL strategy per demonstration, then the cases' searches to their caps, once per estimator."""
+    L = P.lifelong
+    airl = [costs.airl(DOMAIN, L.airl_iterations[DOMAIN]) for _ in range(costs.SET_SIZE)]
+    return [airl, [Counter({("candidate", DOMAIN): len(KLS) * costs.SET_SIZE * L.roc_pools * L.cap[DOMAIN]})]]
 
 
 def compute(P: Profile, kls: tuple[str, ...] = KLS) -> Result:

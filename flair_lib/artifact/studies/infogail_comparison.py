@@ -13,12 +13,15 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from flair_lib.artifact import costs
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.artifact.studies import table4_policy_metrics as table4
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair import baselines, metrics
 from flair_lib.irl.infogail import InfoGAILConfig, train_infogail
+
+STUDY = Study(reads=(*CONTROL_READS, "comparison"), lifelong=True)
 
 DOMAIN = "inverted_pendulum"  # the paper compares on IP only
 METRICS = ("log_likelihood", "return", "kl")
@@ -35,6 +38,11 @@ def worse_pct(metric: str, infogail: float, flair: float) -> float:
     """How much worse InfoGAIL is than FLAIR, in % of |FLAIR| (positive: worse; KL: higher is worse)."""
     gap = infogail - flair if not table4.HIGHER_IS_BETTER[metric] else flair - infogail
     return float(100 * gap / abs(flair))
+
+
+def cost(P: Profile) -> costs.Work:
+    """InfoGAIL on IP at the comparison's pooled budget, one InfoGAIL iteration as one AIRL iteration."""
+    return [[costs.comparison(P, DOMAIN, batch=True)[1][-1]]]
 
 
 def compute(P: Profile) -> Result:

@@ -9,14 +9,14 @@ import numpy as np
 import pandas as pd
 
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import Result, Study
 from flair_lib.base.paths import repo_root
 from flair_lib.base.seeding import rng
 from flair_lib.data import load_demoset
 from flair_lib.flair.divergence import AUTHORS_IP, OURS, gaussian_kl, kl_knn
 
-VERSION = 2  # 2: the authors' IP form beside ours (Gaussian limits, a narrow sample, our IP demonstrations)
-TIMING = ("gaussian.*.ms_per_call",)  # wall-clock values: they differ from run to run
+# version 2: the authors' IP form beside ours (Gaussian limits, a narrow sample, our IP demonstrations)
+STUDY = Study(reads=("kl_validation",), version=2, timing=("gaussian.*.ms_per_call",))
 SMOOTHING = 10  # steps of the moving average that stands in for a smooth policy inside a demonstration's cloud
 
 COLUMNS = ("truth", "mean_estimate", "bias", "sd", "rmse", "relative_bias", "same_dist_mean", "ms_per_call")
@@ -26,7 +26,7 @@ def compute(P: Profile) -> Result:
     """Bias, spread and cost of ``kl_knn`` over the profile's dimensions and sample sizes, the
     estimate between two samples of one distribution, and its behaviour on duplicated states.
     Tables: ``summary`` (one row per dimension and sample size), ``duplicates``."""
-    cfg, res = P.kl_validation, Result(timing=TIMING)
+    cfg, res = P.kl_validation, Result(timing=STUDY.timing)
     rows = []
     for d in cfg.dims:
         truth = gaussian_kl(np.zeros(d), np.eye(d), np.full(d, cfg.shift), cfg.scale**2 * np.eye(d))

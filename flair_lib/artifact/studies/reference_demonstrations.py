@@ -6,9 +6,11 @@ import numpy as np
 import pandas as pd
 
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import Result, Study
 from flair_lib.base.paths import data_dir, shared_dir
 from flair_lib.data import load_demoset
+
+STUDY = Study(reads=("reference_demos",))
 
 NAMES = ["x", "y", "vx", "vy", "angle", "ang_vel", "leg_l", "leg_r"]
 

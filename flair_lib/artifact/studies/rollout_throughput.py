@@ -7,11 +7,11 @@ import pandas as pd
 
 from flair_lib.artifact import throughput as tp
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import Result, Study
 from flair_lib.data.domains import DOMAINS
 from flair_lib.sim.rollout import rollout
 
-TIMING = ("*.engine_*", "*.sync_*", "*.speedup_*", "units.*")  # wall-clock values: they differ from run to run
+STUDY = Study(reads=("throughput",), timing=("*.engine_*", "*.sync_*", "*.speedup_*", "units.*"))
 
 DOMAIN_NAMES = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
 
@@ -34,7 +34,7 @@ def compute(P: Profile) -> Result:
     domain; and, per domain, one untrained episode's rewards after the original environment would
     have terminated, and the cost units (``units``). Tables: ``throughput`` (per domain), ``units``,
     ``episodes`` (domain -> its rollout)."""
-    cfg, res = P.throughput, Result(timing=TIMING)
+    cfg, res = P.throughput, Result(timing=STUDY.timing)
     k = cfg.strategies
     rows = []
     for domain in DOMAIN_NAMES:

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import Result, Study
 from flair_lib.base.progress import tqdm
 from flair_lib.base.seeding import int_seed, rng
 from flair_lib.flair.divergence import kl_knn
@@ -24,7 +24,7 @@ from flair_lib.tabletennis.strikes import DEMO_NOISE, IK
 POLICIES = {"best": "FLAIR's best mixture", "worst": "FLAIR's worst mixture", "scratch": "learning-from-scratch"}
 PAIRS = [("best", "scratch"), ("best", "worst"), ("scratch", "worst")]
 # 2: the prototypes' mixing phase, the method's own candidate mixtures (one-hot first), the sensitivity table
-VERSION = 2
+STUDY = Study(reads=("table_tennis", "user_study"), version=2)
 PAPER_ORDERINGS = [("task", "best", "scratch"), ("task", "best", "worst"), ("strategy", "best", "scratch"),
                    ("strategy", "best", "worst"), ("strategy", "scratch", "worst")]
 

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import functools
+from collections import Counter
 
 import numpy as np
 import pandas as pd
 import torch
 from scipy import stats
 
-from flair_lib.artifact import demo_sets, parallel
+from flair_lib.artifact import costs, demo_sets, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.base.cache import Entry, arrays_sha256, artefact_key, load_or_build, tensors_sha256
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair.metrics import cosine_distance
@@ -25,7 +26,7 @@ from flair_lib.flair.mixture import (
     search,
 )
 
-TIMING = ("*.wall_s",)  # wall-clock values: they differ from run to run
+STUDY = Study(reads=CONTROL_READS, timing=("*.wall_s",))
 
 DOMAIN = "inverted_pendulum"
 NAMES = {"random": "random_search", "pso": "pso", "gpo": "gpo", "cmaes": "cmaes"}
@@ -128,12 +129,18 @@ def prepare(P: Profile) -> None:
     parallel.runner(P.comparison.parallel)(_task, tasks, "Table 2 searches")
 
 
+def cost(P: Profile) -> costs.Work:
+    """Every search at its cap (the authors' run to it; ours may stop early), GPO's own model left out."""
+    T = P.mixture_optimisers
+    return [[Counter({("candidate", DOMAIN): T.cap}) for _ in range(len(SEARCHED) * T.seeds * (T.mixtures + T.novel))]]
+
+
 def compute(P: Profile) -> Result:
     """Each optimiser, ``seeds`` times, on mixtures of the pool (true weights known, from the
     scalability set) and on skills outside it; every search cached (``prepare``). Tables: ``runs``
     (one row per search), ``tests`` (label, states, true weights), ``traces`` ((optimiser, seed, test)
     -> best KL by candidate)."""
-    T, res = P.mixture_optimisers, Result(timing=TIMING)
+    T, res = P.mixture_optimisers, Result(timing=STUDY.timing)
     prepare(P)
     pool, tests = inputs(P)
     rows, traces = [], {}

@@ -14,14 +14,16 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from flair_lib.artifact import experiments, parallel
+from flair_lib.artifact import costs, experiments, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.base.cache import Entry
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair import baselines, metrics, significance
 from flair_lib.irl.airl import AIRLConfig
 from flair_lib.irl.msrd import MSRDConfig
+
+STUDY = Study(reads=(*CONTROL_READS, "comparison"), lifelong=True)
 
 SHORT = {"inverted_pendulum": "ip", "lunar_lander": "ll", "bipedal_walker": "bw"}
 METHODS = ("airl", "msrd", "flair")
@@ -183,6 +185,11 @@ def _interval(x: np.ndarray, resamples: int, seed: int) -> list[float]:
 def better(metric: str, a: float, b: float) -> bool:
     """Whether ``a`` is better than ``b`` on ``metric`` (KL: lower)."""
     return a > b if HIGHER_IS_BETTER[metric] else a < b
+
+
+def cost(P: Profile) -> costs.Work:
+    """Every domain's comparison side by side (``costs.comparison``), without the pooled AIRL."""
+    return costs.merge([costs.comparison(P, d, batch=False) for d in P.comparison.domains])
 
 
 def compute(P: Profile, domains: list[str] | None = None) -> Result:

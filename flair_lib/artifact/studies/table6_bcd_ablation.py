@@ -10,9 +10,9 @@ import numpy as np
 import pandas as pd
 import torch
 
-from flair_lib.artifact import demo_sets, experiments, parallel
+from flair_lib.artifact import costs, demo_sets, experiments, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.base.cache import (
     Entry,
     arrays_sha256,
@@ -26,7 +26,9 @@ from flair_lib.data.domains import get_domain
 from flair_lib.flair import metrics
 from flair_lib.irl.msrd import MSRD, MSRD_VERSION
 
-TIMING = ("*.wall_s", "known_weights.*.wall_s")  # wall-clock values: they differ from run to run
+# Table 6's runs and its known-weights check live in ``lifelong`` beside Figure 9's pools: only it reads them
+STUDY = Study(reads=CONTROL_READS, timing=("*.wall_s", "known_weights.*.wall_s"), lifelong=True,
+              owns=(("lifelong", "table6_runs"), ("lifelong", "check_mixtures"), ("lifelong", "check_iterations")))
 
 @dataclass(frozen=True)
 class Run:
@@ -194,6 +196,14 @@ def prepare(P: Profile, runs: list[str]) -> None:
     parallel.runner(P.comparison.parallel)(_task, tasks, "Table 6 trainings")
 
 
+def cost(P: Profile) -> costs.Work:
+    """The profile's runs in both arms, and the known-weights check's MSRD once per arm."""
+    L = P.lifelong
+    runs = [costs.lifelong_run(L, r.domain, L.max_demos or costs.SET_SIZE) for r in RUNS if r.short in L.table6_runs]
+    check = [costs.airl(IP, L.check_iterations * P.demos.scalability_base) for _ in range(2)]
+    return [runs * 2 + check]
+
+
 def compute(P: Profile, runs: list[str] | None = None) -> Result:
     """Every run (``runs``: their short names, default the profile's ``table6_runs``) in both arms (cached lifelong
     checkpoints), scored per demonstration, and the known-weights check. Tables: ``learners``
@@ -201,7 +211,7 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
     ``metrics.EVALUATIONS``, an ``evaluation`` column), ``by_evaluation`` (its means per run and arm),
     ``runs``, ``records``, ``table`` (Table 6: averages per run and arm), ``floors`` (untrained reward
     nets' correlation on each test set) and ``known_weights``."""
-    res, profile = Result(timing=TIMING), P.name
+    res, profile = Result(timing=STUDY.timing), P.name
     runs = P.lifelong.table6_runs if runs is None else runs
     chosen = [r for r in RUNS if r.short in runs]
     if not chosen:

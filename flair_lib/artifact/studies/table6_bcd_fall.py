@@ -17,9 +17,9 @@ import numpy as np
 import pandas as pd
 import torch
 
-from flair_lib.artifact import experiments, parallel
+from flair_lib.artifact import costs, experiments, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.artifact.studies.table6_bcd_ablation import IP, check_inputs, inputs_digests, known_weights_arm
 from flair_lib.base.cache import Entry, artefact_key, load_or_build
 from flair_lib.base.seeding import int_seed
@@ -37,7 +37,8 @@ ARM_TITLES = {"untrained": "untrained", "without_bcd": "without BCD", "with_bcd"
 FALL_VERSION = 1  # what an arm computes (kind table6_fall): bump when its numbers change
 # an IP policy "falls" below this return (-sum |theta|): balancing policies score about -2 to -4 over the horizon
 FALLS_BELOW = -50.0
-TIMING = ("*.wall_s",)
+STUDY = Study(reads=CONTROL_READS, timing=("*.wall_s",), lifelong=True,
+              owns=(("lifelong", "check_mixtures"), ("lifelong", "check_iterations")))  # Table 6's check
 
 
 def arm_config(P: Profile, arm: str):
@@ -95,13 +96,18 @@ def prepare(P: Profile, arms, budgets) -> None:
     parallel.runner(P.comparison.parallel)(_task, tasks, "fall probe arms")
 
 
+def cost(P: Profile) -> costs.Work:
+    """The known-weights check's MSRD once per arm (IP, its strategies), side by side."""
+    return [[costs.airl(IP, P.lifelong.check_iterations * P.demos.scalability_base) for _ in ARMS]]
+
+
 def compute(P: Profile, arms=None, iterations=None) -> Result:
     """Every arm (``arms``, default all of ``ARMS``) at every budget (``iterations``, default the profile's
     ``Lifelong.check_iterations``), and the skills untrained. Tables: ``scores`` (tidy: arm, iterations, strategy
     and the four metrics) and ``summary`` (per arm and budget: the lowest and mean strategy return, how many
     strategies fall, how many of those balanced before the arm's MSRD, mean KL, log-likelihood and cosine
     distance)."""
-    res = Result(timing=TIMING)
+    res = Result(timing=STUDY.timing)
     arms = list(ARMS) if arms is None else list(arms)
     unknown = sorted(set(arms) - set(ARMS))
     if unknown:

@@ -7,14 +7,15 @@ import pandas as pd
 from scipy.spatial.distance import cdist
 
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import Result, Study
 from flair_lib.base.seeding import rng
 from flair_lib.tabletennis import mixing
 from flair_lib.tabletennis.environment import TableTennisEnv
 from flair_lib.tabletennis.strike_policies import launch_seed, mixture, play, train_strikes
 from flair_lib.tabletennis.strikes import REPLAN_STEPS, STRIKES, Demonstration, prediction_error
 
-VERSION = 2  # 2: the mixing phase and how far mixtures stray from the joint-space blend
+# version 2: the mixing phase and how far mixtures stray from the joint-space blend
+STUDY = Study(reads=("table_tennis",), version=2)
 
 MIXTURE = "90% topspin + 10% lob"
 PREDICTION_STEPS = tuple(range(10, 50, 5))

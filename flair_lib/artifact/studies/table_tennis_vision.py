@@ -4,9 +4,11 @@ false detections (the protocol is ``flair_lib.tabletennis.tracking``)."""
 from __future__ import annotations
 
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import Result, Study
 from flair_lib.base.seeding import int_seed
 from flair_lib.tabletennis.tracking import error_table, tracking_study
+
+STUDY = Study(reads=("table_tennis",))
 
 
 def compute(P: Profile) -> Result:

@@ -15,12 +15,14 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from flair_lib.artifact import demo_sets
+from flair_lib.artifact import costs, demo_sets
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import Result
+from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.artifact.studies import table4_policy_metrics as table4
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair import metrics, significance
+
+STUDY = Study(reads=(*CONTROL_READS, "comparison"), lifelong=True)
 
 METHODS = ("airl", "msrd", "flair")
 
@@ -52,6 +54,11 @@ def steiger_check(P: Profile) -> pd.DataFrame:
     df = pd.DataFrame(rows)
     df["difference"] = df["rho_y1"] - df["rho_y2"]
     return df
+
+
+def cost(P: Profile) -> costs.Work:
+    """Its own training: the pooled AIRL baseline of each domain, at the comparison run's episodes."""
+    return [[costs.comparison(P, d, batch=True)[1][-1] for d in P.comparison.domains]]
 
 
 def compute(P: Profile, domains: list[str] | None = None) -> Result:
