@@ -146,3 +146,20 @@ def test_a_loader_never_trains_a_missing_set_is_an_error_naming_make_data(tmp_pa
     with pytest.raises(DataFormatError, match=r"missing; run `make data PROFILE=smoke`"):
         demo_sets.load("inverted_pendulum", "scalability", "smoke")
     assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").rglob("*.npz"))
+
+
+def test_every_kind_is_declared_once_where_it_is_made():
+    from flair_lib.artifact.inventory import current_version, declared_kinds
+    from flair_lib.base.cache import declare_kind
+    from flair_lib.rl import experts
+
+    kinds = declared_kinds()
+    assert {"expert", "skills", "selection", "airl", "lifelong", "baseline", "infogail", "strike", "strike_mix",
+            "scratch", "tt_airl", "figure9_cases", "table6_known_weights", "table6_fall", "table2_search",
+            "set-diayn", "set-test_set", "set-scalability"} == set(kinds)
+    assert current_version("expert") == experts.EXPERT_VERSION
+    assert declare_kind("expert", experts.EXPERT_VERSION) == experts.EXPERT_VERSION  # the same declaration again
+    with pytest.raises(ValueError, match="'expert': declared at version"):
+        declare_kind("expert", experts.EXPERT_VERSION + 1)
+    with pytest.raises(KeyError, match="unknown artefact kind 'nothing'"):
+        current_version("nothing")

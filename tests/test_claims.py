@@ -128,7 +128,7 @@ def test_results_record_their_artefacts_and_go_stale_when_a_version_is_bumped(tm
 
     from flair_lib.artifact.inventory import stale_reasons
     from flair_lib.artifact.results import check_all
-    from flair_lib.base import provenance
+    from flair_lib.base import cache, provenance
     from flair_lib.rl import experts
 
     monkeypatch.setattr(provenance, "_USED", [])
@@ -140,7 +140,7 @@ def test_results_record_their_artefacts_and_go_stale_when_a_version_is_bumped(tm
     assert stale_reasons(doc) == []
     c = _claim(notebook="demo_nb", key="v")
     assert ledger([c], results_root=tmp_path)[0].stale == ()
-    monkeypatch.setattr(experts, "EXPERT_VERSION", experts.EXPERT_VERSION + 1)
+    monkeypatch.setitem(cache.KINDS, "expert", experts.EXPERT_VERSION + 1)  # the code now declares version 3
     (a,) = ledger([c], results_root=tmp_path)
     assert a.verdict == "reproduced" and a.stale and "made at version" in a.stale[0]
     md = render_markdown([a])

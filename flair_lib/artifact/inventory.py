@@ -7,42 +7,44 @@ simulated demonstrations) is listed with the inputs it waits for instead of a ke
 
 from __future__ import annotations
 
-from flair_lib import flair
+import functools
+import pkgutil
+from importlib import import_module
+
 from flair_lib.artifact import demo_sets, experiments
 from flair_lib.artifact.demo_sets import StaleDataset
 from flair_lib.artifact.profiles import get_profile
-from flair_lib.artifact.studies import figure9_threshold_roc as figure9
-from flair_lib.artifact.studies import table2_mixture_optimisers as table2
-from flair_lib.artifact.studies import table6_bcd_ablation as table6
-from flair_lib.artifact.studies import table6_bcd_fall as table6_fall
-from flair_lib.base.cache import Entry
+from flair_lib.artifact.studies import STUDIES, study
+from flair_lib.base.cache import KINDS, Entry
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.data import DataFormatError
-from flair_lib.demos import diayn
-from flair_lib.demos.selection import SELECTION_VERSION
-from flair_lib.flair import baselines
-from flair_lib.irl import infogail
-from flair_lib.irl import train as airl_train
-from flair_lib.rl import experts
 from flair_lib.rl.experts import expert_key
-from flair_lib.tabletennis import mixing, robot_airl, strike_policies, user_study
+from flair_lib.tabletennis import mixing
 from flair_lib.tabletennis.strike_policies import strike_key
 from flair_lib.tabletennis.strikes import STRIKES
 
-IP = "inverted_pendulum"
+
+@functools.cache
+def _import_producers() -> None:
+    import flair_lib
+
+    for m in pkgutil.walk_packages(flair_lib.__path__, "flair_lib."):
+        if not m.name.startswith("flair_lib.artifact") and not m.name.endswith("__main__"):
+            import_module(m.name)
+    for nb in STUDIES:
+        study(nb)
+
+
+def declared_kinds() -> dict[str, int]:
+    """Every artefact kind the code makes and its version. Each producer declares its own where it makes
+    it (``cache.declare_kind``), so every module below the artifact layer and every study is imported first."""
+    _import_producers()
+    return dict(KINDS)
 
 
 def current_version(kind: str) -> int:
     """The version the code declares for artefacts of ``kind``."""
-    versions = {"expert": experts.EXPERT_VERSION, "airl": airl_train.AIRL_VERSION, "skills": diayn.SKILLS_VERSION,
-                "lifelong": flair.LIFELONG_VERSION, "strike": strike_policies.STRIKE_VERSION,
-                "strike_mix": mixing.MIXING_VERSION,
-                "scratch": user_study.SCRATCH_VERSION, "tt_airl": robot_airl.TT_AIRL_VERSION,
-                "baseline": baselines.BASELINE_VERSION, "infogail": infogail.INFOGAIL_VERSION,
-                "selection": SELECTION_VERSION, "figure9_cases": figure9.CASES_VERSION,
-                "table6_known_weights": table6.KNOWN_WEIGHTS_VERSION, "table6_fall": table6_fall.FALL_VERSION,
-                "table2_search": table2.SEARCH_VERSION,
-                **{f"set-{w}": v for w, v in diayn.SET_VERSIONS.items()}}
+    versions = declared_kinds()
     if kind not in versions:
         raise KeyError(f"unknown artefact kind {kind!r}; expected one of {sorted(versions)}")
     return versions[kind]
@@ -139,27 +141,10 @@ def artefacts(profile: str) -> list[dict]:
     rows += [_entry("strike", name, key) for name, key in zip(STRIKES, keys, strict=True)]
     rows.append(_entry("strike_mix", "all four, mixing phase",
                        mixing.mixing_key(keys, t.warm_start(), t.mixing(), p.seed)))
-    try:
-        rows.append(_entry("figure9_cases", "Figure 9's cases (IP)", figure9.cases_key(p)))
-    except DataFormatError:
-        rows.append(_row("figure9_cases", "Figure 9's cases (IP)", None, "waits for the IP demonstrations (make data)"))
-    # its key holds the skills' weights: computed only where they are cached (else it would train them)
-    inputs, ip_skills = None, all(Entry(kind, key(IP, profile)).exists()
-                                  for kind, key in (("skills", demo_sets.skills_key),
-                                                    ("selection", demo_sets.selection_key)))
-    if ip_skills:
-        try:
-            inputs = table6.check_inputs(p, IP)
-        except (DataFormatError, StaleDataset):
-            pass
-    for bcd, arm in table6.ARMS.items():
-        name = f"Table 6's known-weights check (IP), {arm}"
-        if inputs is None:
-            rows.append(_row("table6_known_weights", name, None,
-                             "waits for the IP skills and scalability set (make data)"))
-        else:
-            rows.append(_entry("table6_known_weights", name, table6.known_weights_key(p, IP, bcd, inputs)))
-    rows += _table2_searches(p, ip_skills)
+    for nb in STUDIES:  # what each study makes of its own (its module's ``artefacts``)
+        for a in getattr(study(nb), "artefacts", lambda _: [])(p):
+            rows.append(_entry(a.kind, a.name, a.key) if a.key is not None else _row(a.kind, a.name, None,
+                                                                                      f"waits for {a.waits}"))
     waits = {"scratch": ("per participant", "the participants' demonstrations"),
              "tt_airl": ("per participant", "the participants' demonstrations"),
              "baseline": ("AIRL / MSRD at FLAIR's budget", "FLAIR's runs (their episode count)"),
@@ -169,22 +154,6 @@ def artefacts(profile: str) -> list[dict]:
         rows.append(_row(kind, name, None, f"waits for {what} ({n} entries of this kind cached)",
                          _where(cache_dir() / kind)))
     return rows
-
-
-def _table2_searches(p, skills_cached: bool) -> list[dict]:
-    """One row per search of Table 2 (its key holds the pool's weights: computed only where the skills
-    are cached)."""
-    try:
-        pool, tests = table2.inputs(p) if skills_cached else (None, None)
-    except (DataFormatError, StaleDataset):
-        pool = None
-    if pool is None:
-        return [_row("table2_search", "Table 2's searches (IP)", None,
-                     "waits for the IP skills, demonstrations and scalability set (make data)")]
-    return [_entry("table2_search", f"Table 2: {name} seed {s}, {label}",
-                   table2.search_key(p, name, s, d, pool, states))
-            for name in table2.SEARCHED for s in range(p.mixture_optimisers.seeds)
-            for d, (label, states, _) in enumerate(tests)]
 
 
 def _lifelong(domain: str, profile: str, bcd: bool, demos: str) -> dict:

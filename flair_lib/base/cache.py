@@ -34,6 +34,16 @@ from flair_lib.base.files import sha256_file, to_jsonable
 from flair_lib.base.paths import cache_dir
 from flair_lib.base.provenance import note_use
 
+KINDS: dict[str, int] = {}  # artefact kind -> the version its producer declares (``declare_kind``)
+
+
+def declare_kind(name: str, version: int) -> int:
+    """Declare, where artefacts of kind ``name`` are made, the version they are made at (bumped when what
+    they hold changes); returns ``version``. ``KINDS`` then lists every kind the code makes."""
+    if KINDS.setdefault(name, version) != version:
+        raise ValueError(f"artefact kind {name!r}: declared at version {KINDS[name]} and at {version}")
+    return version
+
 
 def artefact_key(kind: str, version: int, config: Any, inputs: Iterable[str] = ()) -> str:
     """The name of an artefact: a hash of ``kind``, its producer's declared ``version``, its

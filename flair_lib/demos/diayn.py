@@ -30,6 +30,7 @@ import torch
 from torch import nn
 
 from flair_lib.base import cache
+from flair_lib.base.cache import declare_kind
 from flair_lib.base.seeding import rng, seed_sequence, torch_generator
 from flair_lib.data import DemoSet
 from flair_lib.data.domains import get_domain
@@ -40,10 +41,10 @@ from flair_lib.sim.rollout import Trajectories, rollout
 
 # Bump when the same config, seed and inputs would make other skills or other recorded arrays;
 # tests/test_fingerprints.py fails until the right one is bumped.
-SKILLS_VERSION = 1
+SKILLS_VERSION = declare_kind("skills", 1)
 # test_set 2: from scratch too; diayn and scalability 2: skills selected over 20 rollouts, most-passing fallback;
 # diayn 3: failing trajectories re-rolled
-SET_VERSIONS = {"diayn": 3, "test_set": 2, "scalability": 2}
+SET_VERSIONS = {w: declare_kind(f"set-{w}", v) for w, v in {"diayn": 3, "test_set": 2, "scalability": 2}.items()}
 
 
 @dataclass(frozen=True)

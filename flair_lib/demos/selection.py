@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from flair_lib.base.cache import declare_kind
 from flair_lib.base.progress import tqdm
 from flair_lib.base.resume import Checkpoint, CheckpointMismatch
 from flair_lib.base.seeding import seed_sequence
@@ -20,7 +21,7 @@ from flair_lib.sim.rollout import rollout
 # at once exhausted the open files. The first chunk keeps the stream's name, so old sets are made alike.
 SELECTION_CHUNK = 256
 # the version of what ``select_successful`` chooses (its cache entries: kind "selection")
-SELECTION_VERSION = 1
+SELECTION_VERSION = declare_kind("selection", 1)
 
 
 def select_successful(sk: Skills, random: float, expert: float, threshold: float, episodes: int,

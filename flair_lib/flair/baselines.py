@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flair_lib.base import cache
+from flair_lib.base.cache import declare_kind
 from flair_lib.base.seeding import torch_generator
 from flair_lib.data.domains import get_domain
 from flair_lib.irl.airl import AIRL, AIRLConfig, StateReward
@@ -28,7 +29,7 @@ from flair_lib.rl.policies import GaussianMLPPolicy, mixture_log_likelihood
 
 # Bump when the same settings, seed and demonstrations would train other baselines or record another
 # history; part of every baseline's key.
-BASELINE_VERSION = 1
+BASELINE_VERSION = declare_kind("baseline", 1)
 CHECKPOINT_EVERY = 10
 ONE = np.ones(1)
 

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from flair_lib.base.cache import arrays_sha256, artefact_key, keyed_asdict, variant
+from flair_lib.base.cache import arrays_sha256, artefact_key, declare_kind, keyed_asdict, variant
 from flair_lib.base.resume import Checkpoint
 from flair_lib.base.seeding import int_seed, rng
 from flair_lib.data.domains import get_domain
@@ -40,7 +40,7 @@ from flair_lib.rl.policies import GaussianMLPPolicy
 
 # Bump when the same config, seed, order and demonstrations would make another lifelong record;
 # tests/test_fingerprints.py fails until it is bumped.
-LIFELONG_VERSION = 2  # 2: strategies carry their AIRL into MSRD, which persists
+LIFELONG_VERSION = declare_kind("lifelong", 2)  # 2: strategies carry their AIRL into MSRD, which persists
 MSRD_CHECKPOINT_EVERY = 25  # MSRD iterations between checkpoints inside one arrival
 
 

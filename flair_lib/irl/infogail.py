@@ -29,6 +29,7 @@ import torch
 from torch import nn
 
 from flair_lib.base import cache
+from flair_lib.base.cache import declare_kind
 from flair_lib.base.seeding import rng, seed_sequence, torch_generator
 from flair_lib.data.domains import get_domain
 from flair_lib.rl import training
@@ -38,7 +39,7 @@ from flair_lib.sim.rollout import rollout
 
 # Bump when the same config, seed and demonstrations would train another model; tests/test_fingerprints.py
 # fails until it is bumped.
-INFOGAIL_VERSION = 1
+INFOGAIL_VERSION = declare_kind("infogail", 1)
 CHECKPOINT_EVERY = 10
 
 

@@ -11,13 +11,14 @@ from dataclasses import asdict
 import numpy as np
 
 from flair_lib.base import cache
+from flair_lib.base.cache import declare_kind
 from flair_lib.data.domains import get_domain
 from flair_lib.irl.airl import AIRL, AIRLConfig
 from flair_lib.rl import training
 
 # Bump when the same config, seed and demonstrations would train another model (AIRL, TRPO, the
 # rollouts included); tests/test_fingerprints.py fails until it is bumped.
-AIRL_VERSION = 2  # 2: the model keeps its value baseline and fusion buffer
+AIRL_VERSION = declare_kind("airl", 2)  # 2: the model keeps its value baseline and fusion buffer
 CHECKPOINT_EVERY = 10  # iterations between training checkpoints
 
 

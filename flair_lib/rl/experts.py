@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from flair_lib.base import cache
+from flair_lib.base.cache import declare_kind
 from flair_lib.base.seeding import seed_sequence, torch_generator
 from flair_lib.data import DemoSet
 from flair_lib.data.domains import get_domain
@@ -31,7 +32,7 @@ from flair_lib.sim.rollout import rollout
 
 # Bump when the same config and seed would train other weights (TRPO, rollouts, policies, the
 # domains' environments included); tests/test_fingerprints.py fails until one of these is bumped.
-EXPERT_VERSION = 2  # 2: best iterate, snapshots, DAgger teacher
+EXPERT_VERSION = declare_kind("expert", 2)  # 2: best iterate, snapshots, DAgger teacher
 CHECKPOINT_EVERY = 10  # iterations between training checkpoints
 
 

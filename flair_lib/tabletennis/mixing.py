@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from flair_lib.base.cache import declare_kind
 from flair_lib.base.progress import tqdm
 from flair_lib.base.seeding import rng, torch_generator
 from flair_lib.tabletennis.environment import TableTennisEnv
@@ -29,7 +30,7 @@ from flair_lib.tabletennis.strikes import Demonstration
 
 # Bump when the same strikes, configs and seed would make other mixable policies; tests/test_fingerprints.py
 # fails until it is bumped.
-MIXING_VERSION = 1
+MIXING_VERSION = declare_kind("strike_mix", 1)
 
 
 @dataclass(frozen=True)

@@ -20,13 +20,14 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from flair_lib.base.cache import declare_kind
 from flair_lib.base.seeding import rng, torch_generator
 from flair_lib.irl.airl import AIRL, AIRLConfig
 from flair_lib.tabletennis.environment import TableTennisEnv
 
 # Bump when the same budget, seed and demonstrations would train another robot AIRL policy (AIRL,
 # TRPO or the strike environment included); tests/test_fingerprints.py fails until it is bumped.
-TT_AIRL_VERSION = 1
+TT_AIRL_VERSION = declare_kind("tt_airl", 1)
 
 
 @dataclass(frozen=True)

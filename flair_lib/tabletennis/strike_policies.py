@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from flair_lib.base.cache import declare_kind
 from flair_lib.base.progress import tqdm
 from flair_lib.base.seeding import int_seed, rng, torch_generator
 from flair_lib.rl.policies import mlp
@@ -36,7 +37,8 @@ from flair_lib.tabletennis.strikes import Demonstration, play
 
 # Bump when the same config and seed would train other strike policies (strikes, vision, IK,
 # Equation 1, the warm-start phases); tests/test_fingerprints.py fails until it is bumped.
-STRIKE_VERSION = 2  # 2: the artefact keeps the warm start's pairs (the mixing phase refits on them)
+# 2: the artefact keeps the warm start's pairs (the mixing phase refits on them)
+STRIKE_VERSION = declare_kind("strike", 2)
 
 
 @dataclass(frozen=True)

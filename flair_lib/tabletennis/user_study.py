@@ -43,11 +43,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flair_lib.base.cache import declare_kind
 from flair_lib.tabletennis.strikes import DEMO_NOISE, STRIKES, Strike
 
 # Bump when the same config, seed and demonstrations would train another learn-from-scratch policy;
 # tests/test_fingerprints.py fails until it is bumped.
-SCRATCH_VERSION = 1
+SCRATCH_VERSION = declare_kind("scratch", 1)
 
 # (text, component, negatively worded), as in the supplementary
 ITEMS = [

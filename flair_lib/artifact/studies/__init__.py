@@ -7,7 +7,8 @@ can be regenerated without a notebook.
 
 Everything else the artifact layer needs to know of a study is declared once, in its module: ``STUDY``
 (a ``Study``: the profile sections it reads, its version, its wall-clock keys, whether it shares FLAIR's
-lifelong runs) and, where its training has a cost model, ``cost(profile) -> costs.Work``. Staleness,
+lifelong runs), where its training has a cost model ``cost(profile) -> costs.Work``, and where it makes
+cache artefacts of its own ``artefacts(profile) -> list[Artefact]`` (computed without training). Staleness,
 the lanes of ``make book`` and the Reproducing page's cost table read them from here; a new study
 needs its module, its notebook, its claims and its table-of-contents entry. ``STUDIES`` are the
 modules of this package.
@@ -46,6 +47,18 @@ class Study:
     timing: tuple[str, ...] = ()
     lifelong: bool = False
     expected_cost: str | None = None
+
+
+@dataclass(frozen=True)
+class Artefact:
+    """One cache artefact a study makes at a profile (its module's ``artefacts(profile)`` lists them for
+    ``flair cache keys``): its kind, a name for people, and its key, or, while its inputs are still to be
+    made, None and what it waits for."""
+
+    kind: str
+    name: str
+    key: str | None = None
+    waits: str = ""
 
 
 @dataclass

@@ -11,9 +11,10 @@ from sklearn.metrics import roc_auc_score, roc_curve
 
 from flair_lib.artifact import costs, experiments, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import CONTROL_READS, Result, Study
-from flair_lib.base.cache import Entry, artefact_key, load_or_build
+from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
+from flair_lib.base.cache import Entry, artefact_key, declare_kind, load_or_build
 from flair_lib.base.seeding import int_seed
+from flair_lib.data import DataFormatError
 from flair_lib.flair.threshold import threshold_cases
 from flair_lib.irl.train import airl_key, train_airl
 
@@ -21,7 +22,7 @@ STUDY = Study(reads=CONTROL_READS, lifelong=True)
 
 DOMAIN = "inverted_pendulum"
 # the version of what ``_cases`` computes (its cache entries: kind "figure9_cases")
-CASES_VERSION = 1
+CASES_VERSION = declare_kind("figure9_cases", 1)
 KLS = ("ours", "authors_ip")  # the estimators the cases are made with (divergence.ESTIMATORS), ours first
 
 
@@ -74,6 +75,18 @@ def cases_key(P: Profile, kl: str = "ours") -> str:
                          "pools": P.lifelong.roc_pools, "max_pool": P.lifelong.roc_max_pool, "seed": P.seed,
                          **variant}, airl)
 
+
+
+def artefacts(P: Profile) -> list[Artefact]:
+    """Its cases, once per estimator (``KLS``); until the IP demonstrations exist they wait for them."""
+    out = []
+    for kl in KLS:
+        name = "Figure 9's cases (IP)" + ("" if kl == "ours" else f", by the {kl} KL")
+        try:
+            out.append(Artefact("figure9_cases", name, cases_key(P, kl)))
+        except DataFormatError:
+            out.append(Artefact("figure9_cases", name, waits="the IP demonstrations (make data)"))
+    return out
 
 def _cases(P: Profile, demos, strategies, kl: str = "ours") -> pd.DataFrame:
     """``threshold_cases`` of the profile with every KL by estimator ``kl``, cached, and checkpointed by case

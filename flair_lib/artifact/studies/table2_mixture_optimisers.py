@@ -11,10 +11,12 @@ import torch
 from scipy import stats
 
 from flair_lib.artifact import costs, demo_sets, parallel
+from flair_lib.artifact.demo_sets import StaleDataset
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import CONTROL_READS, Result, Study
-from flair_lib.base.cache import Entry, arrays_sha256, artefact_key, load_or_build, tensors_sha256
+from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
+from flair_lib.base.cache import Entry, arrays_sha256, artefact_key, declare_kind, load_or_build, tensors_sha256
 from flair_lib.base.seeding import int_seed
+from flair_lib.data import DataFormatError
 from flair_lib.flair.metrics import cosine_distance
 from flair_lib.flair.mixture import (
     AUTHORS_OPTIMISERS,
@@ -45,7 +47,7 @@ def bootstrap_ci(vals: np.ndarray, resamples: int, seed: int) -> list[float]:
 
 
 # one search of the table (kind table2_search): bump when a search's candidates or KLs change
-SEARCH_VERSION = 2  # 2: GPO keeps its model through a batch (mixture.GPO; issue 43)
+SEARCH_VERSION = declare_kind("table2_search", 2)  # 2: GPO keeps its model through a batch (mixture.GPO; issue 43)
 
 
 @functools.lru_cache(maxsize=2)
@@ -93,6 +95,24 @@ def search_key(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) 
                          "rollouts": T.rollouts, "seeds": list(_seeds(P, name, s, d))},
                         [arrays_sha256(states), tensors_sha256({str(k): p.state_dict() for k, p in enumerate(pool)})])
 
+
+
+def artefacts(P: Profile) -> list[Artefact]:
+    """One per search. Their keys hold the pool's weights, so they are computed only where the IP skills
+    are cached (else listing them would train them)."""
+    pool = None
+    if all(Entry(kind, key(DOMAIN, P.name)).exists()
+           for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key))):
+        try:
+            pool, tests = inputs(P)
+        except (DataFormatError, StaleDataset):
+            pass
+    if pool is None:
+        return [Artefact("table2_search", "Table 2's searches (IP)",
+                         waits="the IP skills, demonstrations and scalability set (make data)")]
+    return [Artefact("table2_search", f"Table 2: {name} seed {s}, {label}", search_key(P, name, s, d, pool, states))
+            for name in SEARCHED for s in range(P.mixture_optimisers.seeds)
+            for d, (label, states, _) in enumerate(tests)]
 
 def _search(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) -> SearchResult:
     """One search of the table, cached."""

@@ -11,17 +11,20 @@ import pandas as pd
 import torch
 
 from flair_lib.artifact import costs, demo_sets, experiments, parallel
+from flair_lib.artifact.demo_sets import StaleDataset
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import CONTROL_READS, Result, Study
+from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
 from flair_lib.base.cache import (
     Entry,
     arrays_sha256,
     artefact_key,
+    declare_kind,
     load_or_build,
     tensors_sha256,
 )
 from flair_lib.base.resume import Checkpoint
 from flair_lib.base.seeding import int_seed
+from flair_lib.data import DataFormatError
 from flair_lib.data.domains import get_domain
 from flair_lib.flair import metrics
 from flair_lib.irl.msrd import MSRD, MSRD_VERSION
@@ -65,7 +68,7 @@ METRICS = ["return", "log_likelihood", "kl", "cosine_distance", "cosine_distance
 
 
 # the known-weights check's trained arms (kind table6_known_weights): bump when their numbers change
-KNOWN_WEIGHTS_VERSION = 1
+KNOWN_WEIGHTS_VERSION = declare_kind("table6_known_weights", 1)
 CHECK_EVERY = 25  # MSRD iterations between a check arm's checkpoints
 
 
@@ -98,6 +101,21 @@ def known_weights_key(P: Profile, domain: str, bcd: bool, inputs) -> str:
                          "iterations": P.lifelong.check_iterations, "seed": P.seed, "msrd_version": MSRD_VERSION},
                         inputs_digests(inputs))
 
+
+
+def artefacts(P: Profile) -> list[Artefact]:
+    """The known-weights check's two arms. Their keys hold the IP skills' weights, so they are computed only
+    where the skills are cached (else listing them would train them)."""
+    inputs = None
+    if all(Entry(kind, key(IP, P.name)).exists()
+           for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key))):
+        try:
+            inputs = check_inputs(P, IP)
+        except (DataFormatError, StaleDataset):
+            pass
+    return [Artefact("table6_known_weights", f"Table 6's known-weights check (IP), {arm}",
+                     None if inputs is None else known_weights_key(P, IP, bcd, inputs),
+                     "the IP skills and scalability set (make data)") for bcd, arm in ARMS.items()]
 
 def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations: int, seed: int,
                       checkpoint=None) -> dict:

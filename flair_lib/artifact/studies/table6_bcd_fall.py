@@ -21,7 +21,7 @@ from flair_lib.artifact import costs, experiments, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.artifact.studies.table6_bcd_ablation import IP, check_inputs, inputs_digests, known_weights_arm
-from flair_lib.base.cache import Entry, artefact_key, load_or_build
+from flair_lib.base.cache import Entry, artefact_key, declare_kind, load_or_build
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair import metrics
 from flair_lib.irl.msrd import MSRD_VERSION
@@ -34,7 +34,7 @@ ARM_TITLES = {"untrained": "untrained", "without_bcd": "without BCD", "with_bcd"
               "bcd_shared_adam": "BCD, shared Adam", "bcd_with_task": "BCD, Table 6 loss",
               "policy_on_task": "BCD, policies paid r_T", "policy_on_task_no_bcd": "no BCD, policies paid r_T",
               "authors_table6": "authors' Table 6 training"}
-FALL_VERSION = 1  # what an arm computes (kind table6_fall): bump when its numbers change
+FALL_VERSION = declare_kind("table6_fall", 1)  # what an arm computes (kind table6_fall): bump when its numbers change
 # an IP policy "falls" below this return (-sum |theta|): balancing policies score about -2 to -4 over the horizon
 FALLS_BELOW = -50.0
 STUDY = Study(reads=CONTROL_READS, timing=("*.wall_s",), lifelong=True,
