@@ -217,7 +217,12 @@ def test_the_lifelong_experiment_decides_by_the_estimator_it_is_given():
     assert ours.kl == OURS and theirs.kl == AUTHORS_IP and theirs.search == ours.search
     assert experiments.run_tag("inverted_pendulum") == "inverted_pendulum"
     assert experiments.run_tag("inverted_pendulum", kl="authors_ip") == "inverted_pendulum_kl_authors_ip"
-    key, _ = experiments.lifelong_checkpoint("inverted_pendulum", "quick")
-    assert key != experiments.lifelong_checkpoint("inverted_pendulum", "quick", kl="authors_ip")[0]
+    from dataclasses import replace
+
+    from flair_lib.artifact.profiles import get_profile
+
+    quick, spec = get_profile("quick"), experiments.LifelongSpec("inverted_pendulum")
+    key, _ = experiments.lifelong_checkpoint(quick, spec)
+    assert key != experiments.lifelong_checkpoint(quick, replace(spec, kl="authors_ip"))[0]
     with pytest.raises(ValueError, match="kl: expected one of ours, authors_ip, authors_flair_eval, got 'knn'"):
         experiments.config_from_profile("inverted_pendulum", "quick", kl="knn")

@@ -65,10 +65,10 @@ class _Counter:
         self.w = int(state["w"])
 
 
-def test_training_resumes_its_own_run_and_refuses_one_of_another_total(tmp_path):
+def test_training_resumes_its_own_run_and_may_continue_it_to_a_longer_total(tmp_path):
     ck = tmp_path / "checkpoint.pt"
     training.run(_Counter(), 4, ck, every=2, progress=False)
     t = _Counter()
     assert len(training.run(t, 4, ck, every=2, progress=False)) == 4 and t.w == 4  # loaded, nothing run again
-    with pytest.raises(CheckpointMismatch, match=r"\(training\): field 'meta.iterations': expected 6, found 4"):
-        training.run(_Counter(), 6, ck, every=2, progress=False)
+    t = _Counter()
+    assert len(training.run(t, 6, ck, every=2, progress=False)) == 6 and t.w == 6  # 4 loaded, 2 more run

@@ -57,6 +57,9 @@ def test_the_scalability_runs_have_their_own_tag_and_arrival_count(monkeypatch):
     sets = {"scalability": SimpleNamespace(n_demonstrations=7), "diayn": SimpleNamespace(n_demonstrations=10)}
     monkeypatch.setattr(experiments, "load_demos", lambda domain, demos, profile: sets[demos])
     monkeypatch.setattr(experiments, "lifelong_key", lambda *a: "k")
-    arrivals = {demos: len(experiments._lifelong_run("inverted_pendulum", "smoke", True, demos, experiments.PROFILE,
-                                                        None)[1]) for demos in sets}
+    from flair_lib.artifact.profiles import get_profile
+
+    smoke = get_profile("smoke")
+    arrivals = {demos: len(experiments._lifelong_run(smoke, experiments.LifelongSpec("inverted_pendulum", demos))[1])
+                for demos in sets}
     assert arrivals == {"scalability": 7, "diayn": 3}  # smoke's Lifelong.max_demos: 3

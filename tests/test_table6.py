@@ -66,10 +66,8 @@ def test_table6_declares_its_trainings_once(monkeypatch):
 
     monkeypatch.setattr(study.parallel, "run_tasks", serially)
     monkeypatch.setattr(study.parallel, "run_serially", serially)
-    monkeypatch.setattr(study.experiments, "lifelong_finished",
-                        lambda d, p, bcd, demos, kl, training: (d, bcd, demos, kl, training) in finished)
-    monkeypatch.setattr(study.experiments, "lifelong",
-                        lambda d, p, bcd, demos, progress, kl, training: finished.add((d, bcd, demos, kl, training)))
+    monkeypatch.setattr(study.experiments, "lifelong_finished", lambda P, spec: spec in finished)
+    monkeypatch.setattr(study.experiments, "lifelong", lambda P, spec, progress: finished.add(spec))
     study.prepare(P, ["ip"])
     study.prepare(P, ["ip"])
     assert declared == [["FLAIR ip with_bcd", "FLAIR ip without_bcd", "known weights with_bcd",

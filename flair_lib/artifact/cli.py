@@ -280,8 +280,8 @@ def _cmd_lifelong(args) -> int:
     tag = experiments.run_tag(args.domain, not args.no_bcd, args.demos, args.kl, args.training)
     # provenance (profile, seed, commit, versions)
     run = Run(f"lifelong_{tag}", get_profile(args.profile), execution="flair run")
-    learner = experiments.lifelong(args.domain, args.profile, bcd=not args.no_bcd, demos=args.demos, kl=args.kl,
-                                   training=args.training)
+    spec = experiments.LifelongSpec(args.domain, args.demos, bcd=not args.no_bcd, kl=args.kl, training=args.training)
+    learner = experiments.lifelong(get_profile(args.profile), spec)
     run.log("order", learner.demo_ids)
     run.log("strategies", len(learner.strategies))
     run.log("records", learner.records)

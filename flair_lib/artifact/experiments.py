@@ -6,9 +6,9 @@ The layers below take configs, never profile names; this module (and the rest of
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
-from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.base.cache import load_checkpoint
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import note_use
@@ -41,17 +41,18 @@ def run_tag(domain: str, bcd: bool = True, demos: str = "diayn", kl: str = "ours
     return tag if training == "ours" else f"{tag}_training_{training}"
 
 
-def config_from_profile(domain: str, profile: str, bcd: bool = True, comparison: bool = False,
+def config_from_profile(domain: str, profile: Profile | str, bcd: bool = True, comparison: bool = False,
                         scalability: bool = False, kl: str = "ours", training: str = "ours") -> FlairConfig:
     """The loop's settings for ``domain`` at ``profile`` (``flair_lib.artifact.profiles.Lifelong``; with
     ``comparison``, ``Comparison.lifelong``, with ``scalability``, ``Scalability.lifelong``, where the
     profile sets one); ``kl``: the decision's estimator, a name of ``divergence.ESTIMATORS``; ``training``: a
-    name of ``TRAININGS``."""
+    name of ``TRAININGS``. ``profile``: a Profile, or its name where a name is what one has (a notebook's
+    parameter)."""
     from flair_lib.flair.divergence import ESTIMATORS
 
     if kl not in ESTIMATORS:
         raise ValueError(f"kl: expected one of {', '.join(ESTIMATORS)}, got {kl!r}")
-    p = get_profile(profile)
+    p = get_profile(profile) if isinstance(profile, str) else profile
     own = p.comparison.lifelong if comparison else p.scalability.lifelong if scalability else None
     lf, lr = own or p.lifelong, p.learning
     msrd = MSRDConfig(iterations=lf.msrd_iterations[domain], episodes_per_iteration=lr.episodes, bcd=bcd,
@@ -97,50 +98,61 @@ def with_training(cfg: FlairConfig, training: str, domain: str) -> FlairConfig:
     return TRAININGS[training](cfg, domain)
 
 
-PROFILE = "profile"  # lifelong(max_demos=PROFILE): the profile's Lifelong.max_demos (Scalability's for that set)
+PROFILE = "profile"  # LifelongSpec(max_demos=PROFILE): the profile's Lifelong.max_demos (Scalability's for that set)
 
 
-def _lifelong_run(domain: str, profile: str, bcd: bool, demos: str, max_demos: int | None | str, seed: int | None,
-                  comparison: bool = False, kl: str = "ours", training: str = "ours"):
-    p = get_profile(profile)
-    seed = p.seed if seed is None else seed
-    ds = load_demos(domain, demos, profile)
+@dataclass(frozen=True)
+class LifelongSpec:
+    """One lifelong run a study asks for: FLAIR on ``domain``'s ``demos`` (``load_demos``) in the seeded order
+    (``seed``: default the profile's; it also seeds every strategy's AIRL), its first ``max_demos`` arrivals
+    (None: all; default the profile's ``Lifelong.max_demos``, ``Scalability.max_demos`` for that set), with
+    BCD or without, with the comparison's loop settings when ``comparison`` (``config_from_profile``; the
+    scalability set's own when ``demos`` is ``scalability``), deciding by the ``kl`` estimator and trained
+    as ``training`` names."""
+
+    domain: str
+    demos: str = "diayn"
+    bcd: bool = True
+    comparison: bool = False
+    max_demos: int | None | str = PROFILE
+    seed: int | None = None
+    kl: str = "ours"
+    training: str = "ours"
+
+    @property
+    def tag(self) -> str:
+        return run_tag(self.domain, self.bcd, self.demos, self.kl, self.training)
+
+
+def _lifelong_run(P: Profile, spec: LifelongSpec):
+    seed = P.seed if spec.seed is None else spec.seed
+    ds = load_demos(spec.domain, spec.demos, P.name)
+    max_demos = spec.max_demos
     if max_demos == PROFILE:
-        max_demos = p.scalability.max_demos if demos == "scalability" else p.lifelong.max_demos
+        max_demos = P.scalability.max_demos if spec.demos == "scalability" else P.lifelong.max_demos
     order = arrival_order(ds.n_demonstrations, seed)[:max_demos]
-    cfg = config_from_profile(domain, profile, bcd, comparison, scalability=demos == "scalability", kl=kl,
-                              training=training)
-    key = lifelong_key(domain, ds, order, cfg, seed)
+    cfg = config_from_profile(spec.domain, P, spec.bcd, spec.comparison, scalability=spec.demos == "scalability",
+                              kl=spec.kl, training=spec.training)
+    key = lifelong_key(spec.domain, ds, order, cfg, seed)
     return ds, order, cfg, seed, key, cache_dir() / "lifelong" / f"{key}.pt"
 
 
-def lifelong(domain: str, profile: str, bcd: bool = True, demos: str = "diayn", progress: bool = True,
-             max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False,
-             kl: str = "ours", training: str = "ours") -> Flair:
-    """FLAIR at ``profile`` on a domain's demonstrations in the seeded order (``seed``: default the
-    profile's; it also seeds every strategy's AIRL), its first ``max_demos`` arrivals (None: all;
-    default the profile's ``Lifelong.max_demos``), with the comparison's settings when ``comparison``
-    (``config_from_profile``), checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt`` (``lifelong_key``;
-    a finished run loads at once); ``kl``: the decision's estimator, ``training`` how it trains
-    (``config_from_profile``)."""
-    ds, order, cfg, seed, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl,
-                                                  training)
+def lifelong(P: Profile, spec: LifelongSpec, progress: bool = True) -> Flair:
+    """The run ``spec`` names at profile ``P``, checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt``
+    (``lifelong_key``; a finished run loads at once)."""
+    ds, order, cfg, seed, key, ck = _lifelong_run(P, spec)
     note_use("lifelong", key)
-    return run(domain, ds, order, cfg, seed, checkpoint=ck, progress=progress)
+    return run(spec.domain, ds, order, cfg, seed, checkpoint=ck, progress=progress)
 
 
-def lifelong_checkpoint(domain: str, profile: str, bcd: bool = True, demos: str = "diayn",
-                        max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False,
-                        kl: str = "ours", training: str = "ours"):
-    """The cache key of ``lifelong`` with these arguments and the path of its checkpoint."""
-    *_, key, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl, training)
+def lifelong_checkpoint(P: Profile, spec: LifelongSpec):
+    """The cache key of ``lifelong(P, spec)`` and the path of its checkpoint."""
+    *_, key, ck = _lifelong_run(P, spec)
     return key, ck
 
 
-def lifelong_finished(domain: str, profile: str, bcd: bool = True, demos: str = "diayn",
-                      max_demos: int | None | str = PROFILE, seed: int | None = None, comparison: bool = False,
-                      kl: str = "ours", training: str = "ours") -> bool:
-    """Whether ``lifelong`` with these arguments would only load (its checkpoint holds every arrival)."""
-    _, order, _, _, _, ck = _lifelong_run(domain, profile, bcd, demos, max_demos, seed, comparison, kl, training)
+def lifelong_finished(P: Profile, spec: LifelongSpec) -> bool:
+    """Whether ``lifelong(P, spec)`` would only load (its checkpoint holds every arrival)."""
+    _, order, _, _, _, ck = _lifelong_run(P, spec)
     state = load_checkpoint(ck)
     return state is not None and len(state["learner"]["records"]) == len(order)

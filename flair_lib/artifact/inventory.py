@@ -157,9 +157,10 @@ def artefacts(profile: str) -> list[dict]:
 
 
 def _lifelong(domain: str, profile: str, bcd: bool, demos: str) -> dict:
-    name = experiments.run_tag(domain, bcd, demos)
+    spec = experiments.LifelongSpec(domain, demos, bcd=bcd)
+    name = spec.tag
     try:
-        key, path = experiments.lifelong_checkpoint(domain, profile, bcd, demos)
+        key, path = experiments.lifelong_checkpoint(get_profile(profile), spec)
     except StaleDataset:
         return _row("lifelong", name, None, f"waits for current demonstrations (make data PROFILE={profile})")
     except DataFormatError:

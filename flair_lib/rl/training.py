@@ -25,11 +25,12 @@ def run(trainer: Trainer, iterations: int, checkpoint: Path | None = None, every
         desc: str = "training", show: tuple[str, ...] = ("return", "disc_acc"),
         progress: bool = True) -> list[dict[str, float]]:
     """Run ``iterations`` iterations, checkpointing to ``checkpoint`` every ``every`` of them and
-    resuming from it if present (``resume.Checkpoint``: one of a run to another total is refused).
-    Returns the per-iteration statistics."""
+    resuming from it if present (``resume.Checkpoint``). Returns the per-iteration statistics."""
     history: list[dict[str, float]] = []
     start = 0
-    ck = Checkpoint(checkpoint, {"iterations": iterations}, f"training ({desc})")
+    # the run is the cache entry the checkpoint lives in (its key); its total may grow: iteration i draws
+    # from (seed, name, i) streams, so 2 then 2 more iterations are the 4 of one run
+    ck = Checkpoint(checkpoint, {}, f"training ({desc})")
     if (saved := ck.load()) is not None:
         trainer.load_state(saved["trainer"])
         history, start = list(saved["history"]), int(saved["iteration"])

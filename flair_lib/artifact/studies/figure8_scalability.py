@@ -99,7 +99,7 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
         short = table4.SHORT[domain]
         ds = experiments.load_demos(domain, "scalability", P.name)
         truth = np.asarray(ds.mixture_weights, float)
-        learner = experiments.lifelong(domain, P.name, demos="scalability")
+        learner = experiments.lifelong(P, experiments.LifelongSpec(domain, "scalability"))
         test = demo_sets.load(domain, "test_set", P.name)
         every, scalars = metrics.evaluate_learner(learner, P.comparison.eval_episodes,
                                                   int_seed(P.seed, "figure8", domain), test,

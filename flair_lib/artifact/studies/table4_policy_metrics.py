@@ -51,9 +51,13 @@ def _mean_reward(fn, states: np.ndarray) -> float:
     return float(np.mean(fn(states[:, :-1])))
 
 
+def lifelong_spec(P: Profile, domain: str, seed: int) -> experiments.LifelongSpec:
+    """FLAIR's run in the comparison of ``domain`` with ``seed``: the comparison's arrivals and loop settings."""
+    return experiments.LifelongSpec(domain, max_demos=P.comparison.demonstrations, seed=seed, comparison=True)
+
+
 def _learner(P: Profile, domain: str, seed: int, progress: bool = True):
-    return experiments.lifelong(domain, P.name, max_demos=P.comparison.demonstrations, seed=seed, progress=progress,
-                                comparison=True)
+    return experiments.lifelong(P, lifelong_spec(P, domain, seed), progress=progress)
 
 
 def _settings(P: Profile, domain: str, learner) -> tuple[dict, AIRLConfig, MSRDConfig]:
@@ -115,8 +119,7 @@ def prepare(P: Profile, domains: list[str], batch: bool = False) -> None:
     runs = [(d, comparison_seed(P, k)) for d in domains for k in range(seeds_of(P, d))]
     lifelong = {f"FLAIR {d} seed {s}": {"profile": P.name, "domain": d, "seed": s, "which": "lifelong"}
                 for d, s in runs
-                if not experiments.lifelong_finished(d, P.name, max_demos=P.comparison.demonstrations, seed=s,
-                                                  comparison=True)}
+                if not experiments.lifelong_finished(P, lifelong_spec(P, d, s))}
     run_tasks = parallel.runner(P.comparison.parallel)
     run_tasks(_train_task, lifelong, "FLAIR runs")
     tasks = {}

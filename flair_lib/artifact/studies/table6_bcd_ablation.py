@@ -44,6 +44,10 @@ class Run:
     kl: str = "ours"
     training: str = "ours"
 
+    def spec(self, bcd: bool) -> experiments.LifelongSpec:
+        """The run in the arm with BCD or without."""
+        return experiments.LifelongSpec(self.domain, self.demos, bcd=bcd, kl=self.kl, training=self.training)
+
     @property
     def title(self) -> str:
         """For a reader: "Lunar Lander, the authors' demonstrations"."""
@@ -197,7 +201,7 @@ def _task(profile: str, bcd: bool, run: str | None) -> None:
         _known_weights(P, IP, bcd, check_inputs(P, IP))
         return
     r = next(r for r in RUNS if r.short == run)
-    experiments.lifelong(r.domain, profile, bcd=bcd, demos=r.demos, progress=False, kl=r.kl, training=r.training)
+    experiments.lifelong(P, r.spec(bcd), progress=False)
 
 
 def prepare(P: Profile, runs: list[str]) -> None:
@@ -206,8 +210,7 @@ def prepare(P: Profile, runs: list[str]) -> None:
     their AIRL strategies up to the first MSRD, so side by side one would wait on the other's cache lock."""
     tasks = {f"FLAIR {r.short} {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": r.short}
              for bcd in ARMS for r in RUNS if r.short in runs
-             if not experiments.lifelong_finished(r.domain, P.name, bcd=bcd, demos=r.demos, kl=r.kl,
-                                                  training=r.training)}
+             if not experiments.lifelong_finished(P, r.spec(bcd))}
     inputs = check_inputs(P, IP)
     tasks.update({f"known weights {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": None} for bcd in ARMS
                   if not Entry("table6_known_weights", known_weights_key(P, IP, bcd, inputs)).exists()})
@@ -236,7 +239,8 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
         raise ValueError(f"parameter runs: expected some of {[r.short for r in RUNS]}, got {runs!r}")
     prepare(P, [r.short for r in chosen])
     learners, frames, scalars, floors = {}, [], [], []
-    for domain, demos, short, kl, training in ((r.domain, r.demos, r.short, r.kl, r.training) for r in chosen):
+    for run in chosen:
+        domain, short = run.domain, run.short
         test = demo_sets.load(domain, "test_set", profile)
         floor = metrics.untrained_reward_correlations(test, P.lifelong.floor_nets, int_seed(P.seed, "floor", short))
         floors.append({"run": short, "untrained net 0": floor[0], "mean |r| of untrained nets": np.abs(floor).mean(),
@@ -244,8 +248,7 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
         res.log(f"{short}.task_reward_floor.first", float(floor[0]))
         res.log(f"{short}.task_reward_floor.mean_abs", float(np.abs(floor).mean()))
         for bcd, arm in ARMS.items():
-            lr = learners[short, arm] = experiments.lifelong(domain, profile, bcd=bcd, demos=demos, kl=kl,
-                                                             training=training)
+            lr = learners[short, arm] = experiments.lifelong(P, run.spec(bcd))
             df, sc = metrics.evaluate_learner(lr, P.lifelong.eval_episodes, int_seed(P.seed, "table6", short), test,
                                               evaluations=metrics.evaluations_for(domain))
             frames.append(df.assign(run=short, arm=arm))
