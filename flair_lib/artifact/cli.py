@@ -18,6 +18,7 @@
     flair results verify NOTEBOOK...|--all [--profile P] [--empty-cache DIR] [--jobs 2]
                                                   re-run notebooks, compare value by value with results/
     flair cache keys [--profile P] [--json]       every artefact of a profile, its key and whether it is made
+    flair graph [--profile P] [--json]            every study: what it reads and costs, what it was made from
     flair numerics [--json]                       the numeric kernels this process runs (exit 1 if not as pinned)
 """
 
@@ -303,6 +304,15 @@ def _cmd_cache_keys(args) -> int:
     return 0
 
 
+def _cmd_graph(args) -> int:
+    from flair_lib.artifact.graph import nodes, render
+    from flair_lib.artifact.notebooks import toc_notebooks
+
+    rows = nodes(args.profile, toc_notebooks())
+    print(json.dumps(rows, indent=1) if args.json else render(rows, args.profile))
+    return 0
+
+
 def _cmd_results_check(args) -> int:
     from flair_lib.artifact.results import check_all
 
@@ -450,6 +460,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=_cmd_cache_keys)
+    p = sub.add_parser("graph", help="every study: what it reads, what it would cost, what its last run was made "
+                                     "from and how much of that is cached")
+    p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=_cmd_graph)
     p = sub.add_parser("lab", help="JupyterLab on the notebooks, the venv as kernel (localhost; prints its URL)")
     p.add_argument("--port", type=int, default=8888)
     p.add_argument("--profile", choices=PROFILE_NAMES, default=None,

@@ -1,0 +1,68 @@
+"""The book's studies as a graph over the artefacts they are made from (``flair graph --profile P``).
+
+Each notebook is a node: the profile sections its study reads (``Study.reads``), its training's estimated
+cost (``cost``, priced with the units ``rollout_throughput`` measured), its results file (current, stale or
+missing), and the artefacts its last run was made from (the results file records them: kind and key), each
+looked up in the cache now. A notebook whose artefacts are all there re-runs from the cache; one with
+missing artefacts trains them again, at about its cost.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.studies import STUDIES, cost_model, declared
+from flair_lib.base.cache import Entry
+from flair_lib.base.paths import cache_dir
+
+
+def _present(kind: str, key: str, sets: dict[str, bool]) -> bool:
+    if kind == "lifelong":  # a checkpoint, not an entry (there as soon as one arrival is)
+        return (cache_dir() / "lifelong" / f"{key}.pt").exists()
+    if kind.startswith("set-"):
+        return sets.get(key, False)
+    return Entry(kind, key).exists()
+
+
+def nodes(profile: str, names: list[str]) -> list[dict]:
+    """One row per notebook of ``names``: ``notebook``, ``reads``, ``cpu_h`` (estimated, None without a cost
+    model or units), ``results`` (current / stale / missing), ``artefacts`` (kind -> count recorded),
+    ``cached`` and ``missing`` (how many of those the cache holds now)."""
+    from flair_lib.artifact import costs, demo_sets
+    from flair_lib.artifact.inventory import stale_reasons
+    from flair_lib.artifact.results import load_results
+
+    P = get_profile(profile)
+    throughput = load_results("rollout_throughput", profile) or load_results("rollout_throughput", "quick")
+    try:
+        units = costs.units_from((throughput or {}).get("values", {}))
+    except ValueError:
+        units = None
+    sets = {demo_sets.set_key(d, w, profile): demo_sets.set_path(d, w, profile).exists()
+            for d in demo_sets.CONTROL_DOMAINS for w in demo_sets.SETS}
+    out = []
+    for nb in names:
+        study = declared(nb) if nb in STUDIES else None
+        model = cost_model(nb)
+        doc = load_results(nb, profile)
+        used = [(a["kind"], a["key"]) for a in (doc or {}).get("artefacts", [])]
+        there = sum(_present(k, key, sets) for k, key in used)
+        out.append({"notebook": nb, "reads": ", ".join(study.reads) if study and study.reads else "all",
+                    "cpu_h": costs.estimate(model(P), units)["cpu_s"] / 3600 if model and units else None,
+                    "results": "missing" if doc is None else "stale" if stale_reasons(doc) else "current",
+                    "artefacts": dict(Counter(k for k, _ in used)), "cached": there, "missing": len(used) - there})
+    return out
+
+
+def render(rows: list[dict], profile: str) -> str:
+    """``nodes`` as lines for a terminal."""
+    lines = [f"the studies at {profile}: what each reads, what its training would cost, and what its last run "
+             "was made from (cached now / recorded)", ""]
+    for r in rows:
+        cost = "cost not modelled" if r["cpu_h"] is None else f"about {r['cpu_h']:.1f} CPU-h from an empty cache"
+        made = ", ".join(f"{k} ×{n}" for k, n in sorted(r["artefacts"].items())) or "no recorded artefacts"
+        lines += [f"{r['notebook']}  [results {r['results']}; {cost}]",
+                  f"  reads: {r['reads']}",
+                  f"  made from: {made}; {r['cached']} of {r['cached'] + r['missing']} cached"]
+    return "\n".join(lines)
