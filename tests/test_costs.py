@@ -106,3 +106,20 @@ def test_every_study_with_a_training_declares_its_cost_and_the_models_are_collec
                            "table6_bcd_ablation", "table6_bcd_fall", "figure8_scalability", "figure9_threshold_roc"}
     assert all(models[nb] is study(nb).cost for nb in models)
     assert [nb for nb in STUDIES if declared(nb).expected_cost] == ["figure8_scalability"]
+
+
+def test_the_gpo_table_comes_from_the_last_bench(tmp_path):
+    import json
+
+    from flair_lib.artifact.book import gpo_markdown
+
+    assert "not been measured" in gpo_markdown(tmp_path)
+    values = {"gpo_300_ours_batch_cpu_s": 5.0, "gpo_300_refit_every_batch_cpu_s": 12.5,
+              "gpo_2000_ours_batch_cpu_s": 100.0, "gpo_2000_refit_every_batch_cpu_s": 650.0,
+              "gpo_40_searches_ours_cpu_h": 28.4, "gpo_40_searches_refit_every_cpu_h": 153.3}
+    (tmp_path / "bench.json").write_text(json.dumps({"created": "2026-12-22T12:41:06", "values": values,
+                                                     "settings": {"gpo_searches": 40, "gpo_batch": 30}}))
+    md = gpo_markdown(tmp_path)
+    assert "(2026-12-22)" in md and "| 300 | 5.0 s | 12.5 s | 2.5 |" in md
+    assert "| 2,000 | 100.0 s | 650.0 s | 6.5 |" in md
+    assert "| 40 searches to 2,000 | 28.4 CPU-h | 153.3 CPU-h | |" in md

@@ -125,6 +125,31 @@ def numerics_markdown(names: list[str], results_root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def gpo_markdown(results_root: Path) -> str:
+    """The Reproducing page's GPO table, from the last ``make bench`` (``gpo_*`` values): CPU seconds per batch
+    of 30 suggestions, ours against the refit-every GPO, and 40 searches to the paper's cap."""
+    bench = results_root / "bench.json"
+    try:
+        doc = json.loads(bench.read_text()) if bench.exists() else {}
+    except ValueError:
+        doc = {}
+    v, st = doc.get("values", {}), doc.get("settings", {})
+    points = [int(k.split("_")[1]) for k in v if k.startswith("gpo_") and k.endswith("_ours_batch_cpu_s")]
+    if not points:
+        return "GPO's cost per batch has not been measured by `make bench` yet.\n"
+    points, searches = sorted(points), st.get("gpo_searches", 40)
+    lines = [f"Measured by the last `make bench` ({doc.get('created', '')[:10]}), CPU seconds of a batch of "
+             f"{st.get('gpo_batch', 30)} suggestions for {st.get('gpo_strategies', 5)} weights:", "",
+             "| points seen | GPO now | the refit-every GPO | ratio |", "|---|---|---|---|"]
+    for n in points:
+        ours, old = v[f"gpo_{n}_ours_batch_cpu_s"], v[f"gpo_{n}_refit_every_batch_cpu_s"]
+        lines.append(f"| {n:,} | {ours:.1f} s | {old:.1f} s | {old / ours:.1f} |")
+    ours_h, old_h = (v.get(f"gpo_{searches}_searches_{k}_cpu_h") for k in ("ours", "refit_every"))
+    if ours_h is not None and old_h is not None:
+        lines.append(f"| {searches} searches to {points[-1]:,} | {ours_h:.1f} CPU-h | {old_h:.1f} CPU-h | |")
+    return "\n".join(lines) + "\n"
+
+
 def costs_markdown(names: list[str], results_root: Path) -> str:
     """The Reproducing page's cost table: per notebook and profile, what its last run recorded (wall
     time and CPU time: the kernel's, its finished worker processes' and its tasks'), and the wall time that CPU time
@@ -315,8 +340,8 @@ def stage(profile: str, mathjax: Path, root: Path | None = None) -> Path:
     names = toc_notebooks(root)
     page = st / "reproducing.md"
     detail = numerics_markdown(names, res) + costs_markdown(names, res) + estimates_markdown(names, res)
-    page.write_text(place(place(page.read_text(), "% GENERATED", summary_markdown(names, res)),
-                          "## Appendix", detail + "\n", keep=True))
+    text = place(page.read_text(), "% GENERATED", summary_markdown(names, res))
+    page.write_text(place(place(text, "% GPO", gpo_markdown(res)), "## Appendix", detail + "\n", keep=True))
     (st / "claims.md").write_text(render_claims(assessments, figure="claims_verdicts.png", root=root))
     if not (mathjax / "es5" / "tex-mml-chtml.js").exists():
         raise SystemExit(f"error: {mathjax}/es5/tex-mml-chtml.js missing; run `make book` (it fetches MathJax)")
