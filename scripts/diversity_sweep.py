@@ -31,9 +31,9 @@ def sweep_row(domain: str, profile: str, weight: float) -> dict:
     base = profiles.get_profile(profile)
     name = f"{profile}-div{weight:g}"
     weights = profiles.PerDomain({**base.demos.diversity_weight, domain: float(weight)})
-    profiles.PROFILES[name] = replace(base, name=name, demos=replace(base.demos, diversity_weight=weights))
-    ds = demo_sets.load(domain, "diayn", name, make=True)
-    _, rnd, exp_ret = demo_sets.expert_and_reference_returns(domain, name)
+    P = profiles.PROFILES[name] = replace(base, name=name, demos=replace(base.demos, diversity_weight=weights))
+    ds = demo_sets.load(domain, "diayn", P, make=True)
+    _, rnd, exp_ret = demo_sets.expert_and_reference_returns(domain, P)
     m = kl_matrix(ds)
     n = ds.n_demonstrations
     off = m[~np.isnan(m)]

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from flair_lib.artifact import demo_sets
+from flair_lib.artifact.profiles import get_profile
 from flair_lib.base import cache
 from flair_lib.base.paths import repo_root
 from flair_lib.data import DemoSet, save_demoset
@@ -108,23 +109,24 @@ def _tiny_set(key: str | None) -> DemoSet:
 
 def test_a_set_from_another_producer_is_refused_and_make_data_names_the_fix(tmp_path, monkeypatch):
     monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
-    path = demo_sets.set_path("inverted_pendulum", "test_set", "smoke")
+    path = demo_sets.set_path("inverted_pendulum", "test_set", get_profile("smoke"))
     assert path.is_relative_to(tmp_path)
     save_demoset(_tiny_set("an-old-producer"), path)
     before = sorted((f.name, f.read_bytes()) for f in path.iterdir())
     with pytest.raises(demo_sets.StaleDataset, match=r"provenance\.key.*make data PROFILE=smoke"):
-        demo_sets.load("inverted_pendulum", "test_set", "smoke", make=False)
-    assert demo_sets.is_stale("inverted_pendulum", "test_set", "smoke")
+        demo_sets.load("inverted_pendulum", "test_set", get_profile("smoke"), make=False)
+    assert demo_sets.is_stale("inverted_pendulum", "test_set", get_profile("smoke"))
     assert sorted((f.name, f.read_bytes()) for f in path.iterdir()) == before  # refused, not replaced
-    save_demoset(_tiny_set(demo_sets.set_key("inverted_pendulum", "test_set", "smoke")), path, overwrite=True)
-    assert demo_sets.load("inverted_pendulum", "test_set", "smoke", make=False).n_demonstrations == 2
-    assert not demo_sets.is_stale("inverted_pendulum", "test_set", "smoke")
+    smoke = get_profile("smoke")
+    save_demoset(_tiny_set(demo_sets.set_key("inverted_pendulum", "test_set", smoke)), path, overwrite=True)
+    assert demo_sets.load("inverted_pendulum", "test_set", get_profile("smoke"), make=False).n_demonstrations == 2
+    assert not demo_sets.is_stale("inverted_pendulum", "test_set", get_profile("smoke"))
 
 
 def test_committed_sets_are_current():
     for domain in demo_sets.CONTROL_DOMAINS:
-        path = demo_sets.set_path(domain, "diayn", demo_sets.COMMITTED_PROFILE)
-        assert not demo_sets.is_stale(domain, "diayn", demo_sets.COMMITTED_PROFILE), (
+        path = demo_sets.set_path(domain, "diayn", get_profile(demo_sets.COMMITTED_PROFILE))
+        assert not demo_sets.is_stale(domain, "diayn", get_profile(demo_sets.COMMITTED_PROFILE)), (
             f"{path}: made by another producer than the code's; `make data PROFILE=quick` and commit it")
 
 
@@ -144,7 +146,7 @@ def test_a_loader_never_trains_a_missing_set_is_an_error_naming_make_data(tmp_pa
     monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(demo_sets, "train_or_load_skills", lambda *a, **k: pytest.fail("the loader trained skills"))
     with pytest.raises(DataFormatError, match=r"missing; run `make data PROFILE=smoke`"):
-        demo_sets.load("inverted_pendulum", "scalability", "smoke")
+        demo_sets.load("inverted_pendulum", "scalability", get_profile("smoke"))
     assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").rglob("*.npz"))
 
 

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from flair_lib.artifact import registry
+from flair_lib.artifact.profiles import get_profile
 from flair_lib.base.resume import CheckpointMismatch
 from flair_lib.demos import diayn
 from flair_lib.demos.diayn import SkillConfig, SkillTrainer
@@ -106,7 +107,7 @@ def test_the_test_set_starts_from_the_untrained_policy_of_a_run_from_scratch():
     assert snapshot_iterations(250, 25)[0] == 0 and len(set(snapshot_iterations(250, 25))) <= 25
     assert snapshot_iterations(3, 25) == [0, 1, 2]
     for d in demo_sets.CONTROL_DOMAINS:
-        assert demo_sets.scratch_config(d, "quick").teacher is None  # learns from scratch, never imitates
+        assert demo_sets.scratch_config(d, get_profile("quick")).teacher is None  # learns from scratch, never imitates
     t = _trainer()
     t.iteration(0)
     sk = diayn.Skills("inverted_pendulum", t.policies, t.policies + t.policies, [], "test")
@@ -238,11 +239,11 @@ def test_the_profiles_selection_is_made_once_and_a_choice_that_does_not_fit_is_r
         return choice
 
     monkeypatch.setattr(demo_sets, "select_successful", fake_select)
-    assert demo_sets._selected(fake, "inverted_pendulum", "smoke", -10.0, -1.0) == [1, -1]
-    assert demo_sets._selected(fake, "inverted_pendulum", "smoke", -10.0, -1.0) == [1, -1]
+    assert demo_sets._selected(fake, "inverted_pendulum", get_profile("smoke"), -10.0, -1.0) == [1, -1]
+    assert demo_sets._selected(fake, "inverted_pendulum", get_profile("smoke"), -10.0, -1.0) == [1, -1]
     assert len(calls) == 1  # the second call loaded the cached choice
     (entry,) = (tmp_path / "selection").glob("*/meta.json")
     shutil.rmtree(entry.parent)
     choice = [2, -1]  # snapshot 2 of a skill with two snapshots: not a choice these skills allow
     with pytest.raises(CorruptEntry, match="field 'chosen'"):
-        demo_sets._selected(fake, "inverted_pendulum", "smoke", -10.0, -1.0)
+        demo_sets._selected(fake, "inverted_pendulum", get_profile("smoke"), -10.0, -1.0)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.profiles import Profile
 from flair_lib.base.cache import CorruptEntry, Entry, artefact_key, load_or_build
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import note_use
@@ -34,15 +34,15 @@ CONTROL_DOMAINS = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
 SETS = {"diayn": "demonstrations", "test_set": "test set", "scalability": "scalability set"}
 
 
-def set_path(domain: str, which: str, profile: str) -> Path:
+def set_path(domain: str, which: str, P: Profile) -> Path:
     """Where the set lives: committed (quick demonstrations) or in the cache."""
-    if which == "diayn" and profile == COMMITTED_PROFILE:
+    if which == "diayn" and P.name == COMMITTED_PROFILE:
         return repo_root() / "data" / "demos" / f"{domain}_diayn"
-    return cache_dir() / "data" / profile / f"{domain}_{which}"
+    return cache_dir() / "data" / P.name / f"{domain}_{which}"
 
 
-def skill_config(domain: str, profile: str) -> demos_mod.SkillConfig:
-    d = get_profile(profile).demos
+def skill_config(domain: str, P: Profile) -> demos_mod.SkillConfig:
+    d = P.demos
     return demos_mod.SkillConfig(iterations=d.skill_iterations[domain], skills=d.skills,
                                  episodes_per_skill=d.episodes_per_skill,
                                  diversity_weight=d.diversity_weight[domain], snapshot_every=d.snapshot_every,
@@ -58,68 +58,64 @@ class StaleDataset(DataFormatError):
 TEACHERS = {"lunar_lander": "heuristic_lander"}
 
 
-def expert_config(domain: str, profile: str) -> ExpertConfig:
+def expert_config(domain: str, P: Profile) -> ExpertConfig:
     """The profile's TRPO expert of ``domain``: the skills start from it, and it is the 1 of
     normalised returns."""
-    p = get_profile(profile)
-    return ExpertConfig(iterations=p.learning.expert_iterations[domain], episodes_per_iteration=p.learning.episodes,
-                        teacher=TEACHERS.get(domain), snapshots=p.demos.test_snapshots)
+    return ExpertConfig(iterations=P.learning.expert_iterations[domain], episodes_per_iteration=P.learning.episodes,
+                        teacher=TEACHERS.get(domain), snapshots=P.demos.test_snapshots)
 
 
-def scratch_config(domain: str, profile: str) -> ExpertConfig:
+def scratch_config(domain: str, P: Profile) -> ExpertConfig:
     """The run learning the task from scratch whose snapshots make half the test set: the expert's
     own run where the expert has no teacher (one training for both)."""
-    return replace(expert_config(domain, profile), teacher=None)
+    return replace(expert_config(domain, P), teacher=None)
 
 
-def skills_key(domain: str, profile: str) -> str:
+def skills_key(domain: str, P: Profile) -> str:
     """The key of the profile's skills of ``domain``, computed without training them."""
-    seed = get_profile(profile).seed
-    return demos_mod.skills_key(domain, skill_config(domain, profile), seed,
-                                expert_key(domain, expert_config(domain, profile), seed))
+    seed = P.seed
+    return demos_mod.skills_key(domain, skill_config(domain, P), seed,
+                                expert_key(domain, expert_config(domain, P), seed))
 
 
-def set_key(domain: str, which: str, profile: str) -> str:
+def set_key(domain: str, which: str, P: Profile) -> str:
     """The artefact key of a set: its declared version, what it records, how its skills were
     selected, and the key of those skills."""
-    p = get_profile(profile)
-    d = p.demos
+    d = P.demos
     recorded = {"diayn": {"trajectories": d.trajectories, "retry_rounds": d.retry_rounds},
                 "test_set": {"trajectories_per_policy": d.test_trajectories},
                 "scalability": {"base": d.scalability_base, "mixtures": d.scalability_mixtures,
                                 "trajectories": d.scalability_trajectories}}[which]
     selection = {"threshold": d.success_threshold[domain], "episodes": d.selection_episodes,
-                 "eval_episodes": p.learning.eval_episodes}
-    inputs = [skills_key(domain, profile)]
+                 "eval_episodes": P.learning.eval_episodes}
+    inputs = [skills_key(domain, P)]
     if which == "test_set":
-        inputs.append(expert_key(domain, scratch_config(domain, profile), p.seed))
+        inputs.append(expert_key(domain, scratch_config(domain, P), P.seed))
     return artefact_key(f"set-{which}", demos_mod.SET_VERSIONS[which],
-                        {"domain": domain, "name": f"{domain}_{which}", "seed": p.seed, "recorded": recorded,
+                        {"domain": domain, "name": f"{domain}_{which}", "seed": P.seed, "recorded": recorded,
                          "selection": selection}, inputs)
 
 
-def selection_key(domain: str, profile: str) -> str:
+def selection_key(domain: str, P: Profile) -> str:
     """The key of the snapshots ``skills`` chooses: the skills, the expert whose returns are the 1 of
     the normalised return, and the rule (threshold, rollouts, seed)."""
-    p = get_profile(profile)
-    d = p.demos
+    d = P.demos
     return artefact_key("selection", SELECTION_VERSION,
-                        {"domain": domain, "seed": p.seed, "threshold": d.success_threshold[domain],
-                         "episodes": d.selection_episodes, "eval_episodes": p.learning.eval_episodes},
-                        [skills_key(domain, profile), expert_key(domain, expert_config(domain, profile), p.seed)])
+                        {"domain": domain, "seed": P.seed, "threshold": d.success_threshold[domain],
+                         "episodes": d.selection_episodes, "eval_episodes": P.learning.eval_episodes},
+                        [skills_key(domain, P), expert_key(domain, expert_config(domain, P), P.seed)])
 
 
-def _selected(sk: demos_mod.Skills, domain: str, profile: str, rnd: float, exp_ret: float,
+def _selected(sk: demos_mod.Skills, domain: str, P: Profile, rnd: float, exp_ret: float,
               progress: bool = True) -> list[int]:
     """``select_successful`` of the profile, cached and checkpointed by chunk: on Bipedal Walker at
     quick its 2,200 rollouts take over 15 minutes, and every notebook that loads the skills needs the
     choice."""
-    p = get_profile(profile)
-    d = p.demos
-    entry = Entry("selection", selection_key(domain, profile))
+    d = P.demos
+    entry = Entry("selection", selection_key(domain, P))
 
     def build(work):
-        chosen = select_successful(sk, rnd, exp_ret, d.success_threshold[domain], d.selection_episodes, p.seed,
+        chosen = select_successful(sk, rnd, exp_ret, d.success_threshold[domain], d.selection_episodes, P.seed,
                                    progress=progress, checkpoint=work / "chunks.pt")
         return {"selection": {"chosen": torch.tensor(chosen, dtype=torch.int64)}}, {"domain": domain}
 
@@ -131,15 +127,14 @@ def _selected(sk: demos_mod.Skills, domain: str, profile: str, rnd: float, exp_r
     return chosen
 
 
-def expert_and_reference_returns(domain: str, profile: str, progress: bool = True):
+def expert_and_reference_returns(domain: str, P: Profile, progress: bool = True):
     """``(expert, random return, expert return)`` of the profile's TRPO expert of ``domain``: the
     policy the skills start from, and the 0 and 1 of every normalised return (cached training)."""
-    p = get_profile(profile)
-    expert, _, _ = train_expert(domain, expert_config(domain, profile), seed=p.seed, progress=progress)
-    return (expert, *reference_returns(domain, expert, p.learning.eval_episodes, p.seed))
+    expert, _, _ = train_expert(domain, expert_config(domain, P), seed=P.seed, progress=progress)
+    return (expert, *reference_returns(domain, expert, P.learning.eval_episodes, P.seed))
 
 
-def train_or_load_skills(domain: str, profile: str, progress: bool = True) -> demos_mod.Skills:
+def train_or_load_skills(domain: str, P: Profile, progress: bool = True) -> demos_mod.Skills:
     """The profile's skills of ``domain`` (warm-started from the profile's TRPO expert), from the cache,
     trained first (with their expert) when the cache has none: at paper, hours.
 
@@ -147,32 +142,31 @@ def train_or_load_skills(domain: str, profile: str, progress: bool = True) -> de
     the diversity reward keeps pushing skills apart during training and, on Inverted Pendulum,
     pushed some of them over after ~40 iterations (measured), so the final policy of a skill is not
     always one that solves the task."""
-    p = get_profile(profile)
-    expert, rnd, exp_ret = expert_and_reference_returns(domain, profile, progress)
-    sk = demos_mod.train_skills(domain, skill_config(domain, profile), p.seed, init=expert, progress=progress,
-                                init_key=expert_key(domain, expert_config(domain, profile), p.seed))
-    chosen = _selected(sk, domain, profile, rnd, exp_ret, progress)
+    expert, rnd, exp_ret = expert_and_reference_returns(domain, P, progress)
+    sk = demos_mod.train_skills(domain, skill_config(domain, P), P.seed, init=expert, progress=progress,
+                                init_key=expert_key(domain, expert_config(domain, P), P.seed))
+    chosen = _selected(sk, domain, P, rnd, exp_ret, progress)
     sk.selected, sk.reference = chosen, (rnd, exp_ret)
     sk.policies = [sk.snapshots[j] if j >= 0 else sk.policies[k] for k, j in enumerate(chosen)]
     return sk
 
 
-def _record(sk: demos_mod.Skills, which: str, domain: str, profile: str) -> DemoSet:
-    p, d = get_profile(profile), get_profile(profile).demos
+def _record(sk: demos_mod.Skills, which: str, domain: str, P: Profile) -> DemoSet:
+    d = P.demos
     name = f"{domain}_{which}"
     if which == "diayn":
         rnd, exp_ret = sk.reference
         thr = d.success_threshold[domain]
-        ds = demos_mod.record_demonstrations(sk, d.trajectories, p.seed, name, retry_rounds=d.retry_rounds,
+        ds = demos_mod.record_demonstrations(sk, d.trajectories, P.seed, name, retry_rounds=d.retry_rounds,
                                              succeeded=lambda r: normalised(r, rnd, exp_ret) >= thr)
     elif which == "test_set":
-        scratch, its = expert_snapshots(domain, scratch_config(domain, profile), p.seed)
-        ds = demos_mod.record_test_set(sk, d.test_trajectories, p.seed, name, scratch, its)
+        scratch, its = expert_snapshots(domain, scratch_config(domain, P), P.seed)
+        ds = demos_mod.record_test_set(sk, d.test_trajectories, P.seed, name, scratch, its)
     else:
         ds = demos_mod.record_scalability_set(sk, d.scalability_base, d.scalability_mixtures,
-                                              d.scalability_trajectories, p.seed, name)
-    ds.provenance["profile"] = profile
-    ds.provenance["key"] = set_key(domain, which, profile)
+                                              d.scalability_trajectories, P.seed, name)
+    ds.provenance["profile"] = P.name
+    ds.provenance["key"] = set_key(domain, which, P)
     k = len(sk.policies)
     # the training iteration each demonstration's policy comes from
     ds.provenance["skill_iteration"] = [(j // k + 1) * sk.snapshot_every if j >= 0 else len(sk.history)
@@ -180,57 +174,57 @@ def _record(sk: demos_mod.Skills, which: str, domain: str, profile: str) -> Demo
     return ds
 
 
-def check_producer(ds: DemoSet, path: Path, domain: str, which: str, profile: str) -> None:
+def check_producer(ds: DemoSet, path: Path, domain: str, which: str, P: Profile) -> None:
     """``StaleDataset`` unless the set at ``path`` records the key the code gives it now."""
-    want, got = set_key(domain, which, profile), ds.provenance.get("key")
+    want, got = set_key(domain, which, P), ds.provenance.get("key")
     if got != want:
         raise StaleDataset(f"{path}: field 'provenance.key': expected {want} (the producer the code uses now), "
                            f"got {got!r}; the set was made by another version or configuration. Run "
-                           f"`make data PROFILE={profile}` to make it again")
+                           f"`make data PROFILE={P.name}` to make it again")
 
 
-def is_stale(domain: str, which: str, profile: str) -> bool:
+def is_stale(domain: str, which: str, P: Profile) -> bool:
     """Whether the set on disk was made by another producer than the code's (False when missing)."""
-    path = set_path(domain, which, profile)
+    path = set_path(domain, which, P)
     if not path.exists():
         return False
     try:
-        check_producer(load_demoset(path), path, domain, which, profile)
+        check_producer(load_demoset(path), path, domain, which, P)
     except StaleDataset:
         return True
     return False
 
 
-def load(domain: str, which: str, profile: str, make: bool = False, progress: bool = True) -> DemoSet:
+def load(domain: str, which: str, P: Profile, make: bool = False, progress: bool = True) -> DemoSet:
     """The set, read from disk. A missing set is an error naming the ``make data`` command (or, with
     ``make=True``, an explicit request, it is made and saved first); a set on disk that fails
     validation, or that another producer made (``StaleDataset``), is an error naming the file, never
     silently replaced."""
     if which not in SETS:
         raise ValueError(f"which: expected one of {list(SETS)}, got {which!r}")
-    path = set_path(domain, which, profile)
+    path = set_path(domain, which, P)
     if path.exists():
         ds = load_demoset(path)
-        check_producer(ds, path, domain, which, profile)
+        check_producer(ds, path, domain, which, P)
         note_use(f"set-{which}", ds.provenance["key"])
         return ds
     if not make:
-        raise DataFormatError(f"{path}: missing; run `make data PROFILE={profile}` (flair data make --profile "
-                              f"{profile}) to make it")
-    ds = _record(train_or_load_skills(domain, profile, progress), which, domain, profile)
+        raise DataFormatError(f"{path}: missing; run `make data PROFILE={P.name}` (flair data make --profile "
+                              f"{P.name}) to make it")
+    ds = _record(train_or_load_skills(domain, P, progress), which, domain, P)
     save_demoset(ds, path)
     note_use(f"set-{which}", ds.provenance["key"])
     return ds
 
 
-def make_all(profile: str, overwrite: bool = False, domains=CONTROL_DOMAINS) -> None:
+def make_all(P: Profile, overwrite: bool = False, domains=CONTROL_DOMAINS) -> None:
     """Every set of every domain that is missing or stale (made by another producer; replaced);
     each written set records how long this call took to get its skills (``make_wall_s``: training,
     or seconds when they came from the cache) and to record it."""
     for domain in domains:
         todo = {}  # which -> whether the set on disk is stale
         for which in SETS:
-            path, stale = set_path(domain, which, profile), is_stale(domain, which, profile)
+            path, stale = set_path(domain, which, P), is_stale(domain, which, P)
             if overwrite or stale or not path.exists():
                 todo[which] = stale
             else:
@@ -238,14 +232,14 @@ def make_all(profile: str, overwrite: bool = False, domains=CONTROL_DOMAINS) -> 
         if not todo:
             continue
         t0 = time.perf_counter()
-        sk = train_or_load_skills(domain, profile)
+        sk = train_or_load_skills(domain, P)
         t_skills = time.perf_counter() - t0
         for which, stale in todo.items():
-            path = set_path(domain, which, profile)
+            path = set_path(domain, which, P)
             if stale:
                 print(f"replace: {path} was made by another producer")
             t1 = time.perf_counter()
-            ds = _record(sk, which, domain, profile)
+            ds = _record(sk, which, domain, P)
             ds.provenance["make_wall_s"] = {"skills": round(t_skills, 1), "record": round(time.perf_counter() - t1, 1)}
             save_demoset(ds, path, overwrite=overwrite or stale)
             print(f"wrote {path} (skills {t_skills:.0f} s, recording {time.perf_counter() - t1:.0f} s)")

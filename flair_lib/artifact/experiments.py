@@ -18,16 +18,18 @@ from flair_lib.flair.mixture import SearchConfig
 from flair_lib.irl.msrd import MSRDConfig
 
 
-def load_demos(domain: str, demos: str, profile: str, make: bool = False):
+def load_demos(domain: str, demos: str, profile: Profile | str, make: bool = False):
     """The demonstrations FLAIR learns from: ``diayn`` (our ten, at ``profile``; recorded first only
     when ``make``), ``scalability`` (base skills and mixtures of them with their true weights,
-    Figure 8) or ``reference`` (the original authors' Lunar Lander strategies, ``data/reference``)."""
+    Figure 8) or ``reference`` (the original authors' Lunar Lander strategies, ``data/reference``).
+    ``profile``: a Profile, or its name where a name is what one has (a notebook's parameter)."""
     from flair_lib.artifact import demo_sets
 
+    P = get_profile(profile) if isinstance(profile, str) else profile
     if demos == "diayn":
-        return demo_sets.load(domain, "diayn", profile, make=make)
+        return demo_sets.load(domain, "diayn", P, make=make)
     if demos == "scalability":
-        return demo_sets.load(domain, "scalability", profile, make=make)
+        return demo_sets.load(domain, "scalability", P, make=make)
     if demos == "reference" and domain == "lunar_lander":
         return load_demoset(repo_root() / "data" / "reference" / "lunar_lander_flair_original")
     raise ValueError(f"demos: expected 'diayn', 'scalability' or, for lunar_lander only, 'reference'; got {demos!r} "
@@ -126,7 +128,7 @@ class LifelongSpec:
 
 def _lifelong_run(P: Profile, spec: LifelongSpec):
     seed = P.seed if spec.seed is None else spec.seed
-    ds = load_demos(spec.domain, spec.demos, P.name)
+    ds = load_demos(spec.domain, spec.demos, P)
     max_demos = spec.max_demos
     if max_demos == PROFILE:
         max_demos = P.scalability.max_demos if spec.demos == "scalability" else P.lifelong.max_demos

@@ -39,7 +39,7 @@ def nodes(profile: str, names: list[str]) -> list[dict]:
         units = costs.units_from((throughput or {}).get("values", {}))
     except ValueError:
         units = None
-    sets = {demo_sets.set_key(d, w, profile): demo_sets.set_path(d, w, profile).exists()
+    sets = {demo_sets.set_key(d, w, P): demo_sets.set_path(d, w, P).exists()
             for d in demo_sets.CONTROL_DOMAINS for w in demo_sets.SETS}
     out = []
     for nb in names:

@@ -100,7 +100,8 @@ def _jsonable_settings(profile: str) -> dict:
 
 
 def artefacts_of_sets(profile: str) -> list[dict]:
-    return [{"name": f"{d}_{w}", "key": demo_sets.set_key(d, w, profile)} for d in demo_sets.CONTROL_DOMAINS
+    P = get_profile(profile)
+    return [{"name": f"{d}_{w}", "key": demo_sets.set_key(d, w, P)} for d in demo_sets.CONTROL_DOMAINS
             for w in demo_sets.SETS]
 
 
@@ -123,14 +124,14 @@ def artefacts(profile: str) -> list[dict]:
     p = get_profile(profile)
     rows = []
     for domain in demo_sets.CONTROL_DOMAINS:
-        rows.append(_entry("expert", domain, expert_key(domain, demo_sets.expert_config(domain, profile), p.seed)))
-        rows.append(_entry("skills", domain, demo_sets.skills_key(domain, profile)))
-        rows.append(_entry("selection", domain, demo_sets.selection_key(domain, profile)))
+        rows.append(_entry("expert", domain, expert_key(domain, demo_sets.expert_config(domain, p), p.seed)))
+        rows.append(_entry("skills", domain, demo_sets.skills_key(domain, p)))
+        rows.append(_entry("selection", domain, demo_sets.selection_key(domain, p)))
         for which in demo_sets.SETS:
-            path = demo_sets.set_path(domain, which, profile)
-            state = "missing" if not path.exists() else "stale" if demo_sets.is_stale(domain, which, profile) \
+            path = demo_sets.set_path(domain, which, p)
+            state = "missing" if not path.exists() else "stale" if demo_sets.is_stale(domain, which, p) \
                 else "current"
-            rows.append(_row(f"set-{which}", f"{domain}_{which}", demo_sets.set_key(domain, which, profile), state,
+            rows.append(_row(f"set-{which}", f"{domain}_{which}", demo_sets.set_key(domain, which, p), state,
                              _where(path)))
         for bcd in (True, False):
             rows.append(_lifelong(domain, profile, bcd, "diayn"))

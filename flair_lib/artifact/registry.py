@@ -71,7 +71,7 @@ def _diayn_entries(profile: str) -> list[DatasetEntry]:
         per = {"diayn": d.trajectories, "scalability": d.scalability_trajectories, "test_set": d.test_trajectories}
         for which, kind in demo_sets.SETS.items():
             n = counts[which]
-            path = demo_sets.set_path(domain, which, profile)
+            path = demo_sets.set_path(domain, which, get_profile(profile))
             committed = path.is_relative_to(repo_root() / "data")
             out.append(DatasetEntry(
                 name=f"{domain}_{which}", domain=domain, kind=kind,
@@ -113,7 +113,7 @@ def make_data(profile: str, overwrite: bool = False, domains: list[str] | None =
         for e in REGISTRY:
             if e.make is not None:
                 e.make(profile, overwrite)
-    demo_sets.make_all(profile, overwrite, domains=domains or demo_sets.CONTROL_DOMAINS)
+    demo_sets.make_all(get_profile(profile), overwrite, domains=domains or demo_sets.CONTROL_DOMAINS)
     write_data_manifest()
 
 

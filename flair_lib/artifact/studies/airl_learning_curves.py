@@ -54,7 +54,7 @@ def _which(P: Profile, variant: str) -> list[int]:
 def _expert_demos(P: Profile, domain: str, expert=None):
     """The demonstrations of ``domain``'s expert (loaded from the cache when not given)."""
     if expert is None:
-        expert, _, _ = train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed, progress=False)
+        expert, _, _ = train_expert(domain, demo_sets.expert_config(domain, P), seed=P.seed, progress=False)
     return expert_demonstrations(domain, expert, P.learning.demos, P.learning.trajectories_per_demo, P.seed,
                                  f"{domain}_expert")
 
@@ -63,7 +63,7 @@ def _train_task(profile: str, domain: str, variant: str, k: int) -> None:
     """One training of the study (cached): AIRL ``variant`` at seed + ``k``, or the second expert."""
     P = get_profile(profile)
     if variant == "second expert":
-        train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed + 1, progress=False)
+        train_expert(domain, demo_sets.expert_config(domain, P), seed=P.seed + 1, progress=False)
         return
     states, actions = _expert_demos(P, domain).transitions(_which(P, variant))
     train_airl(domain, states, actions, P.learning.airl_config(domain), seed=P.seed + k, progress=False,
@@ -85,7 +85,7 @@ def prepare(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> None:
                     tasks[f"AIRL {variant} {domain} seed + {k}"] = {"profile": P.name, "domain": domain,
                                                                     "variant": variant, "k": k}
     ip = "inverted_pendulum"
-    if not Entry("expert", expert_key(ip, demo_sets.expert_config(ip, P.name), P.seed + 1)).exists():
+    if not Entry("expert", expert_key(ip, demo_sets.expert_config(ip, P), P.seed + 1)).exists():
         tasks["second expert"] = {"profile": P.name, "domain": ip, "variant": "second expert", "k": 1}
     parallel.runner(P.comparison.parallel)(_train_task, tasks, "AIRL trainings")
 
@@ -112,11 +112,11 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
     res.log("domains", list(domains))
     curves, rows, models, demosets, experts = {}, [], {}, {}, {}
     for domain in domains:
-        expert, expert_hist, _ = train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed)
+        expert, expert_hist, _ = train_expert(domain, demo_sets.expert_config(domain, P), seed=P.seed)
         rnd, exp_ret = reference_returns(domain, expert, L.eval_episodes, P.seed)
         demos = _expert_demos(P, domain, expert)
         acfg = L.airl_config(domain)
-        test = demo_sets.load(domain, "test_set", P.name)
+        test = demo_sets.load(domain, "test_set", P)
         floor = untrained_reward_correlations(test, P.lifelong.floor_nets, int_seed(P.seed, "floor", domain))
         res.log(f"{domain}.task_reward_floor.first", float(floor[0]))
         res.log(f"{domain}.task_reward_floor.mean_abs", float(np.abs(floor).mean()))
@@ -153,7 +153,7 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
 
     # Inverted Pendulum's yardstick: how close to demonstration 0 do policies that solve the task get?
     domain = "inverted_pendulum"
-    second, _, _ = train_expert(domain, demo_sets.expert_config(domain, P.name), seed=P.seed + 1)
+    second, _, _ = train_expert(domain, demo_sets.expert_config(domain, P), seed=P.seed + 1)
     space = make_base(domain).action_space
     demo0 = demosets[domain].transitions([0])[0][:, :-1].reshape(-1, DOMAINS[domain].obs_dim)
     candidates = {  # label: (results key, policy, mean actions?)
@@ -202,7 +202,7 @@ def compute(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> Result:
 
     # Inverted Pendulum AIRL across seeds, with the final discriminator's confidence on the demonstration
     acfg = L.airl_config(domain)
-    test_ip = demo_sets.load(domain, "test_set", P.name)
+    test_ip = demo_sets.load(domain, "test_set", P)
     rnd, exp_ret = table.loc[(domain, "single"), "random return"], table.loc[(domain, "single"), "expert return"]
     sweep = []
     for variant in ("single", "batch"):

@@ -59,15 +59,15 @@ def compute(P: Profile) -> Result:
     two recordings of one skill (the estimator's floor); the same KL summary for the authors' Lunar
     Lander set. Tables: ``sets`` (domain -> (demonstrations, test set, scalability set)),
     ``skills``, ``summary``, ``kls``, ``weak``, ``floor``, ``reference`` ((DemoSet, KL matrix))."""
-    D, res, profile = P.demos, Result(timing=STUDY.timing), P.name
+    D, res = P.demos, Result(timing=STUDY.timing)
     sets, skills, summary, kls, weak_rows, floor_rows = {}, {}, [], {}, [], []
     for domain in demo_sets.CONTROL_DOMAINS:
-        sk = demo_sets.train_or_load_skills(domain, profile)
-        ds = demo_sets.load(domain, "diayn", profile)
-        test = demo_sets.load(domain, "test_set", profile)
-        scal = demo_sets.load(domain, "scalability", profile)
+        sk = demo_sets.train_or_load_skills(domain, P)
+        ds = demo_sets.load(domain, "diayn", P)
+        test = demo_sets.load(domain, "test_set", P)
+        scal = demo_sets.load(domain, "scalability", P)
         sets[domain], skills[domain] = (ds, test, scal), sk
-        _, rnd, exp_ret = demo_sets.expert_and_reference_returns(domain, profile)
+        _, rnd, exp_ret = demo_sets.expert_and_reference_returns(domain, P)
         ret = np.array([ds.returns[ds.demo_index == i].mean() for i in range(ds.n_demonstrations)])
         norm = normalised(ret, rnd, exp_ret)
         m = kls[domain] = kl_matrix(ds)
@@ -128,7 +128,7 @@ def compute(P: Profile) -> Result:
                            "epsilon": EPSILON[domain]})
 
     ll = "lunar_lander"  # does the demonstrator land? its expert, and every demonstration
-    expert, rnd, exp_ret = demo_sets.expert_and_reference_returns(ll, profile)
+    expert, rnd, exp_ret = demo_sets.expert_and_reference_returns(ll, P)
     ev = rollout(ll, expert, P.learning.eval_episodes, seed_sequence(P.seed, "eval-expert", ll))
     res.log("lunar_lander.expert_at_rest_share", float((ev.rewards[:, -1] == 100).mean()))
     contact = lander_contact(sets[ll][0])

@@ -97,10 +97,10 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
     frames, summary, refs = [], [], {}
     for domain in domains:
         short = table4.SHORT[domain]
-        ds = experiments.load_demos(domain, "scalability", P.name)
+        ds = experiments.load_demos(domain, "scalability", P)
         truth = np.asarray(ds.mixture_weights, float)
         learner = experiments.lifelong(P, experiments.LifelongSpec(domain, "scalability"))
-        test = demo_sets.load(domain, "test_set", P.name)
+        test = demo_sets.load(domain, "test_set", P)
         every, scalars = metrics.evaluate_learner(learner, P.comparison.eval_episodes,
                                                   int_seed(P.seed, "figure8", domain), test,
                                                   evaluations=metrics.evaluations_for(domain))

@@ -44,20 +44,20 @@ def _auc_interval(y: np.ndarray, score: np.ndarray, seed: int, n: int = 1000) ->
 
 def _strategy(P: Profile, demo: tuple[np.ndarray, np.ndarray], i: int, progress: bool = True):
     """The AIRL strategy of demonstration ``i``, ``demo`` its ``(states, actions)`` (cached training)."""
-    cfg = experiments.config_from_profile(DOMAIN, P.name)
+    cfg = experiments.config_from_profile(DOMAIN, P)
     return train_airl(DOMAIN, *demo, cfg.airl, P.seed, progress=progress, label=f"AIRL demo {i}")[0].policy
 
 
 def _train_task(profile: str, i: int) -> None:
     P = get_profile(profile)
-    _strategy(P, experiments.load_demos(DOMAIN, "diayn", P.name).transitions(i), i, progress=False)
+    _strategy(P, experiments.load_demos(DOMAIN, "diayn", P).transitions(i), i, progress=False)
 
 
 def prepare(P: Profile) -> None:
     """Every demonstration's AIRL training that is not cached yet, side by side
     (``Comparison.parallel``); ``compute`` then loads them."""
-    cfg = experiments.config_from_profile(DOMAIN, P.name)
-    ds = experiments.load_demos(DOMAIN, "diayn", P.name)
+    cfg = experiments.config_from_profile(DOMAIN, P)
+    ds = experiments.load_demos(DOMAIN, "diayn", P)
     tasks = {f"AIRL demo {i}": {"profile": P.name, "i": i} for i in range(ds.n_demonstrations)
              if not Entry("airl", airl_key(DOMAIN, *ds.transitions(i), cfg.airl, P.seed)).exists()}
     parallel.runner(P.comparison.parallel)(_train_task, tasks, "AIRL trainings")
@@ -66,8 +66,8 @@ def prepare(P: Profile) -> None:
 def cases_key(P: Profile, kl: str = "ours") -> str:
     """The key of the cases: the search settings, the pools and seed, every strategy's AIRL key
     (which holds its demonstration's content) and, unless ours, the KL estimator (``divergence.ESTIMATORS``)."""
-    cfg = experiments.config_from_profile(DOMAIN, P.name, kl=kl)
-    ds = experiments.load_demos(DOMAIN, "diayn", P.name)
+    cfg = experiments.config_from_profile(DOMAIN, P, kl=kl)
+    ds = experiments.load_demos(DOMAIN, "diayn", P)
     airl = [airl_key(DOMAIN, *ds.transitions(i), cfg.airl, P.seed) for i in range(ds.n_demonstrations)]
     variant = {} if kl == "ours" else {"kl": cfg.kl}  # ours keeps the key it had before estimators were variants
     return artefact_key("figure9_cases", CASES_VERSION,
@@ -91,7 +91,7 @@ def artefacts(P: Profile) -> list[Artefact]:
 def _cases(P: Profile, demos, strategies, kl: str = "ours") -> pd.DataFrame:
     """``threshold_cases`` of the profile with every KL by estimator ``kl``, cached, and checkpointed by case
     while it is built."""
-    cfg, L = experiments.config_from_profile(DOMAIN, P.name, kl=kl), P.lifelong
+    cfg, L = experiments.config_from_profile(DOMAIN, P, kl=kl), P.lifelong
 
     def build(work):
         rows = threshold_cases(DOMAIN, demos, strategies, cfg, L.roc_pools, L.roc_max_pool, P.seed,
@@ -146,8 +146,8 @@ def compute(P: Profile, kls: tuple[str, ...] = KLS) -> Result:
     if not kls or kls[0] != "ours":
         raise ValueError(f"parameter kls: expected 'ours' first, got {list(kls)!r}")
     res = Result()
-    cfg = experiments.config_from_profile(DOMAIN, P.name)
-    ds = experiments.load_demos(DOMAIN, "diayn", P.name)
+    cfg = experiments.config_from_profile(DOMAIN, P)
+    ds = experiments.load_demos(DOMAIN, "diayn", P)
     demos = [ds.transitions(i) for i in range(ds.n_demonstrations)]
     prepare(P)
     strategies = [_strategy(P, d, i) for i, d in enumerate(demos)]

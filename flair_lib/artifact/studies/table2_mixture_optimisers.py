@@ -56,9 +56,9 @@ def _inputs(profile: str, keys: tuple[str, ...]):
     (of the skills and sets) name the content, so that data made again is loaded again."""
     P = get_profile(profile)
     T = P.mixture_optimisers
-    sk = demo_sets.train_or_load_skills(DOMAIN, profile, progress=False)
-    demos = demo_sets.load(DOMAIN, "diayn", profile)
-    scal = demo_sets.load(DOMAIN, "scalability", profile)
+    sk = demo_sets.train_or_load_skills(DOMAIN, P, progress=False)
+    demos = demo_sets.load(DOMAIN, "diayn", P)
+    scal = demo_sets.load(DOMAIN, "scalability", P)
     base = P.demos.scalability_base
     tests = [(f"mixture {i - base + 1}", scal.pooled_states(i), np.asarray(scal.mixture_weights)[i])
              for i in range(base, base + T.mixtures)]
@@ -70,8 +70,8 @@ def inputs(P: Profile):
     """The pool (the scalability set's base skills) and the tests, ``(label, states (n, d), true
     weights (K,) or None)``: the first ``mixtures`` mixtures of the pool (true weights known, from the
     scalability set), then ``novel`` skills outside it."""
-    keys = (demo_sets.skills_key(DOMAIN, P.name), demo_sets.selection_key(DOMAIN, P.name),
-            *(demo_sets.set_key(DOMAIN, w, P.name) for w in ("diayn", "scalability")))
+    keys = (demo_sets.skills_key(DOMAIN, P), demo_sets.selection_key(DOMAIN, P),
+            *(demo_sets.set_key(DOMAIN, w, P) for w in ("diayn", "scalability")))
     return _inputs(P.name, keys)
 
 
@@ -101,7 +101,7 @@ def artefacts(P: Profile) -> list[Artefact]:
     """One per search. Their keys hold the pool's weights, so they are computed only where the IP skills
     are cached (else listing them would train them)."""
     pool = None
-    if all(Entry(kind, key(DOMAIN, P.name)).exists()
+    if all(Entry(kind, key(DOMAIN, P)).exists()
            for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key))):
         try:
             pool, tests = inputs(P)

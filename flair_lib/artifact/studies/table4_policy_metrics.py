@@ -65,7 +65,7 @@ def _settings(P: Profile, domain: str, learner) -> tuple[dict, AIRLConfig, MSRDC
     lr, n, episodes = P.learning, len(learner.demos), flair_episodes(learner)
     its = baselines.matched_iterations(episodes, n, lr.episodes)
     airl = lr.airl_config(domain, its)  # plain AIRL: no L2 on its reward
-    msrd = replace(experiments.config_from_profile(domain, P.name, comparison=True).msrd, iterations=its, bcd=False)
+    msrd = replace(experiments.config_from_profile(domain, P, comparison=True).msrd, iterations=its, bcd=False)
     budget = {"flair_episodes": episodes, "demonstrations": n, "baseline_iterations": its,
               "episodes_per_iteration": lr.episodes, "airl_episodes_each": its * lr.episodes,
               "msrd_episodes": its * lr.episodes * n}

@@ -79,15 +79,15 @@ CHECK_EVERY = 25  # MSRD iterations between a check arm's checkpoints
 def check_inputs(P: Profile, domain: str):
     """The check's strategies (the scalability set's base skills), demonstrations (their pure ones,
     then ``Lifelong.check_mixtures`` mixtures) as ``(states, actions)``, and their weights (n, K)."""
-    ds = demo_sets.load(domain, "scalability", P.name)
+    ds = demo_sets.load(domain, "scalability", P)
     base = ds.mixture_weights.shape[1]
-    skills = demo_sets.train_or_load_skills(domain, P.name, progress=False).policies[:base]
+    skills = demo_sets.train_or_load_skills(domain, P, progress=False).policies[:base]
     which = list(range(base)) + list(range(base, base + P.lifelong.check_mixtures))
     return skills, [ds.transitions([i]) for i in which], np.asarray(ds.mixture_weights, dtype=np.float64)[which]
 
 
 def _check_cfg(P: Profile, domain: str, bcd: bool):
-    return replace(experiments.config_from_profile(domain, P.name).msrd, bcd=bcd)
+    return replace(experiments.config_from_profile(domain, P).msrd, bcd=bcd)
 
 
 def inputs_digests(inputs) -> list[str]:
@@ -111,7 +111,7 @@ def artefacts(P: Profile) -> list[Artefact]:
     """The known-weights check's two arms. Their keys hold the IP skills' weights, so they are computed only
     where the skills are cached (else listing them would train them)."""
     inputs = None
-    if all(Entry(kind, key(IP, P.name)).exists()
+    if all(Entry(kind, key(IP, P)).exists()
            for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key))):
         try:
             inputs = check_inputs(P, IP)
@@ -232,7 +232,7 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
     ``metrics.EVALUATIONS``, an ``evaluation`` column), ``by_evaluation`` (its means per run and arm),
     ``runs``, ``records``, ``table`` (Table 6: averages per run and arm), ``floors`` (untrained reward
     nets' correlation on each test set) and ``known_weights``."""
-    res, profile = Result(timing=STUDY.timing), P.name
+    res = Result(timing=STUDY.timing)
     runs = P.lifelong.table6_runs if runs is None else runs
     chosen = [r for r in RUNS if r.short in runs]
     if not chosen:
@@ -241,7 +241,7 @@ def compute(P: Profile, runs: list[str] | None = None) -> Result:
     learners, frames, scalars, floors = {}, [], [], []
     for run in chosen:
         domain, short = run.domain, run.short
-        test = demo_sets.load(domain, "test_set", profile)
+        test = demo_sets.load(domain, "test_set", P)
         floor = metrics.untrained_reward_correlations(test, P.lifelong.floor_nets, int_seed(P.seed, "floor", short))
         floors.append({"run": short, "untrained net 0": floor[0], "mean |r| of untrained nets": np.abs(floor).mean(),
                        "max |r|": np.abs(floor).max(), "nets": len(floor)})

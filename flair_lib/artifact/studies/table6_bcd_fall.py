@@ -44,7 +44,7 @@ STUDY = Study(reads=CONTROL_READS, timing=("*.wall_s",), lifelong=True,
 def arm_config(P: Profile, arm: str):
     """The MSRD settings of ``arm``: the known-weights check's (the profile's IP MSRD) trained as ``ARMS`` says."""
     training, bcd = ARMS[arm]
-    return replace(experiments.config_from_profile(IP, P.name, training=training).msrd, bcd=bcd)
+    return replace(experiments.config_from_profile(IP, P, training=training).msrd, bcd=bcd)
 
 
 def arm_key(P: Profile, arm: str, iterations: int, inputs) -> str:

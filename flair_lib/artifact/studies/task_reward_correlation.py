@@ -65,13 +65,13 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
     """Per domain: r of each method, the untrained floor, Fisher's and Steiger's z of FLAIR against
     each baseline. Tables: ``points`` (per test trajectory: return and every method's learned sum),
     ``correlations`` and ``tests``."""
-    res, profile = Result(), P.name
+    res = Result()
     domains = list(P.comparison.domains) if domains is None else domains
     table4.prepare(P, domains, batch=True)  # every training, on the machine's cores
     points, corr, tests = {}, [], []
     for domain in domains:
         short = table4.SHORT[domain]
-        test = demo_sets.load(domain, "test_set", profile)
+        test = demo_sets.load(domain, "test_set", P)
         ret = np.asarray(test.returns, dtype=np.float64)
         learned = learned_returns(P, domain, test)
         points[domain] = pd.DataFrame({"return": ret, **learned})
