@@ -72,3 +72,38 @@ def test_training_resumes_its_own_run_and_may_continue_it_to_a_longer_total(tmp_
     assert len(training.run(t, 4, ck, every=2, progress=False)) == 4 and t.w == 4  # loaded, nothing run again
     t = _Counter()
     assert len(training.run(t, 6, ck, every=2, progress=False)) == 6 and t.w == 6  # 4 loaded, 2 more run
+
+
+_TRY = "import fcntl, sys; f = open(sys.argv[1], 'w')\ntry:\n    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)\n" \
+       "except BlockingIOError:\n    sys.exit(1)"
+
+
+def _free(path) -> bool:
+    """Whether another process could take the lock on ``path`` now."""
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-c", _TRY, str(path)]).returncode == 0
+
+
+def test_a_lock_holds_other_processes_off_until_its_block_ends(tmp_path):
+    from flair_lib.base.cache import locked
+
+    with locked(tmp_path / "a" / "run.lock"):
+        assert not _free(tmp_path / "a" / "run.lock")
+    assert _free(tmp_path / "a" / "run.lock")
+
+
+def test_a_lifelong_run_holds_its_lock_while_it_trains(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from flair_lib.artifact import experiments
+    from flair_lib.artifact.profiles import get_profile
+
+    ck = tmp_path / "lifelong" / "k.pt"
+    monkeypatch.setattr(experiments, "_lifelong_run", lambda P, spec: (None, [0], None, 0, "k", ck))
+    held = []
+    monkeypatch.setattr(experiments, "run", lambda *a, **k: held.append(not _free(ck.with_suffix(".lock"))) or
+                        SimpleNamespace())
+    experiments.lifelong(get_profile("smoke"), experiments.LifelongSpec("inverted_pendulum"), progress=False)
+    assert held == [True] and _free(ck.with_suffix(".lock"))

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.base.cache import load_checkpoint
+from flair_lib.base.cache import load_checkpoint, locked
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import note_use
 from flair_lib.data import load_demoset
@@ -141,10 +141,13 @@ def _lifelong_run(P: Profile, spec: LifelongSpec):
 
 def lifelong(P: Profile, spec: LifelongSpec, progress: bool = True) -> Flair:
     """The run ``spec`` names at profile ``P``, checkpointed under ``FLAIR_CACHE/lifelong/<key>.pt``
-    (``lifelong_key``; a finished run loads at once)."""
+    (``lifelong_key``; a finished run loads at once). The run holds the lock ``<key>.lock`` as a cache
+    entry's build does: a second process asking for the same run waits, then resumes or loads it, and two
+    never write one checkpoint."""
     ds, order, cfg, seed, key, ck = _lifelong_run(P, spec)
     note_use("lifelong", key)
-    return run(spec.domain, ds, order, cfg, seed, checkpoint=ck, progress=progress)
+    with locked(ck.with_suffix(".lock")):
+        return run(spec.domain, ds, order, cfg, seed, checkpoint=ck, progress=progress)
 
 
 def lifelong_checkpoint(P: Profile, spec: LifelongSpec):

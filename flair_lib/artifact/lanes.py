@@ -1,9 +1,10 @@
 """Notebooks in two lanes of processes, one per core (``--jobs 2``; ``make test`` at smoke).
 
 A lane is one ``flair`` command over some notebooks, run in book order; the lanes run at once. The
-notebooks that share FLAIR's lifelong runs stay in one lane: cache entries are locked (a second
-process waits and loads), but a lifelong run's checkpoint is not. Every lane process gets one
-rollout worker and one torch thread, so that two lanes do not fight over two cores.
+notebooks that share FLAIR's lifelong runs stay in one lane (``Study.lifelong``): cache entries and
+lifelong runs are locked, so two lanes never build one twice, but the second would wait idle while the
+first trains it. Every lane process gets one rollout worker and one torch thread, so that two lanes do
+not fight over two cores.
 """
 
 from __future__ import annotations

@@ -12,6 +12,7 @@ as corrupt and rebuilt, never silently loaded. Checkpoints are ``torch.save`` fi
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import fcntl
 import hashlib
@@ -22,7 +23,7 @@ import shutil
 import tempfile
 import time
 import warnings
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -211,16 +212,24 @@ class Entry:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def locked(path: Path) -> Iterator[None]:
+    """Hold an exclusive lock on the file ``path`` (made if absent) for the block: a second process asking
+    for it waits. The operating system releases it when its holder dies, so a killed run leaves no lock."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        yield
+
+
 def load_or_build(entry: Entry, build: Callable[[Path], tuple[dict, dict]]):
     """The entry's contents, building (and saving) them first if absent or corrupt.
 
     ``build(checkpoint_dir)`` returns ``(tensors, meta)``; it may checkpoint into that folder so that an
     interrupted build resumes. Two processes asking for the same entry do not both build it: the
     second waits on a lock file and then loads what the first saved. Returns ``(tensors, meta, built)``."""
-    entry.path.parent.mkdir(parents=True, exist_ok=True)
     note_use(entry.kind, entry.key)
-    with open(entry.path.with_name(entry.key + ".lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with locked(entry.path.with_name(entry.key + ".lock")):
         return _load_or_build_locked(entry, build)
 
 
