@@ -142,10 +142,14 @@ def artefacts(profile: str) -> list[dict]:
     rows += [_entry("strike", name, key) for name, key in zip(STRIKES, keys, strict=True)]
     rows.append(_entry("strike_mix", "all four, mixing phase",
                        mixing.mixing_key(keys, t.warm_start(), t.mixing(), p.seed)))
-    for nb in STUDIES:  # what each study makes of its own (its module's ``artefacts``)
+    seen = {(r["kind"], r["key"]) for r in rows if r["key"] is not None}
+    for nb in STUDIES:  # what each study makes of its own (its module's ``artefacts``), each artefact once
         for a in getattr(study(nb), "artefacts", lambda _: [])(p):
-            rows.append(_entry(a.kind, a.name, a.key) if a.key is not None else _row(a.kind, a.name, None,
-                                                                                      f"waits for {a.waits}"))
+            if a.key is None:
+                rows.append(_row(a.kind, a.name, None, f"waits for {a.waits}"))
+            elif (a.kind, a.key) not in seen:
+                seen.add((a.kind, a.key))
+                rows.append(_lifelong_row(a.name, a.key) if a.kind == "lifelong" else _entry(a.kind, a.name, a.key))
     waits = {"scratch": ("per participant", "the participants' demonstrations"),
              "tt_airl": ("per participant", "the participants' demonstrations"),
              "baseline": ("AIRL / MSRD at FLAIR's budget", "FLAIR's runs (their episode count)"),
@@ -166,4 +170,9 @@ def _lifelong(domain: str, profile: str, bcd: bool, demos: str) -> dict:
         return _row("lifelong", name, None, f"waits for current demonstrations (make data PROFILE={profile})")
     except DataFormatError:
         return _row("lifelong", name, None, f"waits for its demonstrations (make data PROFILE={profile})")
+    return _row("lifelong", name, key, "checkpointed" if path.exists() else "missing", _where(path))
+
+
+def _lifelong_row(name: str, key: str) -> dict:
+    path = cache_dir() / "lifelong" / f"{key}.pt"
     return _row("lifelong", name, key, "checkpointed" if path.exists() else "missing", _where(path))

@@ -38,8 +38,8 @@ class Study:
     current when one changes). ``version``: bumped when what it computes from the same artefacts
     changes (results made before are stale). ``timing``: key patterns of its wall-clock values (left out
     of comparisons). ``lifelong``: it reads FLAIR's lifelong runs, which several studies share, so all such
-    studies run in one lane (a run is locked while it trains: in another lane they would wait for it). ``expected_cost``: what its ``cost(P, expected=True)`` assumes,
-    when it has that second estimate."""
+    studies run in one lane (a run is locked while it trains: in another lane they would wait for it).
+    ``expected_cost``: what its ``cost(P, expected=True)`` assumes, when it has that second estimate."""
 
     reads: tuple[str, ...] | None
     owns: tuple[tuple[str, str], ...] = ()

@@ -107,19 +107,33 @@ def known_weights_key(P: Profile, domain: str, bcd: bool, inputs) -> str:
 
 
 
+def cached_check_inputs(P: Profile):
+    """``check_inputs`` where the IP skills and their selection are cached, else None (never trains them)."""
+    if not all(Entry(kind, key(IP, P)).exists()
+               for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key))):
+        return None
+    try:
+        return check_inputs(P, IP)
+    except (DataFormatError, StaleDataset):
+        return None
+
+
 def artefacts(P: Profile) -> list[Artefact]:
-    """The known-weights check's two arms. Their keys hold the IP skills' weights, so they are computed only
-    where the skills are cached (else listing them would train them)."""
-    inputs = None
-    if all(Entry(kind, key(IP, P)).exists()
-           for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key))):
-        try:
-            inputs = check_inputs(P, IP)
-        except (DataFormatError, StaleDataset):
-            pass
-    return [Artefact("table6_known_weights", f"Table 6's known-weights check (IP), {arm}",
-                     None if inputs is None else known_weights_key(P, IP, bcd, inputs),
-                     "the IP skills and scalability set (make data)") for bcd, arm in ARMS.items()]
+    """The profile's runs in both arms and the known-weights check's two arms. The check's keys hold the IP
+    skills' weights, so they are computed only where the skills are cached (else listing them would train
+    them)."""
+    out = []
+    for r in (r for r in RUNS if r.short in P.lifelong.table6_runs):
+        for bcd, arm in ARMS.items():
+            name = f"Table 6: {r.short}, {arm}"
+            try:
+                out.append(Artefact("lifelong", name, experiments.lifelong_checkpoint(P, r.spec(bcd))[0]))
+            except DataFormatError:  # StaleDataset too
+                out.append(Artefact("lifelong", name, waits=f"its demonstrations (make data PROFILE={P.name})"))
+    inputs = cached_check_inputs(P)
+    return out + [Artefact("table6_known_weights", f"Table 6's known-weights check (IP), {arm}",
+                           None if inputs is None else known_weights_key(P, IP, bcd, inputs),
+                           "the IP skills and scalability set (make data)") for bcd, arm in ARMS.items()]
 
 def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations: int, seed: int,
                       checkpoint=None) -> dict:

@@ -19,8 +19,14 @@ import torch
 
 from flair_lib.artifact import costs, experiments, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import CONTROL_READS, Result, Study
-from flair_lib.artifact.studies.table6_bcd_ablation import IP, check_inputs, inputs_digests, known_weights_arm
+from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
+from flair_lib.artifact.studies.table6_bcd_ablation import (
+    IP,
+    cached_check_inputs,
+    check_inputs,
+    inputs_digests,
+    known_weights_arm,
+)
 from flair_lib.base.cache import Entry, artefact_key, declare_kind, load_or_build
 from flair_lib.base.seeding import int_seed
 from flair_lib.flair import metrics
@@ -54,6 +60,16 @@ def arm_key(P: Profile, arm: str, iterations: int, inputs) -> str:
                          "episodes": P.lifelong.eval_episodes, "msrd_version": MSRD_VERSION},
                         inputs_digests(inputs))
 
+
+
+def artefacts(P: Profile) -> list[Artefact]:
+    """Every arm at the profile's budget, and the skills untrained (0 iterations). Their keys hold the IP
+    skills' weights: computed only where the skills are cached."""
+    inputs = cached_check_inputs(P)
+    arms = [("without_bcd", 0, "untrained")] + [(a, P.lifelong.check_iterations, a) for a in ARMS]
+    return [Artefact("table6_fall", f"Table 6's fall probe (IP): {label}, {n} iterations",
+                     None if inputs is None else arm_key(P, arm, n, inputs),
+                     "the IP skills and scalability set (make data)") for arm, n, label in arms]
 
 def fall_arm(P: Profile, arm: str, iterations: int, inputs=None) -> pd.DataFrame:
     """One arm (cached, kind ``table6_fall``, checkpointed while it trains): MSRD for ``iterations`` on the check's
