@@ -100,11 +100,7 @@ def numerics_markdown(names: list[str], results_root: Path) -> str:
     for m in ("native", "custom"):
         if modes.get(m):
             lines.append(f" Made with {m} numerics: {', '.join(modes[m])}.")
-    bench = results_root / "bench.json"
-    try:
-        doc = json.loads(bench.read_text()) if bench.exists() else {}
-    except ValueError:
-        doc = {}
+    doc = _bench(results_root)
     r, v = doc.get("ratios", {}), doc.get("values", {})
     if "numerics_native_over_pinned" in r:
         def arm(mode: str, part: str) -> str:
@@ -125,14 +121,19 @@ def numerics_markdown(names: list[str], results_root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _bench(results_root: Path) -> dict:
+    """The last ``make bench`` (``results/bench.json``), or {} when there is none or it does not parse."""
+    bench = results_root / "bench.json"
+    try:
+        return json.loads(bench.read_text()) if bench.exists() else {}
+    except ValueError:
+        return {}
+
+
 def gpo_markdown(results_root: Path) -> str:
     """The Reproducing page's GPO table, from the last ``make bench`` (``gpo_*`` values): CPU seconds per batch
     of 30 suggestions, ours against the refit-every GPO, and 40 searches to the paper's cap."""
-    bench = results_root / "bench.json"
-    try:
-        doc = json.loads(bench.read_text()) if bench.exists() else {}
-    except ValueError:
-        doc = {}
+    doc = _bench(results_root)
     v, st = doc.get("values", {}), doc.get("settings", {})
     points = [int(k.split("_")[1]) for k in v if k.startswith("gpo_") and k.endswith("_ours_batch_cpu_s")]
     if not points:
@@ -283,12 +284,8 @@ def summary_markdown(names: list[str], results_root: Path) -> str:
                      f"{wall:.1f} h | {cpu:.1f} | {days[0]} to {days[-1]} |" if days else "| — | — |")
     lines += ["", "A run that found its trainings in the cache cost only what it computed itself: the cold costs are "
               "in the appendix and in the estimates at the end of this page.", ""]
-    bench = results_root / "bench.json"
-    try:
-        doc = json.loads(bench.read_text()) if bench.exists() else None
-    except ValueError:
-        doc = None
-    if not doc or not isinstance(doc.get("targets"), dict):
+    doc = _bench(results_root)
+    if not isinstance(doc.get("targets"), dict):
         return "\n".join(lines + ["`make bench` has not been run here yet.", ""])
     met = doc.get("met", {})
     lines += [f"The last `make bench` ({str(doc.get('created', ''))[:10]}): {sum(bool(v) for v in met.values())} of "
