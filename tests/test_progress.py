@@ -118,3 +118,16 @@ def test_a_notebooks_training_bar_reaches_the_terminal_of_flair_notebooks_run(tm
     run_notebooks("smoke", root=tmp_path)
     shown = capsys.readouterr().out
     assert "  done: AIRL demo 3: 8/8 it in 0:0" in shown and "  tasks: demo 3 finished (1 of 1)" in shown
+
+
+def test_lines_come_in_the_order_they_were_published(tmp_path, monkeypatch):
+    monkeypatch.setenv(progress.VARIABLE, str(tmp_path))
+    monkeypatch.setattr(progress, "PUBLISH_S", 0.0)
+    bar = progress.tqdm(total=2, desc="tasks", unit="task", file=io.StringIO(), mininterval=0)
+    bar.update(2)
+    progress.note("  tasks: b finished (2 of 2)")
+    time.sleep(0.01)  # a later write has a later mtime
+    bar.close()
+    out = io.StringIO()
+    progress.Watcher(tmp_path, out=out, live=False).poll()
+    assert out.getvalue().splitlines() == ["  tasks: b finished (2 of 2)", "  done: tasks: 2/2 task in 0:00"]

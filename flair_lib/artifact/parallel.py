@@ -73,7 +73,7 @@ def _init_worker(env: dict[str, str] | None = None) -> None:
 
 def run_serially(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "tasks") -> None:
     """``run_tasks`` in this process, in order."""
-    for k, (name, kw) in enumerate(tqdm(tasks.items(), desc=desc, disable=len(tasks) < 2), 1):
+    for k, (name, kw) in enumerate(tqdm(tasks.items(), desc=desc, unit="task", disable=len(tasks) < 2), 1):
         try:
             fn(**kw)
         except Exception as e:
@@ -103,7 +103,7 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "task
                              initargs=(dict(os.environ),)) as pool:
         futures = {pool.submit(timed, fn, kw): name for name, kw in tasks.items()}
         try:
-            for k, fut in enumerate(tqdm(as_completed(futures), total=len(futures),
+            for k, fut in enumerate(tqdm(as_completed(futures), total=len(futures), unit="task",
                                          desc=f"{desc} ({workers} processes)"), 1):
                 try:
                     used = fut.result()

@@ -137,11 +137,11 @@ class Watcher:
 
     def poll(self) -> None:
         """Read what was published since the last poll: print notes and finished bars, update live bars."""
-        try:
-            names = sorted(p.name for p in self.where.iterdir() if not p.name.startswith("."))
+        try:  # in the order they were written: a task's note before the bar that closes after it
+            found = [(p.stat().st_mtime_ns, p.name) for p in self.where.iterdir() if not p.name.startswith(".")]
         except OSError:
             return
-        for name in names:
+        for _, name in sorted(found):
             path = self.where / name
             try:
                 text = path.read_text()
