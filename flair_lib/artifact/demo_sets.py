@@ -127,6 +127,12 @@ def _selected(sk: demos_mod.Skills, domain: str, P: Profile, rnd: float, exp_ret
     return chosen
 
 
+def skills_cached(domain: str, P: Profile) -> bool:
+    """Whether the profile's skills of ``domain`` and their selection are in the cache (so that loading
+    them trains nothing)."""
+    return Entry("skills", skills_key(domain, P)).exists() and Entry("selection", selection_key(domain, P)).exists()
+
+
 def expert_and_reference_returns(domain: str, P: Profile, progress: bool = True):
     """``(expert, random return, expert return)`` of the profile's TRPO expert of ``domain``: the
     policy the skills start from, and the 0 and 1 of every normalised return (cached training)."""

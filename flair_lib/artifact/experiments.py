@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from flair_lib.artifact.profiles import Profile, get_profile
+from flair_lib.artifact.profiles import Profile, as_profile
 from flair_lib.base.cache import load_checkpoint, locked
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import note_use
@@ -25,7 +25,7 @@ def load_demos(domain: str, demos: str, profile: Profile | str, make: bool = Fal
     ``profile``: a Profile, or its name where a name is what one has (a notebook's parameter)."""
     from flair_lib.artifact import demo_sets
 
-    P = get_profile(profile) if isinstance(profile, str) else profile
+    P = as_profile(profile)
     if demos == "diayn":
         return demo_sets.load(domain, "diayn", P, make=make)
     if demos == "scalability":
@@ -54,7 +54,7 @@ def config_from_profile(domain: str, profile: Profile | str, bcd: bool = True, c
 
     if kl not in ESTIMATORS:
         raise ValueError(f"kl: expected one of {', '.join(ESTIMATORS)}, got {kl!r}")
-    p = get_profile(profile) if isinstance(profile, str) else profile
+    p = as_profile(profile)
     own = p.comparison.lifelong if comparison else p.scalability.lifelong if scalability else None
     lf, lr = own or p.lifelong, p.learning
     msrd = MSRDConfig(iterations=lf.msrd_iterations[domain], episodes_per_iteration=lr.episodes, bcd=bcd,
@@ -136,7 +136,12 @@ def _lifelong_run(P: Profile, spec: LifelongSpec):
     cfg = config_from_profile(spec.domain, P, spec.bcd, spec.comparison, scalability=spec.demos == "scalability",
                               kl=spec.kl, training=spec.training)
     key = lifelong_key(spec.domain, ds, order, cfg, seed)
-    return ds, order, cfg, seed, key, cache_dir() / "lifelong" / f"{key}.pt"
+    return ds, order, cfg, seed, key, checkpoint_path(key)
+
+
+def checkpoint_path(key: str):
+    """Where the lifelong run of ``key`` keeps its checkpoint (and, beside it, its lock)."""
+    return cache_dir() / "lifelong" / f"{key}.pt"
 
 
 def lifelong(P: Profile, spec: LifelongSpec, progress: bool = True) -> Flair:

@@ -11,15 +11,15 @@ from __future__ import annotations
 
 from collections import Counter
 
+from flair_lib.artifact.experiments import checkpoint_path
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.artifact.studies import STUDIES, cost_model, declared
 from flair_lib.base.cache import Entry
-from flair_lib.base.paths import cache_dir
 
 
 def _present(kind: str, key: str, sets: dict[str, bool]) -> bool:
     if kind == "lifelong":  # a checkpoint, not an entry (there as soon as one arrival is)
-        return (cache_dir() / "lifelong" / f"{key}.pt").exists()
+        return checkpoint_path(key).exists()
     if kind.startswith("set-"):
         return sets.get(key, False)
     return Entry(kind, key).exists()

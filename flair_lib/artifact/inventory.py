@@ -165,14 +165,14 @@ def _lifelong(domain: str, profile: str, bcd: bool, demos: str) -> dict:
     spec = experiments.LifelongSpec(domain, demos, bcd=bcd)
     name = spec.tag
     try:
-        key, path = experiments.lifelong_checkpoint(get_profile(profile), spec)
+        key, _ = experiments.lifelong_checkpoint(get_profile(profile), spec)
     except StaleDataset:
         return _row("lifelong", name, None, f"waits for current demonstrations (make data PROFILE={profile})")
     except DataFormatError:
         return _row("lifelong", name, None, f"waits for its demonstrations (make data PROFILE={profile})")
-    return _row("lifelong", name, key, "checkpointed" if path.exists() else "missing", _where(path))
+    return _lifelong_row(name, key)
 
 
 def _lifelong_row(name: str, key: str) -> dict:
-    path = cache_dir() / "lifelong" / f"{key}.pt"
+    path = experiments.checkpoint_path(key)
     return _row("lifelong", name, key, "checkpointed" if path.exists() else "missing", _where(path))

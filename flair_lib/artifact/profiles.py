@@ -436,6 +436,11 @@ def get_profile(name: str) -> Profile:
         raise ValueError(f"unknown profile {name!r}; expected one of {list(PROFILE_NAMES)}") from None
 
 
+def as_profile(profile: Profile | str) -> Profile:
+    """``profile`` itself, or the profile of that name (where a name is what a caller has: a notebook's parameter)."""
+    return get_profile(profile) if isinstance(profile, str) else profile
+
+
 def default_profile() -> str:
     """The profile a notebook opened interactively runs: ``FLAIR_PROFILE`` when set, else ``quick``
     (papermill and ``make book`` pass their own)."""

@@ -51,7 +51,6 @@ class tqdm(_auto_tqdm):  # noqa: N801  (a drop-in for tqdm.auto.tqdm, so its nam
         where = None if self.disable else folder()
         self._pub = None if where is None else where / f"bar-{os.getpid()}-{next(_serial)}.json"
         self._pub_at = time.monotonic()  # the first publication waits PUBLISH_S, the later ones as long
-        self._pub_started = time.time()
         self._published = False
 
     def _publish(self, closed: bool = False) -> None:
@@ -60,7 +59,7 @@ class tqdm(_auto_tqdm):  # noqa: N801  (a drop-in for tqdm.auto.tqdm, so its nam
         if closed and not self._published:
             return  # a bar that never showed does not announce its end
         state = {"desc": self.desc, "n": self.n, "total": self.total, "initial": self.initial,
-                 "elapsed": time.time() - self._pub_started, "postfix": self.postfix or "", "unit": self.unit,
+                 "elapsed": self._time() - self.start_t, "postfix": self.postfix or "", "unit": self.unit,
                  "closed": closed}
         try:
             _write(self._pub, json.dumps(state))
@@ -108,7 +107,7 @@ class Watcher:
     def __init__(self, where: Path, out: IO[str] | None = None, live: bool | None = None, poll_s: float = 0.5):
         self.where, self.out, self.poll_s = Path(where), out or sys.stdout, poll_s
         self.live = self.out.isatty() if live is None else live
-        self._bars: dict[str, _std_tqdm | None] = {}
+        self._bars: dict[str, _std_tqdm] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -124,8 +123,7 @@ class Watcher:
             self._thread.join()
         self.poll()
         for bar in self._bars.values():
-            if bar is not None:
-                bar.close()
+            bar.close()
         self._bars.clear()
 
     def _loop(self) -> None:
@@ -161,22 +159,19 @@ class Watcher:
 
     def _show(self, name: str, s: dict) -> None:
         if s["closed"]:
-            bar = self._bars.pop(name, None)
-            if bar is not None:
+            if (bar := self._bars.pop(name, None)) is not None:
                 bar.close()
             total = f"/{s['total']}" if s["total"] else ""
             self._say(f"  done: {s['desc']}: {s['n']}{total} {s['unit']} in {_clock(s['elapsed'])}")
             return
         if not self.live:
-            self._bars.setdefault(name, None)
             return
         bar = self._bars.get(name)
         if bar is None:
-            taken = {b.pos for b in self._bars.values() if b is not None}
+            taken = {abs(b.pos) for b in self._bars.values()}
             bar = self._bars[name] = _std_tqdm(
                 total=s["total"], initial=s["initial"], desc=s["desc"], unit=s["unit"], file=self.out,
-                leave=False, smoothing=0, mininterval=0, position=next(i for i in itertools.count(1)
-                                                                      if -i not in taken and i not in taken))
+                leave=False, smoothing=0, mininterval=0, position=next(i for i in itertools.count(1) if i not in taken))
         bar.total, bar.n, bar.initial = s["total"], s["n"], s["initial"]
         bar.start_t = bar._time() - s["elapsed"]  # the rate and time left are the publisher's, not ours
         bar.set_postfix_str(s["postfix"], refresh=False)

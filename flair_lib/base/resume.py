@@ -54,10 +54,15 @@ class Checkpoint:
         got = state.pop(META, None)
         if got is not None and (d := _first_difference(self.meta, got, META)) is not None:
             field, want, found = d
-            raise CheckpointMismatch(
-                f"{self.path}: a checkpoint of another {self.what}: field '{field}': expected {want!r}, found "
-                f"{found!r}; delete the file (and its .sha256) to start this run over, or pass another path")
+            raise self.mismatch(field, repr(want), repr(found))
         return state
+
+    def mismatch(self, field: str, expected: str, found: str) -> CheckpointMismatch:
+        """The error for a checkpoint of another run, by ``field`` of what it holds (for a loop that checks
+        its state's content beyond ``meta``, too)."""
+        return CheckpointMismatch(
+            f"{self.path}: a checkpoint of another {self.what}: field '{field}': expected {expected}, found "
+            f"{found}; delete the file (and its .sha256) to start this run over, or pass another path")
 
     def save(self, state: Mapping[str, Any]) -> None:
         """Write ``state`` (tensors and plain containers) with this run's ``meta``; nothing without a path."""

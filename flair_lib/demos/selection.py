@@ -9,7 +9,7 @@ import torch
 
 from flair_lib.base.cache import declare_kind
 from flair_lib.base.progress import tqdm
-from flair_lib.base.resume import Checkpoint, CheckpointMismatch
+from flair_lib.base.resume import Checkpoint
 from flair_lib.base.seeding import seed_sequence
 from flair_lib.data import DataFormatError, DemoSet
 from flair_lib.demos.diayn import Skills
@@ -77,8 +77,8 @@ def _resume(ck: Checkpoint, candidates: int, episodes: int) -> list[np.ndarray]:
     fits = isinstance(parts, list) and len(parts) <= len(sizes) and all(
         isinstance(r, torch.Tensor) and tuple(r.shape) == (n, episodes) for r, n in zip(parts, sizes, strict=False))
     if not fits:
-        raise CheckpointMismatch(f"{ck.path}: field 'returns': expected one (chunk size, {episodes}) array "
-                                 "of returns per finished chunk; delete the file to start the selection over")
+        found = [tuple(getattr(r, "shape", ())) for r in parts] if isinstance(parts, list) else type(parts).__name__
+        raise ck.mismatch("returns", f"one (chunk size, {episodes}) array per finished chunk", str(found))
     return [r.numpy() for r in parts]
 
 

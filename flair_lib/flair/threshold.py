@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flair_lib.base.resume import Checkpoint, CheckpointMismatch
+from flair_lib.base.resume import Checkpoint
 from flair_lib.base.seeding import int_seed, rng
 from flair_lib.flair.lifelong import FlairConfig
 from flair_lib.flair.mixture import MixtureObjective, SearchConfig, make_optimiser, search
@@ -49,9 +49,7 @@ def threshold_cases(domain: str, demos: list[tuple[np.ndarray, np.ndarray]], str
             pool = sorted(int(j) for j in pick.choice(others, size=size, replace=False))
             if i * pools + p < len(rows):  # done before: the pool draws above still keep the stream in step
                 if rows[i * pools + p]["pool"] != pool:
-                    raise CheckpointMismatch(
-                        f"{checkpoint}: a checkpoint of another {ck.what}: field 'rows[{i * pools + p}].pool': "
-                        f"expected {pool}, found {rows[i * pools + p]['pool']}; delete the file to start over")
+                    raise ck.mismatch(f"rows[{i * pools + p}].pool", str(pool), str(rows[i * pools + p]["pool"]))
                 continue
             res = search(objective(i, [strategies[j] for j in pool], "pool", p),
                          make_optimiser(cfg.optimiser, size, int_seed(seed, "figure9", "opt", i, p),

@@ -76,7 +76,6 @@ def cases_key(P: Profile, kl: str = "ours") -> str:
                          **variant}, airl)
 
 
-
 def artefacts(P: Profile) -> list[Artefact]:
     """Its cases, once per estimator (``KLS``); until the IP demonstrations exist they wait for them."""
     out = []
@@ -87,6 +86,7 @@ def artefacts(P: Profile) -> list[Artefact]:
         except DataFormatError:
             out.append(Artefact("figure9_cases", name, waits="the IP demonstrations (make data)"))
     return out
+
 
 def _cases(P: Profile, demos, strategies, kl: str = "ours") -> pd.DataFrame:
     """``threshold_cases`` of the profile with every KL by estimator ``kl``, cached, and checkpointed by case

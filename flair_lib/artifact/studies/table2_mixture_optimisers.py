@@ -96,13 +96,11 @@ def search_key(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) 
                         [arrays_sha256(states), tensors_sha256({str(k): p.state_dict() for k, p in enumerate(pool)})])
 
 
-
 def artefacts(P: Profile) -> list[Artefact]:
     """One per search. Their keys hold the pool's weights, so they are computed only where the IP skills
     are cached (else listing them would train them)."""
     pool = None
-    if all(Entry(kind, key(DOMAIN, P)).exists()
-           for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key))):
+    if demo_sets.skills_cached(DOMAIN, P):
         try:
             pool, tests = inputs(P)
         except (DataFormatError, StaleDataset):
@@ -113,6 +111,7 @@ def artefacts(P: Profile) -> list[Artefact]:
     return [Artefact("table2_search", f"Table 2: {name} seed {s}, {label}", search_key(P, name, s, d, pool, states))
             for name in SEARCHED for s in range(P.mixture_optimisers.seeds)
             for d, (label, states, _) in enumerate(tests)]
+
 
 def _search(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) -> SearchResult:
     """One search of the table, cached."""

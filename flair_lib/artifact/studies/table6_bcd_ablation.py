@@ -106,11 +106,9 @@ def known_weights_key(P: Profile, domain: str, bcd: bool, inputs) -> str:
                         inputs_digests(inputs))
 
 
-
 def cached_check_inputs(P: Profile):
     """``check_inputs`` where the IP skills and their selection are cached, else None (never trains them)."""
-    if not all(Entry(kind, key(IP, P)).exists()
-               for kind, key in (("skills", demo_sets.skills_key), ("selection", demo_sets.selection_key))):
+    if not demo_sets.skills_cached(IP, P):
         return None
     try:
         return check_inputs(P, IP)
@@ -134,6 +132,7 @@ def artefacts(P: Profile) -> list[Artefact]:
     return out + [Artefact("table6_known_weights", f"Table 6's known-weights check (IP), {arm}",
                            None if inputs is None else known_weights_key(P, IP, bcd, inputs),
                            "the IP skills and scalability set (make data)") for bcd, arm in ARMS.items()]
+
 
 def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations: int, seed: int,
                       checkpoint=None) -> dict:
