@@ -18,6 +18,7 @@
     flair results verify NOTEBOOK...|--all [--profile P] [--empty-cache DIR] [--jobs 2]
                                                   re-run notebooks, compare value by value with results/
     flair cache keys [--profile P] [--json]       every artefact of a profile, its key and whether it is made
+    flair cache pack|unpack --profile P           carry a profile's cache so far in carry/P/ (committed)
     flair graph [--profile P] [--json]            every study: what it reads and costs, what it was made from
     flair numerics [--json]                       the numeric kernels this process runs (exit 1 if not as pinned)
 """
@@ -304,6 +305,34 @@ def _cmd_cache_keys(args) -> int:
     return 0
 
 
+def _cmd_cache_pack(args) -> int:
+    from flair_lib.artifact.carry import carry_dir, pack
+
+    m = pack(args.profile)
+    size = sum((carry_dir(args.profile) / f).stat().st_size for f in m["files"])
+    print(f"carry/{args.profile}: {len(m['units'])} artefacts and checkpoints, {len(m['files'])} files, "
+          f"{size / 2**20:.1f} MiB")
+    return 0
+
+
+def _cmd_cache_unpack(args) -> int:
+    _unpack(args.profile, quiet=False)
+    return 0
+
+
+def _unpack(profile: str, quiet: bool = True) -> None:
+    """Restore what ``carry/<profile>/`` holds and the cache does not (a new machine's first run)."""
+    from flair_lib.artifact.carry import unpack
+
+    copied = unpack(profile)
+    if copied or not quiet:
+        print(f"carry/{profile}: restored {len(copied)} artefacts and checkpoints into the cache", file=sys.stderr)
+
+
+# commands that make a profile's artefacts start from what carry/<profile>/ holds
+_RESUMING = {"lifelong", "run", "notebooks", "data"}
+
+
 def _cmd_graph(args) -> int:
     from flair_lib.artifact.graph import nodes, render
     from flair_lib.artifact.notebooks import toc_notebooks
@@ -460,6 +489,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=_cmd_cache_keys)
+    for action, fn, what in (("pack", _cmd_cache_pack, "copy the profile's cache so far into carry/<profile>/"),
+                             ("unpack", _cmd_cache_unpack, "restore carry/<profile>/ into the cache where absent")):
+        p = cache.add_parser(action, help=what)
+        p.add_argument("--profile", default="paper", choices=PROFILE_NAMES)
+        p.set_defaults(fn=fn)
     p = sub.add_parser("graph", help="every study: what it reads, what it would cost, what its last run was made "
                                      "from and how much of that is cached")
     p.add_argument("--profile", default="quick", choices=PROFILE_NAMES)
@@ -490,9 +524,13 @@ def main(argv: list[str] | None = None) -> int:
         from flair_lib.artifact.parallel import RAY_VARIABLE
 
         os.environ[RAY_VARIABLE] = args.ray  # the notebooks' kernels and lanes inherit it
+    from flair_lib.artifact.carry import CarryError
+
     try:
+        if args.command in _RESUMING and getattr(args, "profile", None):
+            _unpack(args.profile)
         return args.fn(args)
-    except (DataFormatError, ResultsFormatError, ClaimsError, NumericsError) as e:  # one line, exit status 1
+    except (DataFormatError, ResultsFormatError, ClaimsError, NumericsError, CarryError) as e:  # one line, status 1
         print(f"error: {e}", file=sys.stderr)
         return 1
 

@@ -1,0 +1,162 @@
+"""A profile's cache, carried in the repository: ``flair cache pack`` and ``flair cache unpack``.
+
+A paper-budget run takes longer than one sitting, and a new machine starts with an empty cache, so a
+checkpoint that only lives in ``.cache/flair`` is lost at a stop. ``pack`` copies what a profile has
+made or half made (the inventory's cache entries, lifelong checkpoints, the demonstration sets held in
+the cache, and the checkpoint folders of entries still being built) into ``carry/<profile>/`` with the
+sha256 of every file; committed, it travels with the repository. ``unpack`` puts those files back into
+the cache where the cache has nothing at their place, so a run continues where the packed one stopped.
+
+Nothing here is loaded: the files are copied, and are read later by the cache, which checks entries
+against their ``meta.json`` and checkpoints against their sidecar as it does for files it wrote. A file
+whose sha256 differs from the manifest, a link, or a path outside the cache is refused by name.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+
+from flair_lib.base.files import sha256_file, write_json_atomic
+from flair_lib.base.paths import cache_dir, repo_root
+from flair_lib.base.provenance import git_commit
+
+MANIFEST = "MANIFEST.json"
+MAX_BYTES = 200 * 2**20  # a carry is for checkpoints of small networks; more than this is a mistake
+
+
+class CarryError(RuntimeError):
+    """A carried folder that is not what its manifest says."""
+
+
+def carry_dir(profile: str) -> Path:
+    return repo_root() / "carry" / profile
+
+
+def units(profile: str) -> list[Path]:
+    """The cache paths (relative to the cache) that hold what ``profile`` has made or is making: whole
+    entry folders, the ``.work`` folder of an entry not yet made, lifelong checkpoints with their sidecar,
+    and the profile's demonstration sets in the cache."""
+    from flair_lib.artifact.inventory import artefacts
+
+    root, out = cache_dir(), []
+    for r in artefacts(profile):
+        if r["key"] is None:
+            continue
+        if r["kind"] == "lifelong":
+            pt = root / "lifelong" / f"{r['key']}.pt"
+            out += [p for p in (pt, pt.with_name(pt.name + ".sha256")) if p.exists()]
+        elif r["kind"].startswith("set-"):
+            if (p := Path(r["where"]) if Path(r["where"]).is_absolute() else repo_root() / r["where"]).exists() \
+                    and p.is_relative_to(root):
+                out.append(p)
+        else:
+            entry = root / r["kind"] / r["key"]
+            work = entry.with_name(r["key"] + ".work")
+            out += [entry] if (entry / "meta.json").exists() else [work] if work.is_dir() else []
+    return [p.relative_to(root) for p in out]
+
+
+def _files(root: Path, rel: Path) -> list[Path]:
+    p = root / rel
+    if p.is_symlink():
+        raise CarryError(f"{p}: a symbolic link; only regular files are carried")
+    if p.is_file():
+        return [rel]
+    return sorted(f.relative_to(root) for f in p.rglob("*") if f.is_file() and not f.is_symlink()
+                  and "quarantine" not in f.relative_to(root).parts)
+
+
+def pack(profile: str) -> dict:
+    """Write ``carry/<profile>/`` afresh from the cache; returns its manifest."""
+    root, dest = cache_dir(), carry_dir(profile)
+    rels = units(profile)
+    files = [f for rel in rels for f in _files(root, rel)]
+    size = sum((root / f).stat().st_size for f in files)
+    if size > MAX_BYTES:
+        raise CarryError(f"{profile}: {size / 2**20:.0f} MiB to carry, above the {MAX_BYTES // 2**20} MiB cap")
+    tmp = dest.with_name(f".{profile}.tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    manifest = {"about": f"the {profile} profile's cache so far (flair cache pack); flair cache unpack restores it",
+                "commit": git_commit(), "units": [str(r) for r in rels], "files": {}}
+    for f in files:
+        (tmp / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(root / f, tmp / f)
+    for side in [f for f in files if f.name.endswith(".sha256")]:
+        _copy_pair(root, tmp, side.with_name(side.name.removesuffix(".sha256")), side)
+    for f in files:
+        manifest["files"][str(f)] = sha256_file(tmp / f)
+    write_json_atomic(tmp / MANIFEST, manifest)
+    shutil.rmtree(dest, ignore_errors=True)
+    tmp.rename(dest)
+    return manifest
+
+
+def _copy_pair(root: Path, tmp: Path, f: Path, side: Path, tries: int = 5) -> None:
+    """A checkpoint and its sidecar that agree. A running job replaces the checkpoint, then the sidecar, so a
+    copy taken between the two is taken again."""
+    for _ in range(tries):
+        if sha256_file(tmp / f) == (tmp / side).read_text().strip():
+            return
+        time.sleep(1.0)
+        shutil.copy2(root / f, tmp / f)
+        shutil.copy2(root / side, tmp / side)
+    raise CarryError(f"{root / f}: does not match its sidecar {side.name} after {tries} copies")
+
+
+def read_manifest(profile: str) -> dict | None:
+    """The carried manifest of ``profile``, or None when nothing is carried; ``CarryError`` naming the field
+    when it is malformed."""
+    path = carry_dir(profile) / MANIFEST
+    if not path.exists():
+        return None
+    try:
+        m = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise CarryError(f"{path}: not readable as JSON ({e})") from None
+    units_, files = m.get("units") if isinstance(m, dict) else None, m.get("files") if isinstance(m, dict) else None
+    if not isinstance(units_, list) or not all(isinstance(u, str) for u in units_):
+        raise CarryError(f"{path}: field 'units': expected a list of paths, found {str(units_)[:80]}")
+    if not isinstance(files, dict) or not all(isinstance(v, str) and len(v) == 64 for v in files.values()):
+        raise CarryError(f"{path}: field 'files': expected an object of path: sha256, found {str(files)[:80]}")
+    for rel in [*units_, *files]:
+        if Path(rel).is_absolute() or ".." in Path(rel).parts:
+            raise CarryError(f"{path}: path {rel!r}: expected a path inside the cache")
+    return m
+
+
+def unpack(profile: str) -> list[str]:
+    """Copy each carried unit into the cache where the cache has nothing at its place (a unit the cache
+    already has, made or further along, is left as it is). Every file is checked against the manifest
+    before anything is copied. Returns the units copied."""
+    m = read_manifest(profile)
+    if m is None:
+        return []
+    src, root = carry_dir(profile), cache_dir()
+    for rel, sha in m["files"].items():
+        f = src / rel
+        if f.is_symlink() or not f.is_file():
+            raise CarryError(f"{src / MANIFEST}: file {rel!r}: expected a regular file in {src}, found none")
+        if sha256_file(f) != sha:
+            raise CarryError(f"{f}: its sha256 does not match {MANIFEST} (field 'files.{rel}')")
+    copied = []
+    for unit in m["units"]:
+        if _present(root, Path(unit)):
+            continue
+        for rel in [r for r in m["files"] if r == unit or Path(r).is_relative_to(unit)]:
+            (root / rel).parent.mkdir(parents=True, exist_ok=True)
+            tmp = (root / rel).with_name((root / rel).name + ".carry-tmp")
+            shutil.copy2(src / rel, tmp)
+            tmp.rename(root / rel)
+        copied.append(unit)
+    return copied
+
+
+def _present(root: Path, unit: Path) -> bool:
+    """The cache already has this unit, or the entry a ``.work`` unit was building."""
+    p = root / unit
+    if p.name.endswith(".work") and (p.with_name(p.name.removesuffix(".work")) / "meta.json").exists():
+        return True
+    return p.exists()

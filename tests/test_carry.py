@@ -1,0 +1,96 @@
+"""carry: a profile's cache packed into the repository and restored on another machine."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from flair_lib.artifact import carry, cli
+from flair_lib.artifact.inventory import artefacts
+from flair_lib.base.cache import Entry, load_checkpoint, save_checkpoint
+
+
+@pytest.fixture
+def machine(tmp_path, monkeypatch):
+    """A cache with one made entry (smoke's IP expert) and one half-made (its skills' checkpoint), and a
+    carry folder, both under ``tmp_path``."""
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(carry, "carry_dir", lambda profile: tmp_path / "repo" / "carry" / profile)
+    key = {r["kind"]: r["key"] for r in artefacts("smoke") if r["name"] == "inverted_pendulum"}
+    expert, skills = Entry("expert", key["expert"]), Entry("skills", key["skills"])
+    expert.save({"policy": {"w": torch.arange(6.0).reshape(2, 3)}}, {"what": "test"})
+    save_checkpoint(skills.checkpoint_dir / "training.pt", {"iteration": 7, "w": torch.ones(3)})
+    return tmp_path, expert, skills
+
+
+def test_pack_then_unpack_restores_entries_and_checkpoints_on_an_empty_cache(machine, monkeypatch):
+    tmp, expert, skills = machine
+    m = carry.pack("smoke")
+    assert sorted(m["units"]) == sorted([f"expert/{expert.key}", f"skills/{skills.key}.work"])
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp / "new_machine"))
+    assert sorted(carry.unpack("smoke")) == sorted(m["units"])
+    tensors, meta = Entry("expert", expert.key).load()  # checked against its meta.json as any entry
+    assert torch.equal(tensors["policy"]["w"], torch.arange(6.0).reshape(2, 3)) and meta["what"] == "test"
+    assert load_checkpoint(Entry("skills", skills.key).checkpoint_dir / "training.pt")["iteration"] == 7
+    assert carry.unpack("smoke") == []  # nothing absent any more
+
+
+def test_unpack_keeps_what_the_cache_already_has(machine):
+    tmp, expert, skills = machine
+    carry.pack("smoke")
+    save_checkpoint(skills.checkpoint_dir / "training.pt", {"iteration": 9, "w": torch.ones(3)})  # further along
+    assert carry.unpack("smoke") == []
+    assert load_checkpoint(skills.checkpoint_dir / "training.pt")["iteration"] == 9
+
+
+def test_a_work_folder_is_not_restored_beside_its_finished_entry(machine, monkeypatch):
+    tmp, expert, skills = machine
+    carry.pack("smoke")
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp / "new_machine"))
+    Entry("skills", skills.key).save({"s": {"w": torch.zeros(1)}}, {})
+    assert carry.unpack("smoke") == [f"expert/{expert.key}"]
+    assert not Entry("skills", skills.key).checkpoint_dir.exists()
+
+
+def test_an_altered_carried_file_is_refused_by_name_before_anything_is_copied(machine, monkeypatch):
+    tmp, expert, skills = machine
+    carry.pack("smoke")
+    f = carry.carry_dir("smoke") / f"skills/{skills.key}.work/training.pt"
+    f.write_bytes(f.read_bytes() + b"x")
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp / "new_machine"))
+    with pytest.raises(carry.CarryError, match="training.pt: its sha256 does not match"):
+        carry.unpack("smoke")
+    assert not (tmp / "new_machine").exists()
+
+
+@pytest.mark.parametrize("field, value, says", [
+    ("units", ["../../etc"], "expected a path inside the cache"),
+    ("files", {"/abs/x": "0" * 64}, "expected a path inside the cache"),
+    ("files", {"x": "not a sha"}, "field 'files'"),
+])
+def test_a_malformed_manifest_names_its_field(machine, field, value, says):
+    carry.pack("smoke")
+    path = carry.carry_dir("smoke") / carry.MANIFEST
+    m = json.loads(path.read_text())
+    path.write_text(json.dumps({**m, field: value}))
+    with pytest.raises(carry.CarryError, match=says):
+        carry.unpack("smoke")
+
+
+def test_pack_refuses_more_than_the_cap(machine, monkeypatch):
+    monkeypatch.setattr(carry, "MAX_BYTES", 10)
+    with pytest.raises(carry.CarryError, match="above the"):
+        carry.pack("smoke")
+    assert not carry.carry_dir("smoke").exists()
+
+
+def test_a_command_that_makes_a_profile_restores_its_carry_first(machine, monkeypatch, capsys):
+    tmp, expert, skills = machine
+    carry.pack("smoke")
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp / "new_machine"))
+    ran = []
+    monkeypatch.setattr(cli, "_cmd_lifelong", lambda args: ran.append(Entry("expert", expert.key).exists()) or 0)
+    assert cli.main(["lifelong", "--domain", "inverted_pendulum", "--profile", "smoke"]) == 0
+    assert ran == [True] and "restored 2 artefacts" in capsys.readouterr().err
