@@ -226,3 +226,31 @@ def test_the_lifelong_experiment_decides_by_the_estimator_it_is_given():
     assert key != experiments.lifelong_checkpoint(quick, replace(spec, kl="authors_ip"))[0]
     with pytest.raises(ValueError, match="kl: expected one of ours, authors_ip, authors_flair_eval, got 'knn'"):
         experiments.config_from_profile("inverted_pendulum", "quick", kl="knn")
+
+
+def test_the_inventory_lists_a_finished_runs_baselines_under_the_keys_prepare_trains(demos, monkeypatch):
+    """``flair cache keys`` (and so ``flair cache pack``) names each comparison's baselines once FLAIR's run is
+    finished, with the keys ``prepare`` checks and trains; before that they wait for the run."""
+    from types import SimpleNamespace
+
+    from flair_lib.artifact import experiments
+    from flair_lib.artifact.profiles import get_profile
+    from flair_lib.artifact.studies import table4_policy_metrics as t4
+
+    P = get_profile("smoke")
+    learner = SimpleNamespace(demos=demos, demo_ids=[0, 1],
+                              records=[{"mixture_episodes": 5, "airl_episodes": 20, "msrd_episodes": 3}] * 2)
+    monkeypatch.setattr(experiments, "lifelong_checkpoint", lambda P, spec: (f"run-{spec.seed}", None))
+    monkeypatch.setattr(t4, "_learner", lambda P, d, seed, progress=True: learner)
+    monkeypatch.setattr(experiments, "lifelong_finished", lambda P, spec: False)
+    waiting = [a for a in t4.artefacts(P) if a.kind == "baseline"]
+    assert waiting and all(a.key is None and "comparison: FLAIR" in a.waits for a in waiting)
+
+    monkeypatch.setattr(experiments, "lifelong_finished", lambda P, spec: True)
+    listed = {a.key for a in t4.artefacts(P) if a.kind == "baseline"}
+    trained = []
+    monkeypatch.setattr(t4, "_cached", lambda P, d, s, w, lr: trained.append(t4._baseline_key(P, d, s, w, lr)))
+    monkeypatch.setattr(t4.parallel, "runner", lambda parallel: lambda fn, tasks, what: None)
+    t4.prepare(P, list(P.comparison.domains), batch=True)
+    assert None not in listed and listed == set(trained)
+    assert len(listed) == sum(t4.seeds_of(P, d) * 3 + 1 for d in P.comparison.domains)  # 2 AIRL + MSRD, 1 pooled

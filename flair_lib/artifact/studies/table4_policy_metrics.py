@@ -16,9 +16,10 @@ from scipy import stats
 
 from flair_lib.artifact import costs, experiments, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import CONTROL_READS, Result, Study
+from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
 from flair_lib.base.cache import Entry
 from flair_lib.base.seeding import int_seed
+from flair_lib.data import DataFormatError
 from flair_lib.flair import baselines, metrics, significance
 from flair_lib.irl.airl import AIRLConfig
 from flair_lib.irl.msrd import MSRDConfig
@@ -98,14 +99,43 @@ def train(P: Profile, domain: str, seed: int, which: str, progress: bool = True)
     return baselines.train_airl_baseline(domain, states, actions, cfg, seed, progress, label=label)
 
 
-def _cached(P: Profile, domain: str, seed: int, which: str, learner) -> bool:
+def _baseline_key(P: Profile, domain: str, seed: int, which: str, learner) -> str:
     budget, airl_cfg, msrd_cfg = _settings(P, domain, learner)
     if which == "msrd":
-        key = baselines.msrd_baseline_key(domain, learner.demos, msrd_cfg, airl_cfg, seed)
-    else:
-        states, actions, cfg, _ = _airl_inputs(P, domain, learner, budget, airl_cfg, which)
-        key = baselines.airl_baseline_key(domain, states, actions, cfg, seed)
-    return Entry("baseline", key).exists()
+        return baselines.msrd_baseline_key(domain, learner.demos, msrd_cfg, airl_cfg, seed)
+    states, actions, cfg, _ = _airl_inputs(P, domain, learner, budget, airl_cfg, which)
+    return baselines.airl_baseline_key(domain, states, actions, cfg, seed)
+
+
+def _cached(P: Profile, domain: str, seed: int, which: str, learner) -> bool:
+    return Entry("baseline", _baseline_key(P, domain, seed, which, learner)).exists()
+
+
+def _baselines_of(P: Profile, seed: int, learner, batch: bool) -> list[str]:
+    """The baseline trainings of a comparison: AIRL per arrival, MSRD, and (``batch``, seed 0) pooled AIRL."""
+    return [f"airl_{i}" for i in range(len(learner.demos))] + ["msrd"] + (["airl_batch"] if batch and seed == P.seed
+                                                                          else [])
+
+
+def artefacts(P: Profile) -> list[Artefact]:
+    """Every comparison's FLAIR run (domain and seed) and, once that run is finished, its baselines (their keys
+    hold FLAIR's episode count, so until then they wait for it), pooled AIRL included."""
+    out = []
+    for d in P.comparison.domains:
+        for k in range(seeds_of(P, d)):
+            seed, name = comparison_seed(P, k), f"comparison: FLAIR {d} seed {k}"
+            try:
+                out.append(Artefact("lifelong", name, experiments.lifelong_checkpoint(P, lifelong_spec(P, d, seed))[0]))
+            except DataFormatError:  # StaleDataset too
+                out.append(Artefact("lifelong", name, waits=f"its demonstrations (make data PROFILE={P.name})"))
+                continue
+            if not experiments.lifelong_finished(P, lifelong_spec(P, d, seed)):
+                out.append(Artefact("baseline", f"comparison: AIRL and MSRD, {d} seed {k}", waits=f"{name}"))
+                continue
+            learner = _learner(P, d, seed, progress=False)
+            out += [Artefact("baseline", f"comparison: {w}, {d} seed {k}", _baseline_key(P, d, seed, w, learner))
+                    for w in _baselines_of(P, seed, learner, batch=True)]
+    return out
 
 
 def _train_task(profile: str, domain: str, seed: int, which: str) -> None:
@@ -125,8 +155,7 @@ def prepare(P: Profile, domains: list[str], batch: bool = False) -> None:
     tasks = {}
     for d, s in runs:
         learner = _learner(P, d, s, progress=False)
-        whiches = [f"airl_{i}" for i in range(len(learner.demos))] + ["msrd"]
-        whiches += ["airl_batch"] if batch and s == P.seed else []
+        whiches = _baselines_of(P, s, learner, batch)
         tasks.update({f"{w} {d} seed {s}": {"profile": P.name, "domain": d, "seed": s, "which": w} for w in whiches
                       if not _cached(P, d, s, w, learner)})
     run_tasks(_train_task, tasks, "baselines")
