@@ -424,3 +424,16 @@ def test_a_broken_results_file_stops_the_ledger_and_the_cli_says_which(tmp_path,
     monkeypatch.setenv("FLAIR_RESULTS", str(tmp_path))
     assert cli(["results", "check"]) == 1
     assert "n.json: field 'values'" in capsys.readouterr().err
+
+
+def test_a_reader_that_does_not_own_a_checkpoint_moves_nothing(tmp_path):
+    """An inventory that reads a run's checkpoint between its replacement and its sidecar's sees None, and the
+    run's file stays where the run will write it next."""
+    ck = tmp_path / "run.pt"
+    save_checkpoint(ck, {"iteration": 1})
+    ck.with_name("run.pt.sha256").write_text("0" * 64 + "\n")  # the sidecar not yet replaced
+    assert load_checkpoint(ck, owner=False) is None
+    assert ck.exists() and not (tmp_path / "quarantine").exists()
+    with pytest.warns(UserWarning, match="starting over"):
+        assert load_checkpoint(ck) is None
+    assert not ck.exists()

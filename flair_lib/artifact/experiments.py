@@ -164,5 +164,5 @@ def lifelong_checkpoint(P: Profile, spec: LifelongSpec):
 def lifelong_finished(P: Profile, spec: LifelongSpec) -> bool:
     """Whether ``lifelong(P, spec)`` would only load (its checkpoint holds every arrival)."""
     _, order, _, _, _, ck = _lifelong_run(P, spec)
-    state = load_checkpoint(ck)
+    state = load_checkpoint(ck, owner=False)  # a run may be writing it
     return state is not None and len(state["learner"]["records"]) == len(order)

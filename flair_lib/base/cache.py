@@ -263,10 +263,12 @@ def save_checkpoint(path: Path, state: dict) -> None:
     os.replace(side_tmp, side)
 
 
-def load_checkpoint(path: Path) -> dict | None:
+def load_checkpoint(path: Path, owner: bool = True) -> dict | None:
     """The checkpoint at ``path``, or ``None`` if there is none. One that fails its checksum, is a
     link, or cannot be read as tensors and plain containers is quarantined (moved aside into
-    ``quarantine/`` beside it, with its reason) and reported, and the caller starts over."""
+    ``quarantine/`` beside it, with its reason) and reported, and the caller starts over. A reader that is
+    not the loop writing it (``owner=False``: an inventory looking while a run goes on, which may read
+    between the file's replacement and its sidecar's) gets ``None`` and moves nothing."""
     path = Path(path)
     side = path.with_name(path.name + ".sha256")
     if not (path.exists() or path.is_symlink()) or not (side.exists() or side.is_symlink()):
@@ -274,7 +276,8 @@ def load_checkpoint(path: Path) -> dict | None:
     try:
         return _read_checkpoint(path, side)
     except CorruptCheckpoint as e:
-        quarantine([path, side], path.parent / "quarantine", f"{e}; starting over")
+        if owner:
+            quarantine([path, side], path.parent / "quarantine", f"{e}; starting over")
         return None
 
 
