@@ -420,7 +420,8 @@ PROFILES: dict[str, Profile] = {
         mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
         lifelong=Lifelong(airl_iterations=_per_domain(600, 1000, 1800), msrd_iterations=_per_domain(400, 100, 100),
                           cap=_per_domain(2000, 900, 900), check_iterations=400, table6_runs=("ip",)),
-        comparison=Comparison(seeds=5),
+        # 3 whole comparisons on IP (issue 44's minimum): the cost model puts IP's at about 17 CPU-h each here
+        comparison=Comparison(seeds=3),
         table_tennis=TableTennis(vision_launches=100, dagger_iterations=20, dagger_episodes=10, eval_episodes=10,
                                  strike_launches=100),
         user_study=UserStudy(airl_participants=28),
