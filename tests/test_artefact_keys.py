@@ -165,3 +165,13 @@ def test_every_kind_is_declared_once_where_it_is_made():
         declare_kind("expert", experts.EXPERT_VERSION + 1)
     with pytest.raises(KeyError, match="unknown artefact kind 'nothing'"):
         current_version("nothing")
+
+
+def test_cache_keys_says_how_far_a_lifelong_run_has_come(tmp_path, monkeypatch):
+    from flair_lib.artifact import experiments, inventory
+
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path))
+    assert inventory._lifelong_row("run", "k")["state"] == "missing"
+    state = {"learner": {"records": [{}, {}]}, "meta": {"order": [3, 1, 2]}}
+    cache.save_checkpoint(experiments.checkpoint_path("k"), state)
+    assert inventory._lifelong_row("run", "k")["state"] == "checkpointed: 2 of 3 arrivals"

@@ -175,4 +175,16 @@ def _lifelong(domain: str, profile: str, bcd: bool, demos: str) -> dict:
 
 def _lifelong_row(name: str, key: str) -> dict:
     path = experiments.checkpoint_path(key)
-    return _row("lifelong", name, key, "checkpointed" if path.exists() else "missing", _where(path))
+    return _row("lifelong", name, key, _lifelong_state(path) if path.exists() else "missing", _where(path))
+
+
+def _lifelong_state(path) -> str:
+    """``checkpointed: k of n arrivals`` from the run's checkpoint (read, never moved: the run may be writing it)."""
+    from flair_lib.base.cache import load_checkpoint
+    from flair_lib.base.resume import META
+
+    state = load_checkpoint(path, owner=False)
+    if state is None:
+        return "checkpointed (being written, or unreadable)"
+    done, order = len(state["learner"]["records"]), state.get(META, {}).get("order")
+    return f"checkpointed: {done} of {len(order) if order is not None else '?'} arrivals"
