@@ -136,7 +136,7 @@ def test_cache_keys_lists_every_kind():
 
     kinds = {r["kind"] for r in artefacts("smoke")}
     assert {"expert", "skills", "set-diayn", "set-test_set", "set-scalability", "lifelong", "strike", "scratch",
-            "tt_airl"} <= kinds
+            "tt_airl", "airl", "baseline"} <= kinds
     assert main(["cache", "keys", "--profile", "smoke"]) == 0
 
 

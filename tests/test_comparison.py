@@ -254,3 +254,22 @@ def test_the_inventory_lists_a_finished_runs_baselines_under_the_keys_prepare_tr
     t4.prepare(P, list(P.comparison.domains), batch=True)
     assert None not in listed and listed == set(trained)
     assert len(listed) == sum(t4.seeds_of(P, d) * 3 + 1 for d in P.comparison.domains)  # 2 AIRL + MSRD, 1 pooled
+
+
+def test_the_lifelong_runs_new_strategies_are_figure9s_airl_entries(monkeypatch):
+    """Figure 9 lists (and so ``flair cache pack`` carries) each IP demonstration's AIRL strategy under the key the
+    lifelong loop trains a new strategy with: a run's AIRL entries are among them."""
+    from conftest import make_demoset
+
+    from flair_lib.artifact import experiments
+    from flair_lib.artifact.profiles import get_profile
+    from flair_lib.artifact.studies import figure9_threshold_roc as f9
+    from flair_lib.base.provenance import used_since
+
+    P, ds = get_profile("smoke"), make_demoset(n_demos=2, per_demo=1, domain="inverted_pendulum")
+    monkeypatch.setattr(experiments, "load_demos", lambda *a, **k: ds)
+    mark = len(used_since())
+    experiments.lifelong(P, experiments.LifelongSpec("inverted_pendulum"), progress=False)
+    trained = {key for kind, key in used_since(mark) if kind == "airl"}
+    listed = {a.key for a in f9.artefacts(P) if a.kind == "airl"}
+    assert trained and trained <= listed and len(listed) == ds.n_demonstrations

@@ -53,22 +53,26 @@ def _train_task(profile: str, i: int) -> None:
     _strategy(P, experiments.load_demos(DOMAIN, "diayn", P).transitions(i), i, progress=False)
 
 
+def _airl_keys(P: Profile) -> list[str]:
+    """The key of each demonstration's AIRL strategy: the lifelong loop's settings for a new strategy, so the
+    lifelong runs of the same profile and seed train (and load) these same entries."""
+    cfg = experiments.config_from_profile(DOMAIN, P)
+    ds = experiments.load_demos(DOMAIN, "diayn", P)
+    return [airl_key(DOMAIN, *ds.transitions(i), cfg.airl, P.seed) for i in range(ds.n_demonstrations)]
+
+
 def prepare(P: Profile) -> None:
     """Every demonstration's AIRL training that is not cached yet, side by side
     (``Comparison.parallel``); ``compute`` then loads them."""
-    cfg = experiments.config_from_profile(DOMAIN, P)
-    ds = experiments.load_demos(DOMAIN, "diayn", P)
-    tasks = {f"AIRL demo {i}": {"profile": P.name, "i": i} for i in range(ds.n_demonstrations)
-             if not Entry("airl", airl_key(DOMAIN, *ds.transitions(i), cfg.airl, P.seed)).exists()}
+    tasks = {f"AIRL demo {i}": {"profile": P.name, "i": i} for i, key in enumerate(_airl_keys(P))
+             if not Entry("airl", key).exists()}
     parallel.runner(P.comparison.parallel)(_train_task, tasks, "AIRL trainings")
 
 
 def cases_key(P: Profile, kl: str = "ours") -> str:
     """The key of the cases: the search settings, the pools and seed, every strategy's AIRL key
     (which holds its demonstration's content) and, unless ours, the KL estimator (``divergence.ESTIMATORS``)."""
-    cfg = experiments.config_from_profile(DOMAIN, P, kl=kl)
-    ds = experiments.load_demos(DOMAIN, "diayn", P)
-    airl = [airl_key(DOMAIN, *ds.transitions(i), cfg.airl, P.seed) for i in range(ds.n_demonstrations)]
+    cfg, airl = experiments.config_from_profile(DOMAIN, P, kl=kl), _airl_keys(P)
     variant = {} if kl == "ours" else {"kl": cfg.kl}  # ours keeps the key it had before estimators were variants
     return artefact_key("figure9_cases", CASES_VERSION,
                         {"domain": DOMAIN, "search": cfg.search, "optimiser": cfg.optimiser, "rollouts": cfg.rollouts,
@@ -77,8 +81,12 @@ def cases_key(P: Profile, kl: str = "ours") -> str:
 
 
 def artefacts(P: Profile) -> list[Artefact]:
-    """Its cases, once per estimator (``KLS``); until the IP demonstrations exist they wait for them."""
-    out = []
+    """Each demonstration's AIRL strategy (the lifelong runs' new strategies too) and its cases, once per
+    estimator (``KLS``); until the IP demonstrations exist they wait for them."""
+    try:
+        out = [Artefact("airl", f"Figure 9's AIRL strategy (IP demo {i})", key) for i, key in enumerate(_airl_keys(P))]
+    except DataFormatError:
+        out = [Artefact("airl", "Figure 9's AIRL strategies (IP)", waits="the IP demonstrations (make data)")]
     for kl in KLS:
         name = "Figure 9's cases (IP)" + ("" if kl == "ours" else f", by the {kl} KL")
         try:
