@@ -8,59 +8,61 @@ import pytest
 import torch
 
 from flair_lib.artifact import carry, cli
-from flair_lib.artifact.inventory import artefacts
 from flair_lib.base.cache import Entry, load_checkpoint, save_checkpoint
+
+RUN = "0123456789abcdef01234567"  # a lifelong run's key, listed beside the inventory's own rows
 
 
 @pytest.fixture
 def machine(tmp_path, monkeypatch):
-    """A cache with one made entry (smoke's IP expert) and one half-made (its skills' checkpoint), and a
-    carry folder, both under ``tmp_path``."""
+    """A cache with one made entry (smoke's IP expert), one half-made (its skills' checkpoint) and a lifelong
+    run's checkpoint, and a carry folder, both under ``tmp_path``. Returns (tmp_path, expert, skills, run)."""
+    from flair_lib.artifact import experiments, inventory
+
     monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(carry, "carry_dir", lambda profile: tmp_path / "repo" / "carry" / profile)
-    key = {r["kind"]: r["key"] for r in artefacts("smoke") if r["name"] == "inverted_pendulum"}
+    real = inventory.artefacts
+    monkeypatch.setattr(inventory, "artefacts", lambda p: real(p) + [{"kind": "lifelong", "name": "run", "key": RUN,
+                                                                      "state": "", "where": ""}])
+    key = {r["kind"]: r["key"] for r in real("smoke") if r["name"] == "inverted_pendulum"}
     expert, skills = Entry("expert", key["expert"]), Entry("skills", key["skills"])
     expert.save({"policy": {"w": torch.arange(6.0).reshape(2, 3)}}, {"what": "test"})
     save_checkpoint(skills.checkpoint_dir / "training.pt", {"iteration": 7, "w": torch.ones(3)})
-    return tmp_path, expert, skills
+    run = experiments.checkpoint_path(RUN)
+    save_checkpoint(run, {"learner": {"records": [{"decision": "new strategy"}]}})
+    return tmp_path, expert, skills, run
 
 
-def test_pack_then_unpack_restores_entries_and_checkpoints_on_an_empty_cache(machine, monkeypatch):
-    tmp, expert, skills = machine
+def test_pack_then_unpack_restores_entries_and_lifelong_checkpoints_on_an_empty_cache(machine, monkeypatch):
+    tmp, expert, skills, run = machine
     m = carry.pack("smoke")
-    assert sorted(m["units"]) == sorted([f"expert/{expert.key}", f"skills/{skills.key}.work"])
+    assert sorted(m["units"]) == sorted([f"expert/{expert.key}", f"lifelong/{RUN}.pt", f"lifelong/{RUN}.pt.sha256"])
+    assert m["left_out"] == {f"skills/{skills.key}.work": "half built: built again by its run"}
     monkeypatch.setenv("FLAIR_CACHE", str(tmp / "new_machine"))
     assert sorted(carry.unpack("smoke")) == sorted(m["units"])
     tensors, meta = Entry("expert", expert.key).load()  # checked against its meta.json as any entry
     assert torch.equal(tensors["policy"]["w"], torch.arange(6.0).reshape(2, 3)) and meta["what"] == "test"
-    assert load_checkpoint(Entry("skills", skills.key).checkpoint_dir / "training.pt")["iteration"] == 7
+    from flair_lib.artifact import experiments
+
+    assert load_checkpoint(experiments.checkpoint_path(RUN))["learner"]["records"][0]["decision"] == "new strategy"
     assert carry.unpack("smoke") == []  # nothing absent any more
 
 
 def test_unpack_keeps_what_the_cache_already_has(machine):
-    tmp, expert, skills = machine
+    tmp, expert, skills, run = machine
     carry.pack("smoke")
-    save_checkpoint(skills.checkpoint_dir / "training.pt", {"iteration": 9, "w": torch.ones(3)})  # further along
+    save_checkpoint(run, {"learner": {"records": [{}, {}]}})  # further along
     assert carry.unpack("smoke") == []
-    assert load_checkpoint(skills.checkpoint_dir / "training.pt")["iteration"] == 9
-
-
-def test_a_work_folder_is_not_restored_beside_its_finished_entry(machine, monkeypatch):
-    tmp, expert, skills = machine
-    carry.pack("smoke")
-    monkeypatch.setenv("FLAIR_CACHE", str(tmp / "new_machine"))
-    Entry("skills", skills.key).save({"s": {"w": torch.zeros(1)}}, {})
-    assert carry.unpack("smoke") == [f"expert/{expert.key}"]
-    assert not Entry("skills", skills.key).checkpoint_dir.exists()
+    assert len(load_checkpoint(run)["learner"]["records"]) == 2
 
 
 def test_an_altered_carried_file_is_refused_by_name_before_anything_is_copied(machine, monkeypatch):
-    tmp, expert, skills = machine
+    tmp, expert, skills, run = machine
     carry.pack("smoke")
-    f = carry.carry_dir("smoke") / f"skills/{skills.key}.work/training.pt"
+    f = carry.carry_dir("smoke") / f"lifelong/{RUN}.pt"
     f.write_bytes(f.read_bytes() + b"x")
     monkeypatch.setenv("FLAIR_CACHE", str(tmp / "new_machine"))
-    with pytest.raises(carry.CarryError, match="training.pt: its sha256 does not match"):
+    with pytest.raises(carry.CarryError, match=f"{RUN}.pt: its sha256 does not match"):
         carry.unpack("smoke")
     assert not (tmp / "new_machine").exists()
 
@@ -87,10 +89,19 @@ def test_pack_refuses_more_than_the_cap(machine, monkeypatch):
 
 
 def test_a_command_that_makes_a_profile_restores_its_carry_first(machine, monkeypatch, capsys):
-    tmp, expert, skills = machine
+    tmp, expert, skills, run = machine
     carry.pack("smoke")
     monkeypatch.setenv("FLAIR_CACHE", str(tmp / "new_machine"))
     ran = []
     monkeypatch.setattr(cli, "_cmd_lifelong", lambda args: ran.append(Entry("expert", expert.key).exists()) or 0)
     assert cli.main(["lifelong", "--domain", "inverted_pendulum", "--profile", "smoke"]) == 0
-    assert ran == [True] and "restored 2 artefacts" in capsys.readouterr().err
+    assert ran == [True] and "restored 3 items" in capsys.readouterr().err
+
+
+def test_an_entry_over_the_unit_cap_is_left_out_and_named_but_a_lifelong_checkpoint_never(machine, monkeypatch):
+    tmp, expert, skills, run = machine
+    expert.save({"policy": {"w": torch.zeros(100_000)}}, {"what": "large"})  # 400 kB, the run's checkpoint 1 kB
+    monkeypatch.setattr(carry, "MAX_UNIT_BYTES", 100)
+    m = carry.pack("smoke")
+    assert sorted(m["units"]) == [f"lifelong/{RUN}.pt", f"lifelong/{RUN}.pt.sha256"]
+    assert "over" in m["left_out"][f"expert/{expert.key}"]

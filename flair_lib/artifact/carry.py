@@ -2,8 +2,8 @@
 
 A paper-budget run takes longer than one sitting, and a new machine starts with an empty cache, so a
 checkpoint that only lives in ``.cache/flair`` is lost at a stop. ``pack`` copies what a profile has
-made or half made (the inventory's cache entries, lifelong checkpoints, the demonstration sets held in
-the cache, and the checkpoint folders of entries still being built) into ``carry/<profile>/`` with the
+made (the inventory's cache entries and the demonstration sets held in the cache, each up to a size) and
+its lifelong runs' checkpoints (``units`` says what is left out and why) into ``carry/<profile>/`` with the
 sha256 of every file; committed, it travels with the repository. ``unpack`` puts those files back into
 the cache where the cache has nothing at their place, so a run continues where the packed one stopped.
 
@@ -25,6 +25,9 @@ from flair_lib.base.provenance import git_commit
 
 MANIFEST = "MANIFEST.json"
 MAX_BYTES = 200 * 2**20  # a carry is for checkpoints of small networks; more than this is a mistake
+# an entry or set larger than this is left out: what is that large is recorded data, cheap to make again from
+# carried networks (IP's paper test set: 151 MB, recorded in 83 s from the skills) and dear to keep in git's history
+MAX_UNIT_BYTES = 20 * 2**20
 
 
 class CarryError(RuntimeError):
@@ -35,28 +38,40 @@ def carry_dir(profile: str) -> Path:
     return repo_root() / "carry" / profile
 
 
-def units(profile: str) -> list[Path]:
-    """The cache paths (relative to the cache) that hold what ``profile`` has made or is making: whole
-    entry folders, the ``.work`` folder of an entry not yet made, lifelong checkpoints with their sidecar,
-    and the profile's demonstration sets in the cache."""
+def units(profile: str) -> tuple[list[Path], dict[str, str]]:
+    """What of ``profile``'s cache is carried, as paths relative to the cache, and what is left out and why.
+
+    Carried: every finished entry the inventory names, the profile's demonstration sets held in the cache, and
+    every lifelong checkpoint with its sidecar (hours of work each, at any size). Left out: a half-built entry's
+    ``.work`` folder (an AIRL's holds its 10 MB fusion buffer for minutes of work; the entry is built again) and
+    an entry or set over ``MAX_UNIT_BYTES`` (recorded data, made again from the carried networks)."""
     from flair_lib.artifact.inventory import artefacts
 
-    root, out = cache_dir(), []
+    root, out, left = cache_dir(), [], {}
     for r in artefacts(profile):
         if r["key"] is None:
             continue
         if r["kind"] == "lifelong":
             pt = root / "lifelong" / f"{r['key']}.pt"
-            out += [p for p in (pt, pt.with_name(pt.name + ".sha256")) if p.exists()]
-        elif r["kind"].startswith("set-"):
-            if (p := Path(r["where"]) if Path(r["where"]).is_absolute() else repo_root() / r["where"]).exists() \
-                    and p.is_relative_to(root):
-                out.append(p)
+            out += [p.relative_to(root) for p in (pt, pt.with_name(pt.name + ".sha256")) if p.exists()]
+            continue
+        if r["kind"].startswith("set-"):
+            p = Path(r["where"]) if Path(r["where"]).is_absolute() else repo_root() / r["where"]
+            if not (p.exists() and p.is_relative_to(root)):
+                continue  # not made yet, or committed under data/
         else:
-            entry = root / r["kind"] / r["key"]
-            work = entry.with_name(r["key"] + ".work")
-            out += [entry] if (entry / "meta.json").exists() else [work] if work.is_dir() else []
-    return [p.relative_to(root) for p in out]
+            p = root / r["kind"] / r["key"]
+            work = p.with_name(r["key"] + ".work")
+            if not (p / "meta.json").exists():
+                if work.is_dir():
+                    left[str(work.relative_to(root))] = "half built: built again by its run"
+                continue
+        size = sum((root / f).stat().st_size for f in _files(root, p.relative_to(root)))
+        if size > MAX_UNIT_BYTES:
+            left[str(p.relative_to(root))] = f"{size / 2**20:.0f} MiB, over {MAX_UNIT_BYTES // 2**20} MiB: made again"
+        else:
+            out.append(p.relative_to(root))
+    return out, left
 
 
 def _files(root: Path, rel: Path) -> list[Path]:
@@ -70,9 +85,10 @@ def _files(root: Path, rel: Path) -> list[Path]:
 
 
 def pack(profile: str) -> dict:
-    """Write ``carry/<profile>/`` afresh from the cache; returns its manifest."""
+    """Write ``carry/<profile>/`` afresh from the cache (what ``units`` carries; what it leaves out is listed
+    under ``left_out``); returns its manifest."""
     root, dest = cache_dir(), carry_dir(profile)
-    rels = units(profile)
+    rels, left_out = units(profile)
     files = [f for rel in rels for f in _files(root, rel)]
     size = sum((root / f).stat().st_size for f in files)
     if size > MAX_BYTES:
@@ -80,7 +96,8 @@ def pack(profile: str) -> dict:
     tmp = dest.with_name(f".{profile}.tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     manifest = {"about": f"the {profile} profile's cache so far (flair cache pack); flair cache unpack restores it",
-                "commit": git_commit(), "units": [str(r) for r in rels], "files": {}}
+                "commit": git_commit(), "units": [str(r) for r in rels], "files": {},
+                "left_out": left_out}
     for f in files:
         (tmp / f).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(root / f, tmp / f)

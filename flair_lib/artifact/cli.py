@@ -310,8 +310,10 @@ def _cmd_cache_pack(args) -> int:
 
     m = pack(args.profile)
     size = sum((carry_dir(args.profile) / f).stat().st_size for f in m["files"])
-    print(f"carry/{args.profile}: {len(m['units'])} artefacts and checkpoints, {len(m['files'])} files, "
+    print(f"carry/{args.profile}: {len(m['units'])} items (entries, sets, checkpoints), {len(m['files'])} files, "
           f"{size / 2**20:.1f} MiB")
+    for unit, why in m["left_out"].items():
+        print(f"  left out: {unit} ({why})")
     return 0
 
 
@@ -326,7 +328,8 @@ def _unpack(profile: str, quiet: bool = True) -> None:
 
     copied = unpack(profile)
     if copied or not quiet:
-        print(f"carry/{profile}: restored {len(copied)} artefacts and checkpoints into the cache", file=sys.stderr)
+        print(f"carry/{profile}: restored {len(copied)} items (entries, sets, checkpoints) into the cache",
+              file=sys.stderr)
 
 
 # commands that make a profile's artefacts start from what carry/<profile>/ holds
