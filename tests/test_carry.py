@@ -36,8 +36,9 @@ def machine(tmp_path, monkeypatch):
 def test_pack_then_unpack_restores_entries_and_lifelong_checkpoints_on_an_empty_cache(machine, monkeypatch):
     tmp, expert, skills, run = machine
     m = carry.pack("smoke")
-    assert sorted(m["units"]) == sorted([f"expert/{expert.key}", f"lifelong/{RUN}.pt", f"lifelong/{RUN}.pt.sha256"])
-    assert m["left_out"] == {f"skills/{skills.key}.work": "half built: built again by its run"}
+    assert sorted(m["units"]) == sorted([f"expert/{expert.key}", f"skills/{skills.key}.work", f"lifelong/{RUN}.pt",
+                                         f"lifelong/{RUN}.pt.sha256"])
+    assert m["left_out"] == {}
     monkeypatch.setenv("FLAIR_CACHE", str(tmp / "new_machine"))
     assert sorted(carry.unpack("smoke")) == sorted(m["units"])
     tensors, meta = Entry("expert", expert.key).load()  # checked against its meta.json as any entry
@@ -45,6 +46,7 @@ def test_pack_then_unpack_restores_entries_and_lifelong_checkpoints_on_an_empty_
     from flair_lib.artifact import experiments
 
     assert load_checkpoint(experiments.checkpoint_path(RUN))["learner"]["records"][0]["decision"] == "new strategy"
+    assert load_checkpoint(Entry("skills", skills.key).checkpoint_dir / "training.pt")["iteration"] == 7
     assert carry.unpack("smoke") == []  # nothing absent any more
 
 
@@ -95,13 +97,13 @@ def test_a_command_that_makes_a_profile_restores_its_carry_first(machine, monkey
     ran = []
     monkeypatch.setattr(cli, "_cmd_lifelong", lambda args: ran.append(Entry("expert", expert.key).exists()) or 0)
     assert cli.main(["lifelong", "--domain", "inverted_pendulum", "--profile", "smoke"]) == 0
-    assert ran == [True] and "restored 3 items" in capsys.readouterr().err
+    assert ran == [True] and "restored 4 items" in capsys.readouterr().err
 
 
-def test_an_entry_over_the_unit_cap_is_left_out_and_named_but_a_lifelong_checkpoint_never(machine, monkeypatch):
+def test_an_item_over_the_unit_cap_is_left_out_and_named(machine, monkeypatch):
     tmp, expert, skills, run = machine
-    expert.save({"policy": {"w": torch.zeros(100_000)}}, {"what": "large"})  # 400 kB, the run's checkpoint 1 kB
-    monkeypatch.setattr(carry, "MAX_UNIT_BYTES", 100)
+    save_checkpoint(run, {"learner": {"records": [], "buffer": torch.zeros(100_000)}})  # 400 kB; the others 1 kB
+    monkeypatch.setattr(carry, "MAX_UNIT_BYTES", 100_000)
     m = carry.pack("smoke")
-    assert sorted(m["units"]) == [f"lifelong/{RUN}.pt", f"lifelong/{RUN}.pt.sha256"]
-    assert "over" in m["left_out"][f"expert/{expert.key}"]
+    assert sorted(m["units"]) == sorted([f"expert/{expert.key}", f"skills/{skills.key}.work"])
+    assert list(m["left_out"]) == [f"lifelong/{RUN}.pt"] and "over" in m["left_out"][f"lifelong/{RUN}.pt"]

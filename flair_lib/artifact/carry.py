@@ -2,10 +2,11 @@
 
 A paper-budget run takes longer than one sitting, and a new machine starts with an empty cache, so a
 checkpoint that only lives in ``.cache/flair`` is lost at a stop. ``pack`` copies what a profile has
-made (the inventory's cache entries and the demonstration sets held in the cache, each up to a size) and
-its lifelong runs' checkpoints (``units`` says what is left out and why) into ``carry/<profile>/`` with the
-sha256 of every file; committed, it travels with the repository. ``unpack`` puts those files back into
-the cache where the cache has nothing at their place, so a run continues where the packed one stopped.
+made or half made (the inventory's cache entries, finished or checkpointed, the demonstration sets held
+in the cache and its lifelong runs' checkpoints), each item up to a size (``units``; the manifest lists
+what is left out), into ``carry/<profile>/`` with the sha256 of every file; committed, it travels with
+the repository. ``unpack`` puts those files back into the cache where the cache has nothing at their
+place, so a run continues where the packed one stopped.
 
 Nothing here is loaded: the files are copied, and are read later by the cache, which checks entries
 against their ``meta.json`` and checkpoints against their sidecar as it does for files it wrote. A file
@@ -24,10 +25,14 @@ from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import git_commit
 
 MANIFEST = "MANIFEST.json"
-MAX_BYTES = 200 * 2**20  # a carry is for checkpoints of small networks; more than this is a mistake
-# an entry or set larger than this is left out: what is that large is recorded data, cheap to make again from
-# carried networks (IP's paper test set: 151 MB, recorded in 83 s from the skills) and dear to keep in git's history
-MAX_UNIT_BYTES = 20 * 2**20
+MAX_BYTES = 200 * 2**20  # a carry is for small artefacts and checkpoints; more than this is a mistake
+# An item larger than this is left out. What is that large is recorded data or a fusion buffer of past
+# trajectories: dear to keep in git's history and, mostly, cheap to make again. Measured at paper on IP: the
+# test set (150 MiB) records in 83 s from the skills, the scalability set (11 MiB) in 4 s, a finished AIRL
+# strategy (21 MiB, most of it its buffer) trains in about 6 min. A lifelong run's checkpoint holds a buffer
+# per strategy (up to 36 MiB each at paper), so at paper it does not travel; the skills (8 MiB), a search's
+# result or a case search's checkpoint (kilobytes, hours of candidates) do.
+MAX_UNIT_BYTES = 10 * 2**20
 
 
 class CarryError(RuntimeError):
@@ -41,36 +46,33 @@ def carry_dir(profile: str) -> Path:
 def units(profile: str) -> tuple[list[Path], dict[str, str]]:
     """What of ``profile``'s cache is carried, as paths relative to the cache, and what is left out and why.
 
-    Carried: every finished entry the inventory names, the profile's demonstration sets held in the cache, and
-    every lifelong checkpoint with its sidecar (hours of work each, at any size). Left out: a half-built entry's
-    ``.work`` folder (an AIRL's holds its 10 MB fusion buffer for minutes of work; the entry is built again) and
-    an entry or set over ``MAX_UNIT_BYTES`` (recorded data, made again from the carried networks)."""
+    Candidates: every entry the inventory names, made (its folder) or half built (its ``.work`` checkpoint
+    folder), the profile's demonstration sets held in the cache, and every lifelong run's checkpoint with its
+    sidecar. Each is carried when it holds at most ``MAX_UNIT_BYTES``, else left out."""
     from flair_lib.artifact.inventory import artefacts
 
-    root, out, left = cache_dir(), [], {}
+    root, found = cache_dir(), []
     for r in artefacts(profile):
         if r["key"] is None:
             continue
         if r["kind"] == "lifelong":
             pt = root / "lifelong" / f"{r['key']}.pt"
-            out += [p.relative_to(root) for p in (pt, pt.with_name(pt.name + ".sha256")) if p.exists()]
-            continue
-        if r["kind"].startswith("set-"):
+            found += [[p for p in (pt, pt.with_name(pt.name + ".sha256")) if p.exists()]]
+        elif r["kind"].startswith("set-"):
             p = Path(r["where"]) if Path(r["where"]).is_absolute() else repo_root() / r["where"]
-            if not (p.exists() and p.is_relative_to(root)):
-                continue  # not made yet, or committed under data/
+            found += [[p]] if p.exists() and p.is_relative_to(root) else []  # else not made, or under data/
         else:
             p = root / r["kind"] / r["key"]
             work = p.with_name(r["key"] + ".work")
-            if not (p / "meta.json").exists():
-                if work.is_dir():
-                    left[str(work.relative_to(root))] = "half built: built again by its run"
-                continue
-        size = sum((root / f).stat().st_size for f in _files(root, p.relative_to(root)))
+            found += [[p]] if (p / "meta.json").exists() else [[work]] if work.is_dir() else []
+    out, left = [], {}
+    for group in (g for g in found if g):  # a checkpoint travels with its sidecar or not at all
+        rels = [p.relative_to(root) for p in group]
+        size = sum((root / f).stat().st_size for rel in rels for f in _files(root, rel))
         if size > MAX_UNIT_BYTES:
-            left[str(p.relative_to(root))] = f"{size / 2**20:.0f} MiB, over {MAX_UNIT_BYTES // 2**20} MiB: made again"
+            left[str(rels[0])] = f"{size / 2**20:.0f} MiB, over {MAX_UNIT_BYTES // 2**20} MiB"
         else:
-            out.append(p.relative_to(root))
+            out += rels
     return out, left
 
 
