@@ -164,11 +164,15 @@ def unpack(profile: str) -> list[str]:
     for unit in m["units"]:
         if _present(root, Path(unit)):
             continue
+        # built beside its place, then moved there in one rename: a reader never sees an entry half copied
+        dest = root / unit
+        tmp = dest.with_name(dest.name + ".carry-tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
         for rel in [r for r in m["files"] if r == unit or Path(r).is_relative_to(unit)]:
-            (root / rel).parent.mkdir(parents=True, exist_ok=True)
-            tmp = (root / rel).with_name((root / rel).name + ".carry-tmp")
-            shutil.copy2(src / rel, tmp)
-            tmp.rename(root / rel)
+            out = tmp if rel == unit else tmp / Path(rel).relative_to(unit)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src / rel, out)
+        tmp.rename(dest)
         copied.append(unit)
     return copied
 
