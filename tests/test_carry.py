@@ -107,3 +107,13 @@ def test_an_item_over_the_unit_cap_is_left_out_and_named(machine, monkeypatch):
     m = carry.pack("smoke")
     assert sorted(m["units"]) == sorted([f"expert/{expert.key}", f"skills/{skills.key}.work"])
     assert list(m["left_out"]) == [f"lifelong/{RUN}.pt"] and "over" in m["left_out"][f"lifelong/{RUN}.pt"]
+
+
+def test_a_build_that_has_not_checkpointed_yet_is_not_an_item(machine, monkeypatch):
+    from flair_lib.artifact import inventory
+
+    Entry("expert", "0" * 24).checkpoint_dir.mkdir(parents=True)  # load_or_build's folder, still empty
+    listed = inventory.artefacts
+    monkeypatch.setattr(inventory, "artefacts",
+                        lambda p: listed(p) + [{"kind": "expert", "name": "x", "key": "0" * 24, "where": ""}])
+    assert not any("0" * 24 in u for u in carry.pack("smoke")["units"])

@@ -68,7 +68,10 @@ def units(profile: str) -> tuple[list[Path], dict[str, str]]:
     out, left = [], {}
     for group in (g for g in found if g):  # a checkpoint travels with its sidecar or not at all
         rels = [p.relative_to(root) for p in group]
-        size = sum((root / f).stat().st_size for rel in rels for f in _files(root, rel))
+        files = [f for rel in rels for f in _files(root, rel)]
+        size = sum((root / f).stat().st_size for f in files)
+        if not files:
+            continue  # a build that has not checkpointed yet
         if size > MAX_UNIT_BYTES:
             left[str(rels[0])] = f"{size / 2**20:.0f} MiB, over {MAX_UNIT_BYTES // 2**20} MiB"
         else:
@@ -165,10 +168,12 @@ def unpack(profile: str) -> list[str]:
         if _present(root, Path(unit)):
             continue
         # built beside its place, then moved there in one rename: a reader never sees an entry half copied
-        dest = root / unit
+        dest, rels = root / unit, [r for r in m["files"] if r == unit or Path(r).is_relative_to(unit)]
+        if not rels:
+            continue  # an empty folder (packed before this was skipped): nothing to restore
         tmp = dest.with_name(dest.name + ".carry-tmp")
         shutil.rmtree(tmp, ignore_errors=True)
-        for rel in [r for r in m["files"] if r == unit or Path(r).is_relative_to(unit)]:
+        for rel in rels:
             out = tmp if rel == unit else tmp / Path(rel).relative_to(unit)
             out.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src / rel, out)
