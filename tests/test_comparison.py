@@ -253,7 +253,8 @@ def test_the_inventory_lists_a_finished_runs_baselines_under_the_keys_prepare_tr
     monkeypatch.setattr(t4.parallel, "runner", lambda parallel: lambda fn, tasks, what: None)
     t4.prepare(P, list(P.comparison.domains), batch=True)
     assert None not in listed and listed == set(trained)
-    assert len(listed) == sum(t4.seeds_of(P, d) * 3 + 1 for d in P.comparison.domains)  # 2 AIRL + MSRD, 1 pooled
+    per_run = len(demos) + 1  # AIRL per arrival and MSRD; pooled AIRL once per domain, at seed 0
+    assert len(listed) == sum(t4.seeds_of(P, d) * per_run + 1 for d in P.comparison.domains)
 
 
 def test_the_lifelong_runs_new_strategies_are_figure9s_airl_entries(monkeypatch):

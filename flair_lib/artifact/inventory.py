@@ -15,8 +15,9 @@ from flair_lib.artifact import demo_sets, experiments
 from flair_lib.artifact.demo_sets import StaleDataset
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.artifact.studies import STUDIES, study
-from flair_lib.base.cache import KINDS, Entry
+from flair_lib.base.cache import KINDS, Entry, load_checkpoint
 from flair_lib.base.paths import cache_dir, repo_root
+from flair_lib.base.resume import META
 from flair_lib.data import DataFormatError
 from flair_lib.rl.experts import expert_key
 from flair_lib.tabletennis import mixing
@@ -180,9 +181,6 @@ def _lifelong_row(name: str, key: str) -> dict:
 
 def _lifelong_state(path) -> str:
     """``checkpointed: k of n arrivals`` from the run's checkpoint (read, never moved: the run may be writing it)."""
-    from flair_lib.base.cache import load_checkpoint
-    from flair_lib.base.resume import META
-
     state = load_checkpoint(path, owner=False)
     if state is None:
         return "checkpointed (being written, or unreadable)"

@@ -124,13 +124,14 @@ def artefacts(P: Profile) -> list[Artefact]:
     for d in P.comparison.domains:
         for k in range(seeds_of(P, d)):
             seed, name = comparison_seed(P, k), f"comparison: FLAIR {d} seed {k}"
+            spec = lifelong_spec(P, d, seed)
             try:
-                out.append(Artefact("lifelong", name, experiments.lifelong_checkpoint(P, lifelong_spec(P, d, seed))[0]))
+                out.append(Artefact("lifelong", name, experiments.lifelong_checkpoint(P, spec)[0]))
             except DataFormatError:  # StaleDataset too
                 out.append(Artefact("lifelong", name, waits=f"its demonstrations (make data PROFILE={P.name})"))
                 continue
-            if not experiments.lifelong_finished(P, lifelong_spec(P, d, seed)):
-                out.append(Artefact("baseline", f"comparison: AIRL and MSRD, {d} seed {k}", waits=f"{name}"))
+            if not experiments.lifelong_finished(P, spec):
+                out.append(Artefact("baseline", f"comparison: AIRL and MSRD, {d} seed {k}", waits=name))
                 continue
             learner = _learner(P, d, seed, progress=False)
             out += [Artefact("baseline", f"comparison: {w}, {d} seed {k}", _baseline_key(P, d, seed, w, learner))
