@@ -18,7 +18,7 @@ MATHJAX_VERSION := 3.2.2
 MATHJAX_DIR := .cache/mathjax-$(MATHJAX_VERSION)
 
 export MUJOCO_GL ?= egl
-# RAY=auto|local|ADDRESS: independent trainings as Ray tasks (flair_lib/artifact/ray_runner.py)
+# RAY=auto|local|ADDRESS: independent trainings as Ray tasks (flair_lib/artifact/pipeline/ray_runner.py)
 ifneq ($(RAY),)
 export FLAIR_RAY := $(RAY)
 endif
@@ -88,11 +88,11 @@ notebooks: $(STAMP)
 	$(PY) -m flair_lib data make --profile $(PROFILE)
 	$(PY) -m flair_lib notebooks run --profile $(PROFILE)
 
-# lanes of notebooks side by side (flair_lib/artifact/lanes.py); 1: one after another, each on both cores
+# lanes of notebooks side by side (flair_lib/artifact/catalogue/lanes.py); 1: one after another, each on both cores
 NOTEBOOK_JOBS ?= 2
 REUSE ?= 1
 # REUSE=1: a notebook whose executed copy is kept beside its current results (results/<profile>/, committed
-# for quick and paper) is taken as it is; only the others run, after their data (flair_lib/artifact/committed.py)
+# for quick and paper) is taken as it is; only the others run, after their data (flair_lib/artifact/publish/committed.py)
 book: $(STAMP) $(MATHJAX_DIR)/es5/tex-mml-chtml.js
 	$(PY) -m flair_lib notebooks run --profile $(PROFILE) --jobs $(NOTEBOOK_JOBS) --make-data \
 	  $(if $(filter 1,$(REUSE)),--reuse,)

@@ -18,7 +18,7 @@ from flair_lib.base import cache
 from flair_lib.base.paths import repo_root
 from flair_lib.data import DemoSet, save_demoset
 
-_KEYS = ("import json, sys; from flair_lib.artifact.inventory import artefacts; "
+_KEYS = ("import json, sys; from flair_lib.artifact.catalogue.inventory import artefacts; "
          "print(json.dumps(artefacts(sys.argv[1])))")
 
 
@@ -131,8 +131,8 @@ def test_committed_sets_are_current():
 
 
 def test_cache_keys_lists_every_kind():
+    from flair_lib.artifact.catalogue.inventory import artefacts
     from flair_lib.artifact.cli import main
-    from flair_lib.artifact.inventory import artefacts
 
     kinds = {r["kind"] for r in artefacts("smoke")}
     assert {"expert", "skills", "set-diayn", "set-test_set", "set-scalability", "lifelong", "strike", "scratch",
@@ -151,7 +151,7 @@ def test_a_loader_never_trains_a_missing_set_is_an_error_naming_make_data(tmp_pa
 
 
 def test_every_kind_is_declared_once_where_it_is_made():
-    from flair_lib.artifact.inventory import current_version, declared_kinds
+    from flair_lib.artifact.catalogue.inventory import current_version, declared_kinds
     from flair_lib.base.cache import declare_kind
     from flair_lib.rl import experts
 
@@ -168,7 +168,8 @@ def test_every_kind_is_declared_once_where_it_is_made():
 
 
 def test_cache_keys_says_how_far_a_lifelong_run_has_come(tmp_path, monkeypatch):
-    from flair_lib.artifact import experiments, inventory
+    from flair_lib.artifact import experiments
+    from flair_lib.artifact.catalogue import inventory
 
     monkeypatch.setenv("FLAIR_CACHE", str(tmp_path))
     assert inventory._lifelong_row("run", "k")["state"] == "missing"

@@ -2,8 +2,8 @@
 
 import json
 
-from flair_lib.artifact.book import place, summary_markdown
 from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.publish.book import place, summary_markdown
 from flair_lib.artifact.results import Run
 
 

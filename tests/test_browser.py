@@ -6,7 +6,7 @@ import shutil
 
 import pytest
 
-from flair_lib.artifact.browser import book_pages, check_pages
+from flair_lib.artifact.publish.browser import book_pages, check_pages
 
 pytestmark = pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian's chromium is not installed "
                                 "(.ci/run installs it)")
@@ -66,7 +66,7 @@ def test_what_a_reader_should_never_see_is_caught(tmp_path):
 
 
 def test_the_first_pages_are_photographed_at_a_readers_width(tmp_path):
-    from flair_lib.artifact.browser import SHOT_PAGES, WIDTH
+    from flair_lib.artifact.publish.browser import SHOT_PAGES, WIDTH
 
     for name in SHOT_PAGES:
         (tmp_path / name).write_text(READER["clean.html"])

@@ -7,7 +7,8 @@ import json
 import pytest
 import torch
 
-from flair_lib.artifact import carry, cli
+from flair_lib.artifact import cli
+from flair_lib.artifact.catalogue import carry
 from flair_lib.base.cache import Entry, load_checkpoint, save_checkpoint
 
 RUN = "0123456789abcdef01234567"  # a lifelong run's key, listed beside the inventory's own rows
@@ -17,7 +18,8 @@ RUN = "0123456789abcdef01234567"  # a lifelong run's key, listed beside the inve
 def machine(tmp_path, monkeypatch):
     """A cache with one made entry (smoke's IP expert), one half-made (its skills' checkpoint) and a lifelong
     run's checkpoint, and a carry folder, both under ``tmp_path``. Returns (tmp_path, expert, skills, run)."""
-    from flair_lib.artifact import experiments, inventory
+    from flair_lib.artifact import experiments
+    from flair_lib.artifact.catalogue import inventory
 
     monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(carry, "carry_dir", lambda profile: tmp_path / "repo" / "carry" / profile)
@@ -110,7 +112,7 @@ def test_an_item_over_the_unit_cap_is_left_out_and_named(machine, monkeypatch):
 
 
 def test_a_build_that_has_not_checkpointed_yet_is_not_an_item(machine, monkeypatch):
-    from flair_lib.artifact import inventory
+    from flair_lib.artifact.catalogue import inventory
 
     Entry("expert", "0" * 24).checkpoint_dir.mkdir(parents=True)  # load_or_build's folder, still empty
     listed = inventory.artefacts

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from flair_lib.artifact.claims import Claim, assess, conditions, ledger, load_claims
-from flair_lib.artifact.ledger_pages import render_claims as render_markdown
 from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.publish.ledger_pages import render_claims as render_markdown
 from flair_lib.artifact.results import Run
 
 
@@ -126,7 +126,7 @@ def test_bad_claims_file(tmp_path):
 def test_results_record_their_artefacts_and_go_stale_when_a_version_is_bumped(tmp_path, monkeypatch):
     import json
 
-    from flair_lib.artifact.inventory import stale_reasons
+    from flair_lib.artifact.catalogue.inventory import stale_reasons
     from flair_lib.artifact.results import check_all
     from flair_lib.base import cache, provenance
     from flair_lib.rl import experts
@@ -163,10 +163,10 @@ def test_a_result_goes_stale_only_when_a_profile_section_its_notebook_reads_chan
 
     monkeypatch.setattr(provenance, "_USED", [])  # the artefacts earlier tests used are not this run's
 
-    from flair_lib.artifact.inventory import stale_reasons
-    from flair_lib.artifact.notebooks import toc_notebooks
+    from flair_lib.artifact.catalogue.inventory import stale_reasons
+    from flair_lib.artifact.catalogue.studies import declared
     from flair_lib.artifact.profiles import Profile
-    from flair_lib.artifact.studies import declared
+    from flair_lib.artifact.publish.notebooks import toc_notebooks
 
     sections = {f.name for f in fields(Profile)}
     for nb in toc_notebooks():
@@ -184,7 +184,8 @@ def test_a_result_goes_stale_only_when_a_profile_section_its_notebook_reads_chan
 def test_a_field_only_table6_reads_leaves_the_other_readers_of_its_section_current():
     from dataclasses import fields
 
-    from flair_lib.artifact import profiles, studies
+    from flair_lib.artifact import profiles
+    from flair_lib.artifact.catalogue import studies
 
     settings = profiles.get_profile("paper").to_dict()
     owners = studies.field_readers()
@@ -340,7 +341,7 @@ def test_bad_rules_are_clear_errors(tmp_path):
 
 
 def test_the_claims_page_groups_by_the_papers_tables_and_the_front_page_gives_the_verdict(tmp_path):
-    from flair_lib.artifact.ledger_pages import render_front
+    from flair_lib.artifact.publish.ledger_pages import render_front
 
     _write(tmp_path, "table4_policy_metrics", {"summary.return_improvement_pct": 50.0})
     rows = ledger(results_root=tmp_path)

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from flair_lib.artifact.names import check_names, closest
-from flair_lib.artifact.notebooks import toc_notebooks
+from flair_lib.artifact.pipeline.names import check_names, closest
+from flair_lib.artifact.publish.notebooks import toc_notebooks
 
 
 @pytest.mark.parametrize("typed, meant", [("tabel2", "table2_mixture_optimisers"), ("table6", "table6_bcd_ablation"),
@@ -51,7 +51,7 @@ def test_the_terminal_ledger_has_a_header_rounded_numbers_and_a_summary(tmp_path
 
 
 def test_each_papermill_kernel_has_sockets_of_its_own():
-    from flair_lib.artifact.notebooks import ipc_kernel_manager
+    from flair_lib.artifact.publish.notebooks import ipc_kernel_manager
 
     cls = ipc_kernel_manager()
     a, b = cls(kernel_name="python3"), cls(kernel_name="python3")

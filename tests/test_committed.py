@@ -1,5 +1,5 @@
 """Executed notebooks kept beside their results, and a book built from them without re-running
-(``flair_lib.artifact.committed``, ``flair notebooks run --reuse``, ``make reproduce``'s emptied cache)."""
+(``flair_lib.artifact.publish.committed``, ``flair notebooks run --reuse``, ``make reproduce``'s emptied cache)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import json
 
 import pytest
 
-from flair_lib.artifact import committed
-from flair_lib.artifact.notebooks import REPRODUCE_MARK, _empty_cache, reuse_committed
 from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.publish import committed
+from flair_lib.artifact.publish.notebooks import REPRODUCE_MARK, _empty_cache, reuse_committed
 from flair_lib.artifact.results import Run
 
 NB = "reference_demonstrations"  # any notebook of the book's table of contents
@@ -79,7 +79,8 @@ def test_an_edited_explanation_shows_without_a_run_an_edited_code_cell_runs_agai
 
 def test_reuse_places_the_current_copies_and_returns_the_rest(results, monkeypatch):
     tmp, executed = results
-    monkeypatch.setattr("flair_lib.artifact.notebooks.executed_dir", lambda profile, root=None: tmp / "b" / profile)
+    monkeypatch.setattr("flair_lib.artifact.publish.notebooks.executed_dir",
+                        lambda profile, root=None: tmp / "b" / profile)
     assert reuse_committed("smoke", [NB, "demonstrations"]) == [NB, "demonstrations"]  # nothing kept yet
     committed.keep(NB, "smoke", executed)
     assert reuse_committed("smoke", [NB, "demonstrations"]) == ["demonstrations"]
@@ -108,8 +109,8 @@ def test_an_emptied_cache_is_never_the_one_in_use_nor_a_folder_we_did_not_make(t
 
 
 def test_results_of_an_older_study_version_are_stale(results, monkeypatch):
-    from flair_lib.artifact import studies
-    from flair_lib.artifact.inventory import stale_reasons
+    from flair_lib.artifact.catalogue import studies
+    from flair_lib.artifact.catalogue.inventory import stale_reasons
     from flair_lib.artifact.results import load_results
 
     doc = load_results(NB, "smoke")

@@ -165,7 +165,7 @@ def test_steiger_formula_on_one_worked_case():
 def test_tasks_on_two_processes_make_what_one_makes(tmp_path, monkeypatch):
     from parallel_tasks import square
 
-    from flair_lib.artifact import parallel
+    from flair_lib.artifact.pipeline import parallel
 
     tasks = {f"square {x}": {"x": x, "out": str(tmp_path / f"{x}.txt")} for x in range(4)}
     monkeypatch.setenv(parallel.VARIABLE, "2")
@@ -184,7 +184,7 @@ def test_a_later_pool_sees_the_environment_of_its_own_time(tmp_path, monkeypatch
     workers must still get the parent's environment as it is when the pool starts."""
     from parallel_tasks import environment
 
-    from flair_lib.artifact import parallel
+    from flair_lib.artifact.pipeline import parallel
 
     monkeypatch.setenv(parallel.VARIABLE, "2")
     for value in ("first", "second"):
@@ -199,7 +199,7 @@ def test_the_cpu_time_of_task_workers_is_counted(monkeypatch):
     their CPU time for it; a results file's ``cpu_time_s`` must still hold the tasks'."""
     from parallel_tasks import burn
 
-    from flair_lib.artifact import parallel
+    from flair_lib.artifact.pipeline import parallel
     from flair_lib.base.cputime import cpu_seconds
 
     monkeypatch.setenv(parallel.VARIABLE, "2")

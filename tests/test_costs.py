@@ -6,11 +6,11 @@ from collections import Counter
 
 import pytest
 
-from flair_lib.artifact import costs
-from flair_lib.artifact.book import estimates_markdown
+from flair_lib.artifact.catalogue.studies import cost_models
+from flair_lib.artifact.pipeline import costs
 from flair_lib.artifact.profiles import Lifelong, get_profile
+from flair_lib.artifact.publish.book import estimates_markdown
 from flair_lib.artifact.results import Run
-from flair_lib.artifact.studies import cost_models
 from flair_lib.artifact.studies import figure8_scalability as figure8
 from flair_lib.flair import baselines
 
@@ -76,7 +76,7 @@ def test_units_missing_from_the_results_name_the_field():
 
 
 def test_a_run_that_missed_its_task_workers_cpu_says_so():
-    from flair_lib.artifact.book import WORKERS_MISSED_SINCE, _cpu_cells
+    from flair_lib.artifact.publish.book import WORKERS_MISSED_SINCE, _cpu_cells
 
     counted = {"cpu_time_s": 7200.0, "started": WORKERS_MISSED_SINCE, "cpu_time_counts_task_workers": True}
     assert _cpu_cells(counted) == ("2.00", "60.0 min / 7.5 min / 1.9 min")
@@ -98,7 +98,7 @@ def test_figure8_expected_trains_one_strategy_per_base_skill_and_is_below_its_bo
 
 
 def test_every_study_with_a_training_declares_its_cost_and_the_models_are_collected_from_them():
-    from flair_lib.artifact.studies import STUDIES, declared, study
+    from flair_lib.artifact.catalogue.studies import STUDIES, declared, study
 
     models = cost_models()
     assert set(models) == {"demonstrations", "airl_learning_curves", "table2_mixture_optimisers",
@@ -111,7 +111,7 @@ def test_every_study_with_a_training_declares_its_cost_and_the_models_are_collec
 def test_the_gpo_table_comes_from_the_last_bench(tmp_path):
     import json
 
-    from flair_lib.artifact.book import gpo_markdown
+    from flair_lib.artifact.publish.book import gpo_markdown
 
     assert "not been measured" in gpo_markdown(tmp_path)
     values = {"gpo_300_ours_batch_cpu_s": 5.0, "gpo_300_refit_every_batch_cpu_s": 12.5,

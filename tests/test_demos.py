@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from flair_lib.artifact import registry
+from flair_lib.artifact.pipeline import registry
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.base.resume import CheckpointMismatch
 from flair_lib.demos import diayn

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 
-from flair_lib.artifact import graph
 from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.publish import graph
 from flair_lib.artifact.results import Run
 from flair_lib.base import provenance
 from flair_lib.base.cache import Entry

@@ -14,8 +14,8 @@ import uuid
 
 import pytest
 
-from flair_lib.artifact.lab import lab_command, lab_environment
-from flair_lib.artifact.notebooks import toc_notebooks
+from flair_lib.artifact.publish.lab import lab_command, lab_environment
+from flair_lib.artifact.publish.notebooks import toc_notebooks
 from flair_lib.base.paths import repo_root
 
 NOTEBOOK = "kl_estimator_validation"  # seconds at smoke

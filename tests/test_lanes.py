@@ -1,11 +1,11 @@
-"""Notebooks in lanes of processes (flair_lib.artifact.lanes)."""
+"""Notebooks in lanes of processes (flair_lib.artifact.catalogue.lanes)."""
 
 import sys
 
 import pytest
 
-from flair_lib.artifact import lanes
-from flair_lib.artifact.notebooks import toc_notebooks
+from flair_lib.artifact.catalogue import lanes
+from flair_lib.artifact.publish.notebooks import toc_notebooks
 
 
 def test_split_keeps_book_order_and_the_lifelong_notebooks_together():

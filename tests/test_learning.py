@@ -195,7 +195,7 @@ def test_entry_paths_are_under_the_configured_cache():
 def test_airl_learning_curves_declares_its_trainings_once(monkeypatch):
     """``prepare`` runs every training of the study that is not cached, and then none: what ``compute``
     asks for afterwards loads (the study's Single at the profile's seed here)."""
-    from flair_lib.artifact import parallel
+    from flair_lib.artifact.pipeline import parallel
     from flair_lib.artifact.profiles import get_profile
     from flair_lib.artifact.studies import airl_learning_curves as study
 
@@ -220,7 +220,7 @@ def test_airl_learning_curves_declares_its_trainings_once(monkeypatch):
 def test_figure9_declares_one_training_per_demonstration_once(monkeypatch):
     """Figure 9's per-demonstration AIRL trainings are tasks: all of them before they are cached, none
     after, and ``compute``'s strategies then load from the cache."""
-    from flair_lib.artifact import parallel
+    from flair_lib.artifact.pipeline import parallel
     from flair_lib.artifact.profiles import get_profile
     from flair_lib.artifact.studies import figure9_threshold_roc as study
 

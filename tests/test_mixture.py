@@ -57,7 +57,7 @@ def test_unknown_optimiser_is_a_clear_error():
 
 
 def test_fast_benchmark_counts_the_episodes_of_both_sides():
-    from flair_lib.artifact.throughput import mixture_step_vs_new_strategy
+    from flair_lib.artifact.bench.throughput import mixture_step_vs_new_strategy
 
     out = mixture_step_vs_new_strategy(0, candidates=5, batch=2, k=2, airl_iterations=2, episodes=1)
     assert out["mixture_step_episodes"] == 5 and out["new_strategy_episodes"] == 2

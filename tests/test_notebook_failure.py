@@ -5,7 +5,7 @@ from __future__ import annotations
 import nbformat
 import pytest
 
-from flair_lib.artifact.notebooks import check_sources, run_notebooks
+from flair_lib.artifact.publish.notebooks import check_sources, run_notebooks
 
 
 def _project(tmp_path, cells):
@@ -62,8 +62,9 @@ def test_bad_set_parameter_is_named(item, message):
 def test_flair_run_writes_a_notebooks_results_without_the_notebook(tmp_path, monkeypatch, capsys):
     import json
 
+    from flair_lib.artifact.catalogue.studies import study
     from flair_lib.artifact.cli import main
-    from flair_lib.artifact.studies import Result, study
+    from flair_lib.artifact.studies import Result
 
     monkeypatch.setenv("FLAIR_RESULTS", str(tmp_path))
     assert main(["run", "reference_demonstrations", "--profile", "smoke"]) == 0
@@ -88,7 +89,7 @@ def test_results_verify_reruns_a_notebook_and_compares_value_by_value(tmp_path, 
     import json
 
     from flair_lib.artifact.cli import main
-    from flair_lib.artifact.notebooks import verify
+    from flair_lib.artifact.publish.notebooks import verify
 
     monkeypatch.setenv("FLAIR_RESULTS", str(tmp_path))
     assert main(["run", "reference_demonstrations", "--profile", "smoke"]) == 0  # the "committed" file

@@ -116,7 +116,7 @@ PROBE = textwrap.dedent("""
                             progress_bar=False)
     elif kind == "lab":
         from jupyter_client.manager import start_new_kernel
-        from flair_lib.artifact.lab import lab_environment
+        from flair_lib.artifact.publish.lab import lab_environment
         env = lab_environment()
         for k in ("JUPYTER_DATA_DIR", "JUPYTER_PREFER_ENV_PATH"):  # where the server finds its kernel specs
             os.environ[k] = env[k]
@@ -130,10 +130,10 @@ PROBE = textwrap.dedent("""
             kc.stop_channels()
             km.shutdown_kernel(now=True)
     elif kind == "task":
-        from flair_lib.artifact import parallel
+        from flair_lib.artifact.pipeline import parallel
         parallel.run_tasks(numerics.write_report, {"a": {"path": out + "/task.json"}}, "numerics probe")
     elif kind == "ray":
-        from flair_lib.artifact import ray_runner
+        from flair_lib.artifact.pipeline import ray_runner
         ray_runner.run_tasks(numerics.write_report, {"a": {"path": out + "/ray.json"}}, "numerics probe",
                              "local", 1)
 """)

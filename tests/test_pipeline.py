@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from flair_lib.artifact.book import external_assets
-from flair_lib.artifact.notebooks import check_sources, toc_notebooks
-from flair_lib.artifact.registry import check_data_manifest, list_datasets
+from flair_lib.artifact.pipeline.registry import check_data_manifest, list_datasets
+from flair_lib.artifact.publish.book import external_assets
+from flair_lib.artifact.publish.notebooks import check_sources, toc_notebooks
 
 
 def test_committed_notebooks_are_clean_and_in_the_book():

@@ -101,7 +101,7 @@ class _published:
 def test_a_notebooks_training_bar_reaches_the_terminal_of_flair_notebooks_run(tmp_path, capsys):
     import nbformat
 
-    from flair_lib.artifact.notebooks import run_notebooks
+    from flair_lib.artifact.publish.notebooks import run_notebooks
 
     (tmp_path / "book").mkdir()
     (tmp_path / "notebooks").mkdir()

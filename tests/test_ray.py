@@ -1,4 +1,4 @@
-"""The experiments' tasks on Ray (``flair_lib.artifact.ray_runner``), on a local cluster of 2 CPUs: the same
+"""The experiments' tasks on Ray (``flair_lib.artifact.pipeline.ray_runner``), on a local cluster of 2 CPUs: the same
 products as the local runner, a task's own error at once and named, a killed worker retried from its
 checkpoint, and artefacts carried back to the driver when the workers have a cache of their own."""
 
@@ -21,7 +21,7 @@ def _weights(model) -> list[torch.Tensor]:
 def test_tasks_on_a_local_ray_cluster(tmp_path, monkeypatch):
     from parallel_tasks import count_with_checkpoint, square, tiny_expert
 
-    from flair_lib.artifact import parallel, ray_runner
+    from flair_lib.artifact.pipeline import parallel, ray_runner
     from flair_lib.base.cache import Entry
     from flair_lib.rl.experts import ExpertConfig, expert_key, train_expert
 
@@ -66,7 +66,7 @@ def test_tasks_on_a_local_ray_cluster(tmp_path, monkeypatch):
 
 
 def test_unpack_refuses_a_path_outside_the_cache(tmp_path, monkeypatch):
-    from flair_lib.artifact import ray_runner
+    from flair_lib.artifact.pipeline import ray_runner
 
     monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
     assert ray_runner.unpack({"expert/k/meta.json": b"{}", "expert/k/a.safetensors": b"x"}) == [

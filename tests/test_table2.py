@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from flair_lib.artifact import parallel
+from flair_lib.artifact.pipeline import parallel
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.artifact.studies import table2_mixture_optimisers as study
 from flair_lib.rl.policies import GaussianMLPPolicy

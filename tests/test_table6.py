@@ -7,7 +7,7 @@ import pytest
 import torch
 from conftest import make_demoset
 
-from flair_lib.artifact import parallel
+from flair_lib.artifact.pipeline import parallel
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.artifact.studies import table6_bcd_ablation as study
 from flair_lib.base.cache import tensors_sha256

@@ -286,7 +286,7 @@ def ledger(claims: list[Claim] | None = None, results_root: Path | None = None,
             root = results_root / prof if results_root else None
             cache[ck] = load_results(notebook, prof, root=root)
             if cache[ck] is not None:
-                from flair_lib.artifact.inventory import stale_reasons
+                from flair_lib.artifact.catalogue.inventory import stale_reasons
 
                 stale[ck] = tuple(stale_reasons(cache[ck]))
         return cache[ck]

@@ -63,7 +63,7 @@ def _cmd_data_import(args) -> int:
 
 
 def _cmd_data_list(args) -> int:
-    from flair_lib.artifact.registry import list_datasets
+    from flair_lib.artifact.pipeline.registry import list_datasets
 
     rows = list_datasets(args.profile)
     if args.json:
@@ -77,7 +77,7 @@ def _cmd_data_list(args) -> int:
 
 
 def _cmd_data_manifest(args) -> int:
-    from flair_lib.artifact.registry import check_data_manifest, write_data_manifest
+    from flair_lib.artifact.pipeline.registry import check_data_manifest, write_data_manifest
 
     if args.check:
         problems = check_data_manifest()
@@ -90,7 +90,7 @@ def _cmd_data_manifest(args) -> int:
 
 
 def _cmd_data_make(args) -> int:
-    from flair_lib.artifact.registry import make_data
+    from flair_lib.artifact.pipeline.registry import make_data
 
     make_data(args.profile, overwrite=args.overwrite, domains=args.domain)
     return 0
@@ -113,8 +113,8 @@ def _parameters(items: list[str]) -> dict:
 
 
 def _cmd_notebooks_run(args) -> int:
-    from flair_lib.artifact.names import check_names
-    from flair_lib.artifact.notebooks import reuse_committed, run_notebooks, toc_notebooks
+    from flair_lib.artifact.pipeline.names import check_names
+    from flair_lib.artifact.publish.notebooks import reuse_committed, run_notebooks, toc_notebooks
 
     known = toc_notebooks()
     names = [n for n in known if n in check_names(args.only, known)] if args.only is not None else known
@@ -123,11 +123,11 @@ def _cmd_notebooks_run(args) -> int:
         if not names:
             return 0
     if args.make_data:
-        from flair_lib.artifact.registry import make_data
+        from flair_lib.artifact.pipeline.registry import make_data
 
         make_data(args.profile)
     if args.jobs > 1:
-        from flair_lib.artifact import lanes
+        from flair_lib.artifact.catalogue import lanes
 
         return lanes.run_notebook_lanes(args.profile, names, args.jobs, [x for v in args.set for x in ("--set", v)])
     run_notebooks(args.profile, only=names if (args.only is not None or args.reuse) else None,
@@ -139,11 +139,11 @@ def _cmd_run(args) -> int:
     import inspect
     import tempfile
 
-    from flair_lib.artifact.names import check_names
-    from flair_lib.artifact.notebooks import toc_notebooks
+    from flair_lib.artifact.catalogue.studies import STUDIES, study
+    from flair_lib.artifact.pipeline.names import check_names
     from flair_lib.artifact.profiles import get_profile
+    from flair_lib.artifact.publish.notebooks import toc_notebooks
     from flair_lib.artifact.results import Run, diff_values, load_results
-    from flair_lib.artifact.studies import STUDIES, study
 
     names = [n for n in toc_notebooks() if n in STUDIES] if args.all else list(args.notebook)  # book order
     if not names:
@@ -151,7 +151,7 @@ def _cmd_run(args) -> int:
     check_names(names, toc_notebooks())
     params, P, failed = _parameters(args.set), get_profile(args.profile), 0
     if args.jobs > 1:
-        from flair_lib.artifact import lanes
+        from flair_lib.artifact.catalogue import lanes
 
         extra = [x for v in args.set for x in ("--set", v)] + (["--compare"] if args.compare else [])
         return lanes.run_lanes(lambda lane: [sys.executable, "-m", "flair_lib", "run", *lane, "--profile",
@@ -200,13 +200,13 @@ def _cmd_numerics(args) -> int:
 
 
 def _cmd_lab(args) -> int:
-    from flair_lib.artifact.lab import run_lab
+    from flair_lib.artifact.publish.lab import run_lab
 
     return run_lab(args.port, args.profile)
 
 
 def _cmd_notebooks_check(args) -> int:
-    from flair_lib.artifact.notebooks import check_sources
+    from flair_lib.artifact.publish.notebooks import check_sources
 
     problems = check_sources()
     for p in problems:
@@ -215,7 +215,7 @@ def _cmd_notebooks_check(args) -> int:
 
 
 def _cmd_book_build(args) -> int:
-    from flair_lib.artifact.book import build
+    from flair_lib.artifact.publish.book import build
 
     html = build(args.profile, Path(args.mathjax))
     print(f"book: {html / 'index.html'}")
@@ -223,7 +223,7 @@ def _cmd_book_build(args) -> int:
 
 
 def _cmd_book_check(args) -> int:
-    from flair_lib.artifact.browser import book_pages, check_book
+    from flair_lib.artifact.publish.browser import book_pages, check_book
     from flair_lib.base.paths import repo_root
 
     shots = repo_root() / "build" / "book-screenshots"
@@ -294,7 +294,7 @@ def _cmd_lifelong(args) -> int:
 
 
 def _cmd_cache_keys(args) -> int:
-    from flair_lib.artifact.inventory import artefacts
+    from flair_lib.artifact.catalogue.inventory import artefacts
 
     rows = artefacts(args.profile)
     if args.json:
@@ -306,7 +306,7 @@ def _cmd_cache_keys(args) -> int:
 
 
 def _cmd_cache_pack(args) -> int:
-    from flair_lib.artifact.carry import carry_dir, pack
+    from flair_lib.artifact.catalogue.carry import carry_dir, pack
 
     m = pack(args.profile)
     size = sum((carry_dir(args.profile) / f).stat().st_size for f in m["files"])
@@ -324,7 +324,7 @@ def _cmd_cache_unpack(args) -> int:
 
 def _unpack(profile: str, quiet: bool = True) -> None:
     """Restore what ``carry/<profile>/`` holds and the cache does not (a new machine's first run)."""
-    from flair_lib.artifact.carry import unpack
+    from flair_lib.artifact.catalogue.carry import unpack
 
     copied = unpack(profile)
     if copied or not quiet:
@@ -337,8 +337,8 @@ _RESUMING = {"lifelong", "run", "notebooks", "data"}
 
 
 def _cmd_graph(args) -> int:
-    from flair_lib.artifact.graph import nodes, render
-    from flair_lib.artifact.notebooks import toc_notebooks
+    from flair_lib.artifact.publish.graph import nodes, render
+    from flair_lib.artifact.publish.notebooks import toc_notebooks
 
     rows = nodes(args.profile, toc_notebooks())
     print(json.dumps(rows, indent=1) if args.json else render(rows, args.profile))
@@ -358,8 +358,8 @@ def _cmd_results_check(args) -> int:
 
 
 def _cmd_results_verify(args) -> int:
-    from flair_lib.artifact.names import check_names
-    from flair_lib.artifact.notebooks import toc_notebooks, verify
+    from flair_lib.artifact.pipeline.names import check_names
+    from flair_lib.artifact.publish.notebooks import toc_notebooks, verify
     from flair_lib.base.paths import results_dir
 
     if args.all == bool(args.notebook):
@@ -383,7 +383,7 @@ def _cmd_results_verify(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from flair_lib.artifact.bench import main as bench_main
+    from flair_lib.artifact.bench.suite import main as bench_main
 
     return bench_main(out=Path(args.out))
 
@@ -426,10 +426,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="+", default=None, metavar="NOTEBOOK", help="these notebooks only")
     p.add_argument("--set", action="append", default=[], metavar="NAME=JSON",
                    help="another papermill parameter, e.g. domains='[\"inverted_pendulum\"]' (repeatable)")
-    p.add_argument("--jobs", type=int, default=1, help="lanes of notebooks side by side (flair_lib/artifact/lanes.py)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="lanes of notebooks side by side (flair_lib/artifact/catalogue/lanes.py)")
     p.add_argument("--reuse", action="store_true",
                    help="take the executed copy kept beside a notebook's results where they are current "
-                        "(flair_lib/artifact/committed.py); run only the others")
+                        "(flair_lib/artifact/publish/committed.py); run only the others")
     p.add_argument("--make-data", action="store_true",
                    help="make the profile's data sets first, if some notebook is to be run")
     p.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS",
@@ -471,7 +472,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="NAME=JSON", help="a parameter of the study")
     p.add_argument("--compare", action="store_true",
                    help="write nothing; compare the values with the notebook's results/<profile>/<notebook>.json")
-    p.add_argument("--jobs", type=int, default=1, help="lanes of notebooks side by side (flair_lib/artifact/lanes.py)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="lanes of notebooks side by side (flair_lib/artifact/catalogue/lanes.py)")
     p.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS",
                    help="independent trainings as Ray tasks: a cluster's address, auto (the running cluster) "
                         "or local (one on this machine); sets FLAIR_RAY for the kernels")
@@ -524,10 +526,10 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     if getattr(args, "ray", None):
-        from flair_lib.artifact.parallel import RAY_VARIABLE
+        from flair_lib.artifact.pipeline.parallel import RAY_VARIABLE
 
         os.environ[RAY_VARIABLE] = args.ray  # the notebooks' kernels and lanes inherit it
-    from flair_lib.artifact.carry import CarryError
+    from flair_lib.artifact.catalogue.carry import CarryError
 
     try:
         if args.command in _RESUMING and getattr(args, "profile", None):

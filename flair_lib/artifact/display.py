@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from pathlib import Path, PurePath
 
+from flair_lib.artifact.pipeline.names import title  # notebooks label their figures with it from here
+
 
 def readable(x: float) -> str:
     """``-91788.31`` -> ``-91,788``; ``15.1843`` -> ``15.18``; ``0.000123456`` -> ``0.000123``."""
@@ -35,15 +37,6 @@ def sig(x: float | None, digits: int = 3) -> str:
         r = d.quantize(Decimal(1).scaleb(exp), rounding=ROUND_HALF_UP)
     places = 0 if isinstance(x, int) else max(-exp, 0)
     return f"{r:,.{places}f}"
-
-
-DOMAIN_TITLES = {"inverted_pendulum": "Inverted Pendulum", "lunar_lander": "Lunar Lander",
-                 "bipedal_walker": "Bipedal Walker"}
-
-
-def title(name: str) -> str:
-    """A figure's or table's label for a name in code: a domain's title, else ``a_name`` -> "a name"."""
-    return DOMAIN_TITLES.get(name, name.replace("_", " "))
 
 
 def heatmap(ax, matrix, rows, columns, *, vmin: float = 0.0, vmax: float = 1.0, cbar: bool = True,

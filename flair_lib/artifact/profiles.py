@@ -67,7 +67,7 @@ class Throughput(Settings):
     baseline_episodes: int  # copies in gymnasium's SyncVectorEnv baseline
     horizon_fraction: float  # share of each domain's fixed horizon that is timed
     strategies: int = 5  # K of the mixture rollouts (64 x 64 MLPs)
-    # the units the Reproducing page's estimates count in (flair_lib.artifact.costs): AIRL iterations
+    # the units the Reproducing page's estimates count in (flair_lib.artifact.pipeline.costs): AIRL iterations
     # and batches of mixture candidates (the domain's Lifelong batch and rollouts) timed per domain
     cost_iterations: int = 3
     cost_batches: int = 2
@@ -203,7 +203,7 @@ class Comparison(Settings):
     eval_episodes: int = 10  # rollouts per demonstration and method (return and KL)
     bootstrap: int = 2000  # resamples of the demonstrations for each cell's interval
     steiger_trials: int = 2000  # simulated samples per condition of the Steiger's-test check
-    # independent trainings side by side on the machine's cores (flair_lib.artifact.parallel), here and in
+    # independent trainings side by side on the machine's cores (flair_lib.artifact.pipeline.parallel), here and in
     # airl_learning_curves; smoke's take seconds, less than starting the processes that would run them
     parallel: bool = True
 

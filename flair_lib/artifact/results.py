@@ -16,8 +16,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from flair_lib.artifact.catalogue.studies import study_version
 from flair_lib.artifact.profiles import Profile
-from flair_lib.artifact.studies import study_version
 from flair_lib.base import numerics, safe_read
 from flair_lib.base.cputime import cpu_seconds
 from flair_lib.base.files import to_jsonable, write_json_atomic
@@ -148,7 +148,7 @@ class Run:
         used = used_since(self._uses)
         if not used:
             return []
-        from flair_lib.artifact.inventory import current_version
+        from flair_lib.artifact.catalogue.inventory import current_version
 
         return [{"kind": k, "key": key, "version": current_version(k)} for k, key in used]
 
@@ -243,7 +243,7 @@ def diff_values(old: dict, new: dict) -> list[dict]:
 def check_all(root: Path | None = None) -> tuple[list[str], list[str]]:
     """``(errors, stale)`` over every ``<profile>/<notebook>.json`` under the results folder: files
     that do not parse as results documents, and files whose artefacts the code no longer makes."""
-    from flair_lib.artifact.inventory import stale_reasons
+    from flair_lib.artifact.catalogue.inventory import stale_reasons
 
     base = Path(root) if root else results_dir()
     errors, stale = [], []

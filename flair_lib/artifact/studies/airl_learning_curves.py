@@ -7,7 +7,8 @@ import numpy as np
 import pandas as pd
 import torch
 
-from flair_lib.artifact import costs, demo_sets, parallel
+from flair_lib.artifact import demo_sets
+from flair_lib.artifact.pipeline import costs, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.base.cache import Entry

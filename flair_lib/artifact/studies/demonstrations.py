@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from flair_lib.artifact import costs, demo_sets
+from flair_lib.artifact import demo_sets
+from flair_lib.artifact.pipeline import costs
 from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import Result, Study
 from flair_lib.base.paths import repo_root

@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import nnls
 
-from flair_lib.artifact import costs, demo_sets, experiments
+from flair_lib.artifact import demo_sets, experiments
+from flair_lib.artifact.pipeline import costs
 from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.artifact.studies import table4_policy_metrics as table4

@@ -9,7 +9,8 @@ import pandas as pd
 import torch
 from sklearn.metrics import roc_auc_score, roc_curve
 
-from flair_lib.artifact import costs, experiments, parallel
+from flair_lib.artifact import experiments
+from flair_lib.artifact.pipeline import costs, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
 from flair_lib.base.cache import Entry, artefact_key, declare_kind, load_or_build

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from flair_lib.artifact import costs
+from flair_lib.artifact.pipeline import costs
 from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.artifact.studies import table4_policy_metrics as table4

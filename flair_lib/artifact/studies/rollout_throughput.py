@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from flair_lib.artifact import throughput as tp
+from flair_lib.artifact.bench import throughput as tp
 from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import Result, Study
 from flair_lib.data.domains import DOMAINS
@@ -19,7 +19,7 @@ DOMAIN_NAMES = ("inverted_pendulum", "lunar_lander", "bipedal_walker")
 def units(P: Profile) -> pd.DataFrame:
     """Per domain, the wall seconds of one AIRL iteration (``Learning.episodes`` episodes, both updates)
     and of one mixture candidate (the domain's ``Lifelong`` batch and rollouts, k-NN KL included): the
-    units of the Reproducing page's cost estimates (``flair_lib.artifact.costs``)."""
+    units of the Reproducing page's cost estimates (``flair_lib.artifact.pipeline.costs``)."""
     cfg, L = P.throughput, P.lifelong
     rows = [{"domain": d,
              "AIRL iteration (s)": tp.airl_iteration_seconds(d, cfg.cost_iterations, P.seed, P.learning.episodes),

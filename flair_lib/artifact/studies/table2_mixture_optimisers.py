@@ -10,8 +10,9 @@ import pandas as pd
 import torch
 from scipy import stats
 
-from flair_lib.artifact import costs, demo_sets, parallel
+from flair_lib.artifact import demo_sets
 from flair_lib.artifact.demo_sets import StaleDataset
+from flair_lib.artifact.pipeline import costs, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
 from flair_lib.base.cache import Entry, arrays_sha256, artefact_key, declare_kind, load_or_build, tensors_sha256

@@ -14,7 +14,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from flair_lib.artifact import costs, experiments, parallel
+from flair_lib.artifact import experiments
+from flair_lib.artifact.pipeline import costs, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
 from flair_lib.base.cache import Entry

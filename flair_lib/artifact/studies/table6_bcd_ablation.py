@@ -10,8 +10,9 @@ import numpy as np
 import pandas as pd
 import torch
 
-from flair_lib.artifact import costs, demo_sets, experiments, parallel
+from flair_lib.artifact import demo_sets, experiments
 from flair_lib.artifact.demo_sets import StaleDataset
+from flair_lib.artifact.pipeline import costs, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
 from flair_lib.base.cache import (
@@ -51,7 +52,7 @@ class Run:
     @property
     def title(self) -> str:
         """For a reader: "Lunar Lander, the authors' demonstrations"."""
-        from flair_lib.artifact.display import title
+        from flair_lib.artifact.pipeline.names import title
 
         extra = [x for x, on in (("the authors' demonstrations", self.demos == "reference"),
                                  ("deciding by the authors' KL", self.kl != "ours"),

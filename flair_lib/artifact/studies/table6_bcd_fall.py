@@ -17,7 +17,8 @@ import numpy as np
 import pandas as pd
 import torch
 
-from flair_lib.artifact import costs, experiments, parallel
+from flair_lib.artifact import experiments
+from flair_lib.artifact.pipeline import costs, parallel
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
 from flair_lib.artifact.studies.table6_bcd_ablation import (

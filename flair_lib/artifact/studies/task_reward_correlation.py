@@ -15,7 +15,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from flair_lib.artifact import costs, demo_sets
+from flair_lib.artifact import demo_sets
+from flair_lib.artifact.pipeline import costs
 from flair_lib.artifact.profiles import Profile
 from flair_lib.artifact.studies import CONTROL_READS, Result, Study
 from flair_lib.artifact.studies import table4_policy_metrics as table4

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from collections import Counter
 
+from flair_lib.artifact.catalogue.studies import STUDIES, cost_model, declared
 from flair_lib.artifact.experiments import checkpoint_path
 from flair_lib.artifact.profiles import get_profile
-from flair_lib.artifact.studies import STUDIES, cost_model, declared
 from flair_lib.base.cache import Entry
 
 
@@ -29,8 +29,9 @@ def nodes(profile: str, names: list[str]) -> list[dict]:
     """One row per notebook of ``names``: ``notebook``, ``reads``, ``cpu_h`` (estimated, None without a cost
     model or units), ``results`` (current / stale / missing), ``artefacts`` (kind -> count recorded),
     ``cached`` and ``missing`` (how many of those the cache holds now)."""
-    from flair_lib.artifact import costs, demo_sets
-    from flair_lib.artifact.inventory import stale_reasons
+    from flair_lib.artifact import demo_sets
+    from flair_lib.artifact.catalogue.inventory import stale_reasons
+    from flair_lib.artifact.pipeline import costs
     from flair_lib.artifact.results import load_results
 
     P = get_profile(profile)

@@ -12,9 +12,9 @@ import pkgutil
 from importlib import import_module
 
 from flair_lib.artifact import demo_sets, experiments
+from flair_lib.artifact.catalogue.studies import STUDIES, study
 from flair_lib.artifact.demo_sets import StaleDataset
 from flair_lib.artifact.profiles import get_profile
-from flair_lib.artifact.studies import STUDIES, study
 from flair_lib.base.cache import KINDS, Entry, load_checkpoint
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.resume import META
@@ -55,8 +55,8 @@ def stale_reasons(doc: dict) -> list[str]:
     """Why a results document no longer matches what the code makes (empty: current). A document
     is stale when an artefact it used was made at another version than the code declares, when a
     dataset it used is not the one the code would make now, or when its profile's settings differ."""
+    from flair_lib.artifact.catalogue.studies import settings_read_by
     from flair_lib.artifact.profiles import PROFILE_NAMES
-    from flair_lib.artifact.studies import settings_read_by
 
     if "artefacts" not in doc:
         return ["it predates results that record their artefacts"]
@@ -68,7 +68,7 @@ def stale_reasons(doc: dict) -> list[str]:
         if not isinstance(had, dict) or settings_read_by(nb, had) != now:
             changed = sorted(k for k in now if not isinstance(had, dict) or had.get(k) != now[k])
             reasons.append(f"the {profile} profile's settings this notebook reads changed since ({', '.join(changed)})")
-    from flair_lib.artifact.studies import study_version
+    from flair_lib.artifact.catalogue.studies import study_version
 
     nb_name = doc.get("notebook", "")
     made, now_v = doc.get("study_version", 1), study_version(nb_name)

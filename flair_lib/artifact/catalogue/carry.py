@@ -49,7 +49,7 @@ def units(profile: str) -> tuple[list[Path], dict[str, str]]:
     Candidates: every entry the inventory names, made (its folder) or half built (its ``.work`` checkpoint
     folder), the profile's demonstration sets held in the cache, and every lifelong run's checkpoint with its
     sidecar. Each is carried when it holds at most ``MAX_UNIT_BYTES``, else left out."""
-    from flair_lib.artifact.inventory import artefacts
+    from flair_lib.artifact.catalogue.inventory import artefacts
 
     root, found = cache_dir(), []
     for r in artefacts(profile):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flair_lib.artifact import throughput as tp
+from flair_lib.artifact.bench import throughput as tp
 from flair_lib.base.files import write_json_atomic
 from flair_lib.base.provenance import environment
 
@@ -62,7 +62,7 @@ def sweep_seconds(workers: int, tasks: int, iterations: int, seed: int) -> float
     import tempfile
     import time
 
-    from flair_lib.artifact import parallel
+    from flair_lib.artifact.pipeline import parallel
     from flair_lib.base.paths import environ
     from flair_lib.sim import rollout
 

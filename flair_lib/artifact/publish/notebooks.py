@@ -18,9 +18,9 @@ from pathlib import Path
 
 import yaml
 
-from flair_lib.artifact import committed
-from flair_lib.artifact.names import check_names
+from flair_lib.artifact.pipeline.names import check_names
 from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.publish import committed
 from flair_lib.base import progress
 from flair_lib.base.paths import environ, repo_root
 
@@ -199,9 +199,9 @@ def verify(notebooks: list[str], profile: str, root: Path | None = None, empty_c
     ``results/<profile>/<notebook>.json``. ``empty_cache``: a folder to use as the cache, emptied first
     (every artefact is trained again; the profile's data sets are made first). Returns the differences
     per notebook."""
-    from flair_lib.artifact import lanes
+    from flair_lib.artifact.catalogue import lanes
+    from flair_lib.artifact.catalogue.studies import timing_patterns
     from flair_lib.artifact.results import diff_values, load_results
-    from flair_lib.artifact.studies import timing_patterns
     from flair_lib.base.paths import results_dir
 
     committed_docs = {n: load_results(n, profile) for n in notebooks}
@@ -212,7 +212,7 @@ def verify(notebooks: list[str], profile: str, root: Path | None = None, empty_c
         with environ(FLAIR_RESULTS=tmp, FLAIR_CACHE=cache):  # the notebooks' kernels inherit them
             if empty_cache is not None:
                 _empty_cache(Path(empty_cache))
-                from flair_lib.artifact.registry import make_data
+                from flair_lib.artifact.pipeline.registry import make_data
 
                 make_data(profile)
             if jobs > 1:

@@ -175,7 +175,7 @@ def airl_training(iterations: int, seed: int, episodes: int = 10) -> tuple[float
 
 def airl_iteration_seconds(domain: str, iterations: int, seed: int, episodes: int = 10) -> float:
     """Wall seconds of one AIRL iteration on ``domain`` (``episodes`` rollouts, discriminator and TRPO
-    updates), averaged over ``iterations`` after a warm-up: the unit ``flair_lib.artifact.costs``
+    updates), averaged over ``iterations`` after a warm-up: the unit ``flair_lib.artifact.pipeline.costs``
     counts trainings in."""
     _, dt = _timed_airl(domain, _demo(domain, seed), iterations, seed, episodes, warm_up=True)
     return dt / iterations
@@ -184,7 +184,7 @@ def airl_iteration_seconds(domain: str, iterations: int, seed: int, episodes: in
 def candidate_seconds(domain: str, batch: int, rollouts: int, batches: int, seed: int, k: int = 3) -> float:
     """Wall seconds per mixture candidate of FLAIR's random search on ``domain`` (``batch`` candidates
     rolled out ``rollouts`` times each per batch, k-NN KL included), over ``batches`` batches: the other
-    unit of ``flair_lib.artifact.costs``."""
+    unit of ``flair_lib.artifact.pipeline.costs``."""
     from flair_lib.flair.mixture import RandomSearch, SearchConfig, search
 
     obj = _objective(domain, k, rollouts, seed, _demo(domain, seed))
@@ -230,7 +230,7 @@ def numerics_seconds(mode: str, iterations: int = 5, batches: int = 4, seed: int
 
     env = {k: v for k, v in os.environ.items() if k not in numerics.PIN}
     env[numerics.VARIABLE] = mode
-    code = ("import json; from flair_lib.artifact.throughput import numerics_timing; "
+    code = ("import json; from flair_lib.artifact.bench.throughput import numerics_timing; "
             f"print(json.dumps(numerics_timing({iterations}, {batches}, {seed})))")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])

@@ -19,7 +19,7 @@ import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
 
-from flair_lib.artifact.inventory import stale_reasons
+from flair_lib.artifact.catalogue.inventory import stale_reasons
 from flair_lib.artifact.results import load_results
 from flair_lib.base.files import sha256_file
 from flair_lib.base.paths import repo_root, results_dir

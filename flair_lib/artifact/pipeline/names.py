@@ -1,4 +1,5 @@
-"""Notebook names typed by a user: an unknown one stops with what it most likely meant."""
+"""Names: a notebook name typed by a user (an unknown one stops with what it most likely meant), and
+the title a reader sees for a name in code."""
 
 from __future__ import annotations
 
@@ -28,3 +29,12 @@ def check_names(names: list[str], known: list[str] | tuple[str, ...], what: str 
             hint = f"; did you mean {guess}?" if guess else f"; the {what}s are: {', '.join(known)}"
             raise SystemExit(f"error: unknown {what} {name!r}{hint}")
     return list(names)
+
+
+DOMAIN_TITLES = {"inverted_pendulum": "Inverted Pendulum", "lunar_lander": "Lunar Lander",
+                 "bipedal_walker": "Bipedal Walker"}
+
+
+def title(name: str) -> str:
+    """A figure's or table's label for a name in code: a domain's title, else ``a_name`` -> "a name"."""
+    return DOMAIN_TITLES.get(name, name.replace("_", " "))

@@ -16,10 +16,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from flair_lib.artifact import committed
 from flair_lib.artifact.claims import ledger
-from flair_lib.artifact.ledger_pages import render_claims, render_front, render_page_claims, verdict_figure
-from flair_lib.artifact.notebooks import executed_dir, toc_notebooks
+from flair_lib.artifact.publish import committed
+from flair_lib.artifact.publish.ledger_pages import render_claims, render_front, render_page_claims, verdict_figure
+from flair_lib.artifact.publish.notebooks import executed_dir, toc_notebooks
 from flair_lib.base.paths import repo_root, results_dir
 
 # An asset the browser fetches by itself: <script src>, <link href>, <img src>, <iframe src>, CSS url().
@@ -186,10 +186,10 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
     """The Reproducing page's estimated costs: per notebook with a cost model (its study's ``cost``) and
     profile, the CPU hours of its trainings from an empty cache, extrapolated from the units the last
     ``rollout_throughput`` run measured, and the least wall time that implies at ``paper``."""
-    from flair_lib.artifact import costs
+    from flair_lib.artifact.catalogue.studies import cost_models, declared
+    from flair_lib.artifact.pipeline import costs
     from flair_lib.artifact.profiles import ABBREVIATION, PROFILE_NAMES, get_profile
     from flair_lib.artifact.results import load_results
-    from flair_lib.artifact.studies import cost_models, declared
 
     head = ["", "## What each notebook would cost, estimated", ""]
     for prof in ("quick", "paper", "smoke"):  # the first rollout_throughput run that measured the units
@@ -206,8 +206,8 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
     commit = str(doc.get("environment", {}).get("git", {}).get("commit", "?"))[:8]
     lines = head + [
         "**Extrapolated, not measured**: the AIRL iterations and mixture candidates each notebook's settings ask "
-        "for (each study's `cost`, built with `flair_lib/artifact/costs.py`, which says what it counts and leaves "
-        "out), priced with the per-domain "
+        "for (each study's `cost`, built with `flair_lib/artifact/pipeline/costs.py`, which says what it counts "
+        "and leaves out), priced with the per-domain "
         f"units {{doc}}`notebooks/rollout_throughput` measured at `{doc.get('profile')}` on "
         f"{str(doc.get('started', '?'))[:10]} (commit `{commit}`): an AIRL "
         "iteration " + ", ".join(f"{ABBREVIATION[d]} {units['airl', d]:.2f} s" for d in costs.CONTROL)
@@ -258,7 +258,7 @@ def place(text: str, mark: str, insert: str, keep: bool = False) -> str:
 def summary_markdown(names: list[str], results_root: Path) -> str:
     """The Reproducing page's summary, generated: per profile, the notebooks with results, how many are stale
     and what their last runs cost; then the last ``make bench``'s speed targets."""
-    from flair_lib.artifact.inventory import stale_reasons
+    from flair_lib.artifact.catalogue.inventory import stale_reasons
     from flair_lib.artifact.results import ResultsFormatError, load_results
 
     lines = ["## At a glance", "", "Generated when the book is built, from the results files (each records its own "

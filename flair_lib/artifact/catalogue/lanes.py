@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 
 def on_lifelong(name: str) -> bool:
     """Whether notebook ``name``'s study reads FLAIR's lifelong runs (``Study.lifelong``): those share a lane."""
-    from flair_lib.artifact.studies import STUDIES, declared
+    from flair_lib.artifact.catalogue.studies import STUDIES, declared
 
     return name in STUDIES and declared(name).lifelong
 

@@ -89,7 +89,7 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "task
     if not tasks:
         return
     if (address := ray_address()) is not None:
-        from flair_lib.artifact import ray_runner
+        from flair_lib.artifact.pipeline import ray_runner
 
         ray_runner.run_tasks(fn, tasks, desc, address, task_workers())
         return
