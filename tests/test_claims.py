@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from flair_lib.artifact.claims import Claim, assess, conditions, ledger, load_claims
+from flair_lib.artifact.claims import Claim, ClaimsError, assess, conditions, ledger, load_claims
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.artifact.publish.ledger_pages import render_claims as render_markdown
 from flair_lib.artifact.results import Run
@@ -70,6 +70,32 @@ def test_a_lower_bound_stands_in_for_a_target_never_reached():
     # the value itself, where present, wins over the bound
     assert assess(c, {"a": 10.2, "bound": 30.0, "b": 5.0}, "quick").verdict == "reproduced"
     assert assess(c, {"b": 5.0}, "quick").verdict == "not yet run"
+
+
+def test_a_value_over_fewer_domains_than_the_papers_says_which_it_covers():
+    returns = _claim(scope="s.domains")  # the paper's value averages its comparison's three domains
+    one = {"a": 10.0, "s": {"domains": ["inverted_pendulum"]}}
+    a = assess(returns, one, "paper")
+    assert a.verdict == "reproduced" and a.covers == "Inverted Pendulum only"
+    assert "Inverted Pendulum only" in render_markdown([a])
+    every = {"a": 10.0, "s": {"domains": ["bipedal_walker", "inverted_pendulum", "lunar_lander"]}}
+    assert assess(returns, every, "paper").covers is None
+    assert assess(returns, {"a": 10.0}, "paper").covers is None  # a file from before the study logged them
+    episodes = _claim(scope="s.domains", paper_scope=("lunar_lander", "bipedal_walker"))
+    assert assess(episodes, {"a": 10.0, "s": {"domains": ["lunar_lander"]}}, "paper").covers == "Lunar Lander only"
+    assert assess(episodes, {"a": 10.0, "s": {"domains": ["bipedal_walker", "lunar_lander"]}}, "paper").covers is None
+    by_id = {c.id: c for c in load_claims()}
+    assert by_id["ABS.returns"].scope == by_id["ABS.episodes"].scope == "summary.domains"
+
+
+@pytest.mark.parametrize("extra, message", [('paper_scope = "lunar_lander"\nscope = "d"\n', "expected a list"),
+                                            ('paper_scope = ["lunar_lander"]\n', "needs 'scope'")])
+def test_a_bad_paper_scope_is_a_clear_error(tmp_path, extra, message):
+    p = tmp_path / "claims.toml"
+    p.write_text('[[claim]]\nid = "a"\nsource = "s"\ntext = "t"\npaper = 1\nnotebook = "n"\nkey = "k"\ntol = 0.1\n'
+                 + extra)
+    with pytest.raises(ClaimsError, match=f"claim #1 \\(a\\): field 'paper_scope'.*{message}"):
+        load_claims(p)
 
 
 def test_a_significant_difference_the_wrong_way_does_not_hold_the_papers_direction():
@@ -207,7 +233,7 @@ def test_claims_json_has_a_stale_field(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("FLAIR_RESULTS", str(tmp_path))
     assert main(["claims", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert rows and all(r["stale"] is False for r in rows)
+    assert rows and all(r["stale"] is False and r["covers"] is None for r in rows)
 
 
 def test_results_say_how_they_were_made_and_the_ledger_marks_interactive_ones(tmp_path, monkeypatch, capsys):

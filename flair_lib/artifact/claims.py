@@ -52,6 +52,8 @@ class Claim:
     direction: tuple | None = None
     origin: str = "supplementary"
     lower_bound: str | None = None  # key of a lower bound on ``key``'s value, for when the value is missing
+    scope: str | None = None  # key of the domains ``key``'s value averages (a list of domain names)
+    paper_scope: tuple[str, ...] | None = None  # the domains the paper's value averages; None: its comparison's
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,7 @@ class Assessment:
     # a variant this profile has no value for, found at another: (variant, value, verdict, profile); shown in
     # ``why``, never a cause (a value at another budget does not explain this one)
     elsewhere: tuple[tuple[str, float, str, str], ...] = ()
+    covers: str | None = None  # "Inverted Pendulum only": where ours covers fewer domains than the paper's value
 
 
 @dataclass(frozen=True)
@@ -123,7 +126,7 @@ class ClaimsError(ValueError):
     """A claims file that does not parse or check; the message names the file, the claim and the field."""
 
 
-_TEXT_FIELDS = ("id", "source", "text", "notebook", "key", "origin", "lower_bound")
+_TEXT_FIELDS = ("id", "source", "text", "notebook", "key", "origin", "lower_bound", "scope")
 
 
 def load_claims(path: Path = CLAIMS_FILE) -> list[Claim]:
@@ -155,11 +158,16 @@ def load_claims(path: Path = CLAIMS_FILE) -> list[Claim]:
         if d is not None and not (_is_condition(d) or (isinstance(d, list) and d and all(map(_is_condition, d)))):
             raise ClaimsError(f"{where}: field 'direction': expected [a, op, b] with op in {sorted(_OPS)}, or a "
                               "list of them (all must hold)")
+        ps = raw.get("paper_scope")
+        if ps is not None and not (isinstance(ps, list) and ps and all(isinstance(x, str) for x in ps)):
+            raise ClaimsError(f"{where}: field 'paper_scope': expected a list of domain names")
+        if ps is not None and "scope" not in raw:
+            raise ClaimsError(f"{where}: field 'paper_scope' needs 'scope' (the key of the domains ours averages)")
         unknown = set(raw) - set(Claim.__dataclass_fields__)
         if unknown:
             raise ClaimsError(f"{where}: unknown fields {sorted(unknown)}")
         claims.append(Claim(**{**raw, "direction": (tuple(d) if _is_condition(d) else tuple(map(tuple, d))) if d
-                               else None}))
+                               else None, "paper_scope": tuple(ps) if ps else None}))
     return claims
 
 
@@ -268,7 +276,25 @@ def assess(claim: Claim, values: dict, profile: str) -> Assessment:
         verdict = "same direction"
     else:
         verdict = "not reproduced"
-    return Assessment(claim, ours, profile, verdict, holds, bound=bound)
+    return Assessment(claim, ours, profile, verdict, holds, bound=bound, covers=_covers(claim, values))
+
+
+def _covers(claim: Claim, values: dict) -> str | None:
+    """"Inverted Pendulum only" when the results say (at ``claim.scope``) that ours averages fewer domains
+    than the paper's value (``claim.paper_scope``, else the paper profile's comparison domains); None when
+    it covers them all or does not say."""
+    from flair_lib.artifact.pipeline.names import title
+    from flair_lib.artifact.profiles import get_profile
+
+    try:
+        got = get_path(values, claim.scope) if claim.scope else None
+    except KeyError:
+        return None  # a file made before the study logged its domains
+    every = claim.paper_scope or get_profile("paper").comparison.domains
+    if not isinstance(got, list) or set(every) <= set(got):
+        return None
+    names = [title(d) for d in every if d in got]
+    return (" and ".join(names) if names else "no domain") + " only"
 
 
 def ledger(claims: list[Claim] | None = None, results_root: Path | None = None,

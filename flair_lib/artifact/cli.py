@@ -244,6 +244,7 @@ def _cmd_claims(args) -> int:
         print(json.dumps([{"id": a.claim.id, "paper": a.claim.paper, "ours": a.ours, "profile": a.profile,
                            "verdict": a.verdict, "stale": bool(a.stale), "stale_because": list(a.stale),
                            "execution": a.execution, "numerics": a.numerics, "cause": a.cause, "why": a.why,
+                           "covers": a.covers,
                            "variants": [{"name": n, "value": v, "verdict": vd} for n, v, vd in a.variants]}
                           for a in rows], indent=1))
     else:
@@ -265,12 +266,13 @@ def claims_table(rows) -> str:
     for a in rows:
         verdict = a.verdict + (" (stale)" if a.stale else "") + (f" ({a.numerics} numerics)"
                                                                 if a.numerics != "pinned" else "")
-        ours = ("> " if a.bound else "") + _fmt(a.ours)
+        ours = ("> " if a.bound else "") + _fmt(a.ours) + ("*" if a.covers else "")
         lines.append(f"{cut(a.claim.id, 32):32s} {cut(a.claim.text, 44):44s} {_fmt(a.claim.paper):>9s} {ours:>10s} "
                      f"{a.profile or '—':7s} {verdict}{f' [{a.cause}]' if a.cause else ''}")
     counts = Counter(a.verdict for a in rows)
     lines.append(f"{len(rows)} claims: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS if counts[v])
                  + f"; {sum(bool(a.stale) for a in rows)} stale")
+    lines += [f"* {a.claim.id}: {a.covers}" for a in rows if a.covers]
     return "\n".join(lines)
 
 

@@ -93,7 +93,8 @@ def _ours(a: Assessment, link: bool = True) -> str:
     prof = _results_link(a) if link else a.profile
     if a.execution == "interactive":
         prof += ", interactive"
-    return f"{'> ' if a.bound else ''}{_fmt(a.ours)} <small>({prof})</small>"
+    covers = f", {a.covers}" if a.covers else ""
+    return f"{'> ' if a.bound else ''}{_fmt(a.ours)} <small>({prof}{covers})</small>"
 
 
 def _paper(a: Assessment) -> str:
@@ -166,6 +167,10 @@ def render_claims(assessments: list[Assessment], link_results: bool = True, figu
         f"policies, the why column shows it ({sum(bool(a.variants) for a in assessments)} claims); it is the "
         "cause where it reproduces the paper and ours does not.",
         "",
+        "A value that averages fewer domains than the paper's (the abstract's two numbers at a profile that ran "
+        "only some) says which it covers beside its profile, for example *Inverted Pendulum only*: it is the "
+        "paper's claim for those domains, not for all of them.",
+        "",
     ]
     if figure:
         lines += [f"```{{figure}} {figure}", ":alt: verdicts per table or figure", "",
@@ -226,7 +231,7 @@ def _by_profile(a: Assessment, results_root: Path | None) -> str:
         doc = load_results(a.claim.notebook, prof, root=results_root / prof if results_root else None)
         if doc is not None and (v := assess(a.claim, doc.get("values", {}), prof)).ours is not None:
             verdict = a.verdict if prof == a.profile else v.verdict  # the ledger's, competence included
-            out.append(f"{_fmt(v.ours)} at {prof} ({verdict})")
+            out.append(f"{_fmt(v.ours)} at {prof}{f', {v.covers}' if v.covers else ''} ({verdict})")
     return "; ".join(out) or "not yet run"
 
 

@@ -55,7 +55,7 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
     baselines' censored means, averaged over them and over the Figure 7 domains that ran."""
     res = Result()
     domains = list(P.comparison.domains) if domains is None else domains
-    frames, fewer = {}, []
+    frames, fewer, averaged = {}, [], []
     for domain in domains:
         short, df = table4.SHORT[domain], episodes_per_demo(P, domain)
         frames[domain] = df
@@ -78,6 +78,8 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
         if domain in FIGURE_DOMAINS:
             f = res.values[f"{short}.flair.censored_mean_episodes"]
             fewer += [100 * (1 - f / res.values[f"{short}.{b}.censored_mean_episodes"]) for b in ("airl", "msrd")]
+            averaged.append(domain)
     res.log("summary.fewer_episodes_pct", float(np.mean(fewer)) if fewer else float("nan"))
+    res.log("summary.domains", averaged)  # the domains that summary averages
     res.tables.update(per_demo=frames)
     return res

@@ -277,6 +277,7 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
     gains = [100 * (table4.loc[(d, "flair"), "return"] - table4.loc[(d, b), "return"])
              / abs(table4.loc[(d, b), "return"]) for d in domains for b in ("airl", "msrd")]
     res.log("summary.return_improvement_pct", float(np.mean(gains)))
+    res.log("summary.domains", list(domains))  # the abstract's 57% averages all three; a run may have fewer
 
     per_seed = scores.groupby(["domain", "seed", "method"])[list(METRICS)].mean()
     orderings = []
