@@ -13,11 +13,6 @@ from pathlib import Path
 from flair_lib.artifact.claims import CAUSES, VERDICTS, Assessment, _fmt, assess
 from flair_lib.base.paths import repo_root
 
-# The order of the paper's tables and figures, for the claims page's sections (a notebook not listed goes last).
-PAPER_ORDER = ("table2_mixture_optimisers", "table4_policy_metrics", "task_reward_correlation",
-               "episodes_to_likelihood", "infogail_comparison", "figure8_scalability", "table6_bcd_ablation",
-               "table6_bcd_fall", "figure9_threshold_roc", "table1_user_study", "kl_estimator_validation",
-               "airl_learning_curves", "demonstrations", "reference_demonstrations")
 HEADLINE = ("ABS.returns", "ABS.episodes")  # the abstract's two numbers
 
 
@@ -42,7 +37,11 @@ def short_title(name: str, root: Path | None = None) -> str:
 
 
 def _ordered(names) -> list[str]:
-    order = {n: i for i, n in enumerate(PAPER_ORDER)}
+    """``names`` once each, in the book's order (``book/_toc.yml``; a notebook not listed goes last): the
+    claims page's sections and the verdict figure's bars follow the pages a reader turns."""
+    from flair_lib.artifact.publish.notebooks import toc_notebooks
+
+    order = {n: i for i, n in enumerate(toc_notebooks())}
     return sorted(dict.fromkeys(names), key=lambda n: order.get(n, len(order)))
 
 
