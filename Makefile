@@ -8,6 +8,8 @@ PROFILE ?= quick
 PYTHON_BOOT ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
+# stamps: the locked environment is built; this project is installed into it
+ENVIRONMENT := $(VENV)/.environment
 STAMP := $(VENV)/.installed
 # Folder holding the CPU wheel of torch 2.13.0: scripts/fetch_torch.py looks here, then where pip is
 # configured to look (on our machines, a local wheel folder), then in PyTorch's CPU wheel index, and
@@ -45,8 +47,10 @@ help:
 
 setup: $(STAMP)
 
-# The venv is rebuilt whenever the lock is newer than it.
-$(STAMP): environment.lock bootstrap.lock pyproject.toml
+# The venv is rebuilt whenever a lock is newer than it. A change to pyproject.toml alone (a tool's settings, the
+# package's data or entry points) only installs the project again: rebuilding the venv under running jobs
+# (a paper run, a lane of notebooks) took their torch away mid-run.
+$(ENVIRONMENT): environment.lock bootstrap.lock
 	@echo ">> building $(VENV) from environment.lock"
 	rm -rf $(VENV)
 	$(PYTHON_BOOT) -m venv $(VENV)
@@ -56,6 +60,9 @@ $(STAMP): environment.lock bootstrap.lock pyproject.toml
 	# kernel and lane) would otherwise compile every import again (measured: 16.5 s -> 4.9 s a process)
 	$(VENV)/bin/uv pip sync --python $(PY) --require-hashes --compile-bytecode --find-links $(TORCH_WHEEL_DIR) \
 	  environment.lock
+	touch $(ENVIRONMENT)
+
+$(STAMP): $(ENVIRONMENT) pyproject.toml
 	$(VENV)/bin/uv pip install --python $(PY) --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
