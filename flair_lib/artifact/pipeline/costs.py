@@ -1,7 +1,7 @@
 """Each notebook's training cost at a profile, estimated for the Reproducing page: the AIRL iterations
 and mixture candidates its settings ask for, priced with the units ``rollout_throughput`` measured on
 this machine (``units.<domain>.airl_iteration_s``, ``units.<domain>.candidate_s``). Each study states its
-own cost, ``cost(profile) -> Work``, in its module, from the helpers here (``studies.cost_models()``).
+own cost, ``cost(profile) -> Work``, in its module, from the helpers here (``catalogue.studies.cost_models()``).
 
 A notebook's work is a list of stages (a stage waits for the one before: the comparison's baselines
 for FLAIR's episodes), each a list of independent tasks (one training each), so that the wall time on

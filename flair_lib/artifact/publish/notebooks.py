@@ -195,7 +195,7 @@ def _empty_cache(folder: Path) -> None:
 def verify(notebooks: list[str], profile: str, root: Path | None = None, empty_cache: Path | None = None,
            jobs: int = 1) -> dict[str, list[dict]]:
     """Run ``notebooks`` at ``profile`` into a scratch results folder and compare their values, one by
-    one and leaving wall-clock values out (``studies.timing_patterns``), with the committed
+    one and leaving wall-clock values out (``catalogue.studies.timing_patterns``), with the committed
     ``results/<profile>/<notebook>.json``. ``empty_cache``: a folder to use as the cache, emptied first
     (every artefact is trained again; the profile's data sets are made first). Returns the differences
     per notebook."""
