@@ -4,6 +4,7 @@ FILE changed, without running it)."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 
@@ -16,7 +17,8 @@ def _plan(changed: str) -> str:
     root = repo_root()
     if shutil.which("make") is None or not (root / ".venv" / ".environment").exists():
         pytest.skip("needs make and a venv built by `make setup`")
-    out = subprocess.run(["make", "-n", "-W", changed, "setup"], cwd=root, capture_output=True, text=True,
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}  # under make test
+    out = subprocess.run(["make", "-n", "-W", changed, "setup"], cwd=root, env=env, capture_output=True, text=True,
                          check=True)
     return out.stdout
 
