@@ -61,6 +61,23 @@ def test_large_epsilon_accepts_mixtures_without_new_strategies():
     assert [r["decision"] for r in learner.records[1:]] == ["mixture", "mixture"]
 
 
+def test_the_progress_line_names_the_arrival_just_finished(monkeypatch):
+    from flair_lib.base import progress
+
+    shown = []
+
+    class Recording(progress.tqdm):
+        def update(self, n=1):
+            out = super().update(n)
+            shown.append(self.postfix)
+            return out
+
+    monkeypatch.setattr(progress, "tqdm", Recording)
+    learner = flair.run("inverted_pendulum", _demos(), [0, 1, 2], _cfg(start_msrd=9, epsilon=1e9), seed=1)
+    assert shown == [f"K={r['strategies_after']}, last={r['decision']}" for r in learner.records]
+    assert shown[0] == "K=1, last=new strategy" and shown[1] == "K=1, last=mixture"
+
+
 def test_resume_after_interruption_gives_the_same_record(tmp_path, monkeypatch):
     ds, order = _demos(), [0, 1, 2]
     full = flair.run("inverted_pendulum", ds, order, _cfg(), seed=1, progress=False)

@@ -227,14 +227,16 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
 
     bar = tqdm(order, desc=f"FLAIR {domain}", disable=not progress, initial=len(learner.records), total=len(order))
     if pending is not None:  # an arrival interrupted in its MSRD
-        learner.resume(pending, save)
+        rec = learner.resume(pending, save)
         save()
+        bar.set_postfix({"K": len(learner.strategies), "last": rec["decision"]}, refresh=False)
         bar.update(1)
     for pos in range(len(learner.records), len(order)):
         i = order[pos]
         rec = learner.observe(i, *ds.transitions(i), save, last=pos == len(order) - 1)
-        bar.update(1)
+        # before the update, which draws the bar: set after it, the line showed the arrival before this one
         bar.set_postfix({"K": len(learner.strategies), "last": rec["decision"]}, refresh=False)
+        bar.update(1)
         save()
     bar.close()
     return learner
