@@ -226,17 +226,19 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
         ck.save({"learner": {**learner.state(), "pending": p}})
 
     bar = tqdm(order, desc=f"FLAIR {domain}", disable=not progress, initial=len(learner.records), total=len(order))
+
+    def done(rec: dict) -> None:
+        # the postfix before the update, which draws the bar: set after it, the line showed the arrival before
+        bar.set_postfix({"K": len(learner.strategies), "last": rec["decision"]}, refresh=False)
+        bar.update(1)
+
     if pending is not None:  # an arrival interrupted in its MSRD
         rec = learner.resume(pending, save)
         save()
-        bar.set_postfix({"K": len(learner.strategies), "last": rec["decision"]}, refresh=False)
-        bar.update(1)
+        done(rec)
     for pos in range(len(learner.records), len(order)):
         i = order[pos]
-        rec = learner.observe(i, *ds.transitions(i), save, last=pos == len(order) - 1)
-        # before the update, which draws the bar: set after it, the line showed the arrival before this one
-        bar.set_postfix({"K": len(learner.strategies), "last": rec["decision"]}, refresh=False)
-        bar.update(1)
+        done(learner.observe(i, *ds.transitions(i), save, last=pos == len(order) - 1))
         save()
     bar.close()
     return learner
