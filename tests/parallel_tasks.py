@@ -48,3 +48,14 @@ def burn(seconds: float) -> None:
     t0 = time.process_time()
     while time.process_time() - t0 < seconds:
         pass
+
+
+def needs(before: str, out: str, delay: float = 0.0) -> None:
+    """Write ``out`` after ``delay`` seconds; fail when the file ``before`` (another task's product) is not
+    there yet."""
+    import time
+
+    if not Path(before).exists():
+        raise FileNotFoundError(f"{before}: expected the product of the task this one waits for")
+    time.sleep(delay)
+    Path(out).write_text("done")

@@ -179,6 +179,50 @@ def test_tasks_on_two_processes_make_what_one_makes(tmp_path, monkeypatch):
         parallel.task_workers()
 
 
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_a_task_starts_only_after_the_tasks_it_waits_for(tmp_path, monkeypatch, workers):
+    """``after``: a task given first that waits for a slower one starts only once that one is done, in this
+    process and on two; a name that is not a task, or tasks that wait for each other, are refused first."""
+    from parallel_tasks import needs
+
+    from flair_lib.artifact.pipeline import parallel
+
+    monkeypatch.setenv(parallel.VARIABLE, workers)
+    first, second, third = (str(tmp_path / n) for n in ("first", "second", "third"))
+    (tmp_path / "seed").write_text("x")
+    tasks = {"third": {"before": second, "out": third}, "second": {"before": first, "out": second},
+             "first": {"before": str(tmp_path / "seed"), "out": first, "delay": 0.5}}
+    parallel.run_tasks(needs, tasks, "chain", after={"third": ["second"], "second": ["first", "a cached run"]})
+    assert (tmp_path / "third").read_text() == "done"
+    with pytest.raises(ValueError, match="'fourth' is not one of the tasks"):
+        parallel.run_tasks(needs, tasks, "chain", after={"fourth": ["first"]})
+    with pytest.raises(ValueError, match=r"the tasks \['first', 'second'\] wait for each other"):
+        parallel.run_tasks(needs, tasks, "chain", after={"first": ["second"], "second": ["first"]})
+
+
+def test_the_comparison_trains_each_baseline_after_its_own_flair_run(monkeypatch):
+    """``prepare`` declares one set of tasks: per seed, FLAIR's run and every baseline of it, each baseline
+    waiting for that run only, so a seed's comparison is whole before a later seed's run is done."""
+    from flair_lib.artifact import experiments
+    from flair_lib.artifact.profiles import get_profile
+    from flair_lib.artifact.studies import table4_policy_metrics as t4
+
+    P, seen = get_profile("smoke"), {}
+    monkeypatch.setattr(experiments, "lifelong_finished", lambda P, spec: False)
+    monkeypatch.setattr(experiments, "arrivals", lambda P, spec: 2)
+    monkeypatch.setattr(t4.parallel, "runner", lambda side_by_side: lambda fn, tasks, what, after: seen.update(
+        tasks=tasks, after=after))
+    t4.prepare(P, ["inverted_pendulum"], batch=True)
+    seeds = [t4.comparison_seed(P, k) for k in range(t4.seeds_of(P, "inverted_pendulum"))]
+    runs = [f"FLAIR inverted_pendulum seed {s}" for s in seeds]
+    assert [n for n in seen["tasks"] if n.startswith("FLAIR")] == runs
+    for s, run in zip(seeds, runs, strict=True):
+        mine = [n for n in seen["tasks"] if n.endswith(f"inverted_pendulum seed {s}") and n != run]
+        assert {n.split()[0] for n in mine} == {"airl_0", "airl_1", "msrd"} | ({"airl_batch"} if s == P.seed else set())
+        assert all(seen["after"][n] == [run] for n in mine)
+        assert list(seen["tasks"]).index(run) < min(list(seen["tasks"]).index(n) for n in mine)
+
+
 def test_a_later_pool_sees_the_environment_of_its_own_time(tmp_path, monkeypatch):
     """The workers of a forkserver are forked from a server started with the first pool: each pool's
     workers must still get the parent's environment as it is when the pool starts."""
@@ -250,7 +294,7 @@ def test_the_inventory_lists_a_finished_runs_baselines_under_the_keys_prepare_tr
     listed = {a.key for a in t4.artefacts(P) if a.kind == "baseline"}
     trained = []
     monkeypatch.setattr(t4, "_cached", lambda P, d, s, w, lr: trained.append(t4._baseline_key(P, d, s, w, lr)))
-    monkeypatch.setattr(t4.parallel, "runner", lambda parallel: lambda fn, tasks, what: None)
+    monkeypatch.setattr(t4.parallel, "runner", lambda parallel: lambda fn, tasks, what, after: None)
     t4.prepare(P, list(P.comparison.domains), batch=True)
     assert None not in listed and listed == set(trained)
     per_run = len(demos) + 1  # AIRL per arrival and MSRD; pooled AIRL once per domain, at seed 0

@@ -19,7 +19,7 @@ def _weights(model) -> list[torch.Tensor]:
 
 
 def test_tasks_on_a_local_ray_cluster(tmp_path, monkeypatch):
-    from parallel_tasks import count_with_checkpoint, square, tiny_expert
+    from parallel_tasks import count_with_checkpoint, needs, square, tiny_expert
 
     from flair_lib.artifact.pipeline import parallel, ray_runner
     from flair_lib.base.cache import Entry
@@ -38,6 +38,11 @@ def test_tasks_on_a_local_ray_cluster(tmp_path, monkeypatch):
         assert [(tmp_path / f"{x}.txt").read_text() for x in range(4)] == ["0", "1", "4", "9"]
         assert sorted(p.name for p in (tmp_path / "build" / "tasks" / "squares").iterdir()) == [
             f"square_{x}.log" for x in range(4)]
+        # a task given first that waits for a slower one is submitted only once that one is done
+        chain = {"second": {"before": str(tmp_path / "first"), "out": str(tmp_path / "second")},
+                 "first": {"before": str(tmp_path / "0.txt"), "out": str(tmp_path / "first"), "delay": 0.5}}
+        parallel.run_tasks(needs, chain, "chain", after={"second": ["first"]})
+        assert (tmp_path / "second").read_text() == "done"
         # a task's own error: raised at once, of its own type, naming the task; what finished stays
         with pytest.raises(ValueError, match="expected >= 0") as e:
             parallel.run_tasks(square, {"bad": {"x": -1, "out": str(tmp_path / "bad.txt")}}, "squares")

@@ -161,6 +161,11 @@ def lifelong_checkpoint(P: Profile, spec: LifelongSpec):
     return key, ck
 
 
+def arrivals(P: Profile, spec: LifelongSpec) -> int:
+    """How many demonstrations arrive in ``lifelong(P, spec)`` (known before the run: its order is seeded)."""
+    return len(_lifelong_run(P, spec)[1])
+
+
 def lifelong_finished(P: Profile, spec: LifelongSpec) -> bool:
     """Whether ``lifelong(P, spec)`` would only load (its checkpoint holds every arrival)."""
     _, order, _, _, _, ck = _lifelong_run(P, spec)

@@ -3,7 +3,9 @@
 A task is a call whose product is a cache artefact (an AIRL baseline, a lifelong run): workers
 build and write it, the parent then loads it from the cache as if it had built it itself. Nothing
 random depends on which worker runs what or in which order (every stream is named by the task's
-own seed and inputs), so any number of workers gives the same artefacts. ``FLAIR_TASK_WORKERS``
+own seed and inputs), so any number of workers gives the same artefacts. A task may wait for others
+(``after``: its budget is counted from their product), and starts once they are done; the rest go in the
+order given. ``FLAIR_TASK_WORKERS``
 sets the number of processes (default: one per core; 1 runs the tasks here, in order). With
 ``FLAIR_RAY`` (``local``, ``auto`` or an address) or Ray's ``RAY_ADDRESS`` set, the tasks run on
 Ray instead (``ray_runner``).
@@ -14,8 +16,9 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+from flair_lib.artifact.pipeline.order import After, ready, waits
 from flair_lib.base import progress
 from flair_lib.base.cputime import add_task_cpu, timed
 from flair_lib.base.progress import tqdm
@@ -30,7 +33,7 @@ def ray_address() -> str | None:
     return os.environ.get(RAY_VARIABLE) or os.environ.get("RAY_ADDRESS") or None
 
 
-def runner(side_by_side: bool) -> Callable[[Callable[..., None], dict[str, dict], str], None]:
+def runner(side_by_side: bool) -> Callable[..., None]:
     """The runner a study's ``prepare`` uses: Ray when asked for, else processes side by side
     (``side_by_side``, a profile's choice) or this process."""
     if ray_address():
@@ -71,48 +74,66 @@ def _init_worker(env: dict[str, str] | None = None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; it shuts the pool down
 
 
-def run_serially(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "tasks") -> None:
-    """``run_tasks`` in this process, in order."""
-    for k, (name, kw) in enumerate(tqdm(tasks.items(), desc=desc, unit="task", disable=len(tasks) < 2), 1):
-        try:
-            fn(**kw)
-        except Exception as e:
-            e.add_note(f"in task {name}")
-            raise
-        progress.note(f"  {desc}: {name} finished ({k} of {len(tasks)})")
+def run_serially(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "tasks",
+                 after: After | None = None) -> None:
+    """``run_tasks`` in this process: in the order given, each after the tasks it waits for."""
+    deps, done = waits(tasks, after), set()
+    with tqdm(total=len(tasks), desc=desc, unit="task", disable=len(tasks) < 2) as bar:
+        while todo := ready(deps, done, done):
+            name = todo[0]
+            try:
+                fn(**tasks[name])
+            except Exception as e:
+                e.add_note(f"in task {name}")
+                raise
+            done.add(name)
+            bar.update()
+            progress.note(f"  {desc}: {name} finished ({len(done)} of {len(tasks)})")
 
 
-def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "tasks") -> None:
+def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "tasks",
+              after: After | None = None) -> None:
     """Call ``fn(**kwargs)`` for every ``name -> kwargs`` of ``tasks`` (``fn`` importable, its
-    arguments picklable), on ``task_workers()`` processes (or Ray's, ``ray_address``); the first task
-    that fails stops the rest, and its error (of its own type) carries a note naming it."""
+    arguments picklable), on ``task_workers()`` processes (or Ray's, ``ray_address``), each once the tasks
+    ``after`` names for it are done; the first task that fails stops the rest, and its error (of its own
+    type) carries a note naming it."""
     if not tasks:
         return
+    deps = waits(tasks, after)
     if (address := ray_address()) is not None:
         from flair_lib.artifact.pipeline import ray_runner
 
-        ray_runner.run_tasks(fn, tasks, desc, address, task_workers())
+        ray_runner.run_tasks(fn, tasks, desc, address, task_workers(), after=after)
         return
     workers = min(task_workers(), len(tasks))
     if workers <= 1:
-        run_serially(fn, tasks, desc)
+        run_serially(fn, tasks, desc, after)
         return
     ctx = _context()
     children = ctx.get_start_method() != "forkserver"  # spawned workers are counted when the pool ends
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(dict(os.environ),)) as pool:
-        futures = {pool.submit(timed, fn, kw): name for name, kw in tasks.items()}
+        futures, done = {}, set()
         try:
-            for k, fut in enumerate(tqdm(as_completed(futures), total=len(futures), unit="task",
-                                         desc=f"{desc} ({workers} processes)"), 1):
-                try:
-                    used = fut.result()
-                    if not children:
-                        add_task_cpu(used)
-                except Exception as e:
-                    e.add_note(f"in task {futures[fut]}")
-                    raise
-                progress.note(f"  {desc}: {futures[fut]} finished ({k} of {len(futures)})")
+            with tqdm(total=len(tasks), unit="task", desc=f"{desc} ({workers} processes)") as bar:
+                while len(done) < len(tasks):
+                    # the pool queues what is ready in order; a waiting task is submitted when its last
+                    # prerequisite is done
+                    started = set(futures.values())
+                    futures.update({pool.submit(timed, fn, tasks[n]): n for n in ready(deps, done, started)})
+                    running = [f for f, n in futures.items() if n not in done]
+                    finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for fut in finished:
+                        try:
+                            used = fut.result()
+                            if not children:
+                                add_task_cpu(used)
+                        except Exception as e:
+                            e.add_note(f"in task {futures[fut]}")
+                            raise
+                        done.add(futures[fut])
+                        bar.update()
+                        progress.note(f"  {desc}: {futures[fut]} finished ({len(done)} of {len(tasks)})")
         except BaseException:
             for f in futures:
                 f.cancel()

@@ -29,6 +29,7 @@ from collections.abc import Callable
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
+from flair_lib.artifact.pipeline.order import After, ready, waits
 from flair_lib.base import numerics, progress
 from flair_lib.base.cputime import add_task_cpu, timed
 from flair_lib.base.paths import cache_dir, repo_root
@@ -135,26 +136,31 @@ def _task(fn: Callable[..., None], kwargs: dict, env: dict, token: str, bundle: 
 
 
 def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str, address: str, workers: int,
-              worker_env: dict | None = None) -> None:
+              worker_env: dict | None = None, after: After | None = None) -> None:
     """``parallel.run_tasks`` on Ray (``address``: ``local`` starts a cluster of ``workers`` CPUs on this
-    machine). ``worker_env``: more environment variables for the workers (tests: another cache)."""
+    machine), each task submitted once those ``after`` names for it are done. ``worker_env``: more environment
+    variables for the workers (tests: another cache)."""
     import ray
 
+    deps = waits(tasks, after)
     _init(address, workers)
     env = {k: os.environ[k] for k in ENV if k in os.environ}
     token, bundle = _driver_token(), [ray.put(_bundle())]
     remote = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(_task)
     # the numeric pin in the workers' environment from their start, before they load numpy (base.numerics)
     remote = remote.options(runtime_env={"env_vars": {**numerics.pinned_env(), **(worker_env or {})}})
-    refs = {remote.remote(fn, kw, env, token, bundle): name for name, kw in tasks.items()}
+    refs, done, pending = {}, set(), []
     logs = repo_root() / "build" / "tasks" / _safe(desc)
-    pending = list(refs)
-    with tqdm(total=len(refs), desc=f"{desc} (Ray, {address})", unit="task") as bar:
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            name = refs[done[0]]
+    with tqdm(total=len(tasks), desc=f"{desc} (Ray, {address})", unit="task") as bar:
+        while len(done) < len(tasks):
+            new = {remote.remote(fn, tasks[n], env, token, bundle): n
+                   for n in ready(deps, done, set(refs.values()))}
+            refs.update(new)
+            pending += list(new)
+            finished, pending = ray.wait(pending, num_returns=1)
+            name = refs[finished[0]]
             try:
-                out = ray.get(done[0])
+                out = ray.get(finished[0])
             except ray.exceptions.RayTaskError as e:
                 _cancel(pending)
                 err = e.as_instanceof_cause()
@@ -168,8 +174,9 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str, addres
             add_task_cpu(out["cpu_s"])
             logs.mkdir(parents=True, exist_ok=True)
             (logs / f"{_safe(name)}.log").write_text(out["log"])
+            done.add(name)
             bar.update()
-            progress.note(f"  {desc}: {name} finished ({bar.n} of {len(refs)}, on Ray)")
+            progress.note(f"  {desc}: {name} finished ({len(done)} of {len(tasks)}, on Ray)")
 
 
 def _safe(name: str) -> str:

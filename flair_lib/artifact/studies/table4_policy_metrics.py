@@ -112,10 +112,10 @@ def _cached(P: Profile, domain: str, seed: int, which: str, learner) -> bool:
     return Entry("baseline", _baseline_key(P, domain, seed, which, learner)).exists()
 
 
-def _baselines_of(P: Profile, seed: int, learner, batch: bool) -> list[str]:
-    """The baseline trainings of a comparison: AIRL per arrival, MSRD, and (``batch``, seed 0) pooled AIRL."""
-    return [f"airl_{i}" for i in range(len(learner.demos))] + ["msrd"] + (["airl_batch"] if batch and seed == P.seed
-                                                                          else [])
+def _baselines_of(P: Profile, seed: int, arrivals: int, batch: bool) -> list[str]:
+    """The baseline trainings of a comparison of ``arrivals`` demonstrations: AIRL per arrival, MSRD, and
+    (``batch``, seed 0) pooled AIRL."""
+    return [f"airl_{i}" for i in range(arrivals)] + ["msrd"] + (["airl_batch"] if batch and seed == P.seed else [])
 
 
 def artefacts(P: Profile) -> list[Artefact]:
@@ -136,7 +136,7 @@ def artefacts(P: Profile) -> list[Artefact]:
                 continue
             learner = _learner(P, d, seed, progress=False)
             out += [Artefact("baseline", f"comparison: {w}, {d} seed {k}", _baseline_key(P, d, seed, w, learner))
-                    for w in _baselines_of(P, seed, learner, batch=True)]
+                    for w in _baselines_of(P, seed, len(learner.demos), batch=True)]
     return out
 
 
@@ -145,22 +145,23 @@ def _train_task(profile: str, domain: str, seed: int, which: str) -> None:
 
 
 def prepare(P: Profile, domains: list[str], batch: bool = False) -> None:
-    """Every training of the comparisons on ``domains`` (every seed) that is not cached yet, side by
-    side (``Comparison.parallel``): FLAIR's runs first (the baselines' budgets are counted from
-    them), then all baselines."""
-    runs = [(d, comparison_seed(P, k)) for d in domains for k in range(seeds_of(P, d))]
-    lifelong = {f"FLAIR {d} seed {s}": {"profile": P.name, "domain": d, "seed": s, "which": "lifelong"}
-                for d, s in runs
-                if not experiments.lifelong_finished(P, lifelong_spec(P, d, s))}
-    run_tasks = parallel.runner(P.comparison.parallel)
-    run_tasks(_train_task, lifelong, "FLAIR runs")
-    tasks = {}
-    for d, s in runs:
-        learner = _learner(P, d, s, progress=False)
-        whiches = _baselines_of(P, s, learner, batch)
-        tasks.update({f"{w} {d} seed {s}": {"profile": P.name, "domain": d, "seed": s, "which": w} for w in whiches
-                      if not _cached(P, d, s, w, learner)})
-    run_tasks(_train_task, tasks, "baselines")
+    """Every training of the comparisons on ``domains`` (every seed) that is not cached yet, as one set of
+    tasks side by side (``Comparison.parallel``): seed by seed, FLAIR's run and then its baselines, each
+    baseline after its own FLAIR run (its budget is counted from that run). So one comparison is whole as
+    soon as its own tasks are, and a stop loses only the tasks under way, not a wave of them."""
+    tasks, after = {}, {}
+    for d, s in [(dom, comparison_seed(P, k)) for dom in domains for k in range(seeds_of(P, dom))]:
+        spec, run = lifelong_spec(P, d, s), f"FLAIR {d} seed {s}"
+        if experiments.lifelong_finished(P, spec):
+            learner = _learner(P, d, s, progress=False)
+            whiches = [w for w in _baselines_of(P, s, len(learner.demos), batch) if not _cached(P, d, s, w, learner)]
+        else:  # the baselines' keys wait for the run's episode count; each task loads what is cached then
+            tasks[run] = {"profile": P.name, "domain": d, "seed": s, "which": "lifelong"}
+            whiches = _baselines_of(P, s, experiments.arrivals(P, spec), batch)
+        for w in whiches:
+            tasks[f"{w} {d} seed {s}"] = {"profile": P.name, "domain": d, "seed": s, "which": w}
+            after[f"{w} {d} seed {s}"] = [run]
+    parallel.runner(P.comparison.parallel)(_train_task, tasks, "comparison trainings", after=after)
 
 
 def comparison(P: Profile, domain: str, seed: int, progress: bool = True) -> dict:
