@@ -322,6 +322,45 @@ def test_competence_rules_make_a_verdict_underpowered_and_cause_rules_say_why(tm
     assert (a.verdict, a.cause) == ("not reproduced", "unexplained")
 
 
+def test_a_share_rule_makes_a_verdict_underpowered_and_a_cause_names_measured_values(tmp_path):
+    """A competence rule by share: most new strategies dropped for a mixture is a learner that does not work
+    at this profile; a cause's ``{notebook:key}`` is that value at the claim's profile."""
+    from flair_lib.artifact.claims import Cause, Competence
+
+    _write(tmp_path, "demo_nb", {"v": 2.0, "bw.dropped": 6, "bw.trained": 7, "w": 1.0})
+    _write(tmp_path, "demos_nb", {"bw.return_min": -71.4})
+    dropped = Competence(claims=("F8.bw.s",), notebook="demo_nb", share=("bw.dropped", "bw.trained"), max_share=0.5,
+                         why="new strategies dropped")
+    scale = Cause(claims=("F8.bw.r",), cause="demonstrations", evidence="demos_nb",
+                  why="ours return {demos_nb:bw.return_min}; theirs {demos_nb:bw.absent}")
+    claims = [_claim(id="F8.bw.s", notebook="demo_nb", key="v", paper=5.0),
+              _claim(id="F8.bw.r", notebook="demo_nb", key="w", paper=-7064.0)]
+    s, r = ledger(claims, results_root=tmp_path, rules=([dropped], [scale]))
+    assert (s.verdict, s.cause) == ("underpowered", "underpowered")
+    assert s.why == "new strategies dropped: 6 of 7, more than a share of 0.5"
+    assert (r.cause, r.why) == ("demonstrations", "ours return -71.4; theirs not measured")
+    _write(tmp_path, "demo_nb", {"v": 2.0, "bw.dropped": 3, "bw.trained": 7, "w": 1.0})  # most kept now
+    (s,) = ledger(claims[:1], results_root=tmp_path, rules=([dropped], []))
+    assert (s.verdict, s.cause) == ("not reproduced", "unexplained")
+
+
+def test_every_measured_value_a_cause_names_is_in_a_committed_result():
+    from flair_lib.artifact.claims import MEASURED, load_rules
+    from flair_lib.artifact.results import get_path, load_results
+
+    named = [m.groups() for rule in load_rules().causes for m in MEASURED.finditer(rule.why)]
+    assert named  # the check below has something to check
+    for nb, key in named:
+        docs = [d for p in ("quick", "paper") if (d := load_results(nb, p)) is not None]
+        found = []
+        for d in docs:
+            try:
+                found.append(get_path(d["values"], key))
+            except KeyError:
+                pass
+        assert found, f"{{{nb}:{key}}}: in no committed result"
+
+
 def test_a_variant_that_reproduces_the_paper_is_the_cause_and_its_value_stands_beside_ours(tmp_path):
     from flair_lib.artifact.claims import Cause, Variant
 
@@ -363,6 +402,14 @@ def test_bad_rules_are_clear_errors(tmp_path):
     p.write_text('[[competence]]\nclaims = ["T4.*"]\nnotebook = "n"\nreturns = ["a"]\nreference = "demos"\n'
                  'min_normalised = 0.9\nwhy = "w"\n')
     with pytest.raises(ValueError, match="competence #1: field 'reference': expected 'notebook:prefix'"):
+        load_rules(p)
+    p.write_text('[[competence]]\nclaims = ["F8.*"]\nnotebook = "n"\nshare = ["a", "b"]\nreturns = ["a"]\n'
+                 'why = "w"\n')
+    with pytest.raises(ValueError, match="competence #1: expected the fields returns, reference, min_normalised or "
+                                         "the fields share, max_share, found returns, share"):
+        load_rules(p)
+    p.write_text('[[competence]]\nclaims = ["F8.*"]\nnotebook = "n"\nshare = ["a"]\nmax_share = 0.5\nwhy = "w"\n')
+    with pytest.raises(ValueError, match="competence #1: field 'share': expected two keys"):
         load_rules(p)
 
 

@@ -21,6 +21,7 @@ import dataclasses
 import fnmatch
 import math
 import operator
+import re
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -79,22 +80,32 @@ class Assessment:
 
 @dataclass(frozen=True)
 class Competence:
-    """A claim is tested at a profile only if its learners work there: every ``returns`` key (of
-    ``notebook``'s results at the claim's profile) normalised against ``reference`` ("notebook:prefix" whose
-    ``random_return`` and ``return_min`` are the random policy's and the weakest demonstration's) reaches
-    ``min_normalised``; otherwise the claim's verdict is ``underpowered``."""
+    """A claim is tested at a profile only if its learners work there, judged on ``notebook``'s results at
+    the claim's profile in one of two ways:
+
+    - by returns: every ``returns`` key normalised against ``reference`` ("notebook:prefix" whose
+      ``random_return`` and ``return_min`` are the random policy's and the weakest demonstration's) reaches
+      ``min_normalised``;
+    - by a share: ``share`` is (part, whole), two keys whose ratio must not exceed ``max_share`` (new
+      strategies dropped for a mixture, of those trained: an AIRL that imitates its own demonstration worse
+      than a mixture of the strategies already there).
+
+    Otherwise the claim's verdict is ``underpowered``."""
 
     claims: tuple[str, ...]
     notebook: str
-    returns: tuple[str, ...]
-    reference: str
-    min_normalised: float
     why: str
+    returns: tuple[str, ...] = ()
+    reference: str = ""
+    min_normalised: float | None = None
+    share: tuple[str, ...] = ()
+    max_share: float | None = None
 
 
 @dataclass(frozen=True)
 class Cause:
-    """Why the matching claims are not reproduced (at ``profiles``, or at any), with its evidence."""
+    """Why the matching claims are not reproduced (at ``profiles``, or at any), with its evidence. ``why`` may
+    name measured values as ``{notebook:key}``, filled from that notebook's results at the claim's profile."""
 
     claims: tuple[str, ...]
     cause: str
@@ -185,8 +196,9 @@ def load_rules(path: Path = CLAIMS_FILE) -> Rules:
     path = Path(path)
     doc = _read_toml(path)
     out: dict[str, list] = {"competence": [], "cause": [], "variant": []}
-    fields = {"competence": ({"claims": list, "notebook": str, "returns": list, "reference": str,
-                              "min_normalised": (int, float), "why": str}, {}),
+    fields = {"competence": ({"claims": list, "notebook": str, "why": str},
+                             {"returns": list, "reference": str, "min_normalised": (int, float), "share": list,
+                              "max_share": (int, float)}),
               "cause": ({"claims": list, "cause": str, "why": str, "evidence": str}, {"profiles": list}),
               "variant": ({"claims": list, "name": str, "prefix": str, "cause": str, "evidence": str}, {})}
     kinds = {"competence": Competence, "cause": Cause, "variant": Variant}
@@ -211,11 +223,24 @@ def load_rules(path: Path = CLAIMS_FILE) -> Rules:
             if kind in ("cause", "variant") and raw["cause"] not in CAUSES:
                 raise ClaimsError(f"{where}: field 'cause': expected one of {', '.join(CAUSES)}, found "
                                   f"{raw['cause']!r}")
-            if kind == "competence" and ":" not in raw["reference"]:
-                raise ClaimsError(f"{where}: field 'reference': expected 'notebook:prefix', found {raw['reference']!r}")
+            if kind == "competence":
+                _check_competence(raw, where)
             vals = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
             out[kind].append(kinds[kind](**vals))
     return Rules(out["competence"], out["cause"], out["variant"])
+
+
+def _check_competence(raw: dict, where: str) -> None:
+    """A competence rule judges by returns or by a share, with every field of its way and none of the other's."""
+    by_returns, by_share = ("returns", "reference", "min_normalised"), ("share", "max_share")
+    has = [f for f in (*by_returns, *by_share) if f in raw]
+    if sorted(has) not in (sorted(by_returns), sorted(by_share)):
+        raise ClaimsError(f"{where}: expected the fields {', '.join(by_returns)} or the fields "
+                          f"{', '.join(by_share)}, found {', '.join(has) or 'neither'}")
+    if "reference" in raw and ":" not in raw["reference"]:
+        raise ClaimsError(f"{where}: field 'reference': expected 'notebook:prefix', found {raw['reference']!r}")
+    if "share" in raw and len(raw["share"]) != 2:
+        raise ClaimsError(f"{where}: field 'share': expected two keys (part, whole), found {len(raw['share'])}")
 
 
 def _matches(claim_id: str, patterns: tuple[str, ...]) -> bool:
@@ -384,24 +409,9 @@ def _attribute(a: Assessment, competence: list[Competence], causes: list[Cause],
     if a.verdict == "not yet run":
         return a
     for rule in competence:
-        if not _matches(a.claim.id, rule.claims):
-            continue
-        ref_nb, prefix = rule.reference.split(":", 1)
-        docs, ref = doc_of(rule.notebook, a.profile), doc_of(ref_nb, a.profile)
-        if docs is None or ref is None:
-            continue  # competence cannot be judged at this profile
-        rnd = _value(ref.get("values", {}), f"{prefix}.random_return")
-        demo = _value(ref.get("values", {}), f"{prefix}.return_min")
-        if rnd is None or demo is None or demo == rnd:
-            continue
-        norm = {k: (v - rnd) / (demo - rnd) for k in rule.returns
-                if (v := _value(docs.get("values", {}), k)) is not None}
-        if norm and min(norm.values()) < rule.min_normalised:
-            k = min(norm, key=norm.get)
-            return dataclasses.replace(
-                a, verdict="underpowered", cause="underpowered", evidence=rule.notebook,
-                why=f"{rule.why}: normalised return of {k} {norm[k]:.2f} < {rule.min_normalised:g} (0: random "
-                    "policy, 1: the weakest demonstration)")
+        if _matches(a.claim.id, rule.claims) and (failed := _incompetent(rule, a.profile, doc_of)) is not None:
+            return dataclasses.replace(a, verdict="underpowered", cause="underpowered", evidence=rule.notebook,
+                                       why=f"{rule.why}: {failed}")
     if a.verdict == "reproduced":
         return a
     beside = "; ".join([f"{name} gives {_fmt(v)} ({verdict})" for name, v, verdict in a.variants]
@@ -415,8 +425,48 @@ def _attribute(a: Assessment, competence: list[Competence], causes: list[Cause],
     for rule in causes:
         if _matches(a.claim.id, rule.claims) and (not rule.profiles or a.profile in rule.profiles):
             return dataclasses.replace(a, cause=rule.cause, evidence=rule.evidence,
-                                       why=rule.why + (f"; {beside}" if beside else ""))
+                                       why=_fill(rule.why, a.profile, doc_of) + (f"; {beside}" if beside else ""))
     return dataclasses.replace(a, cause="unexplained", evidence=a.claim.notebook, why=beside or None)
+
+
+MEASURED = re.compile(r"\{([a-z0-9_]+):([^{}]+)\}")  # {notebook:key} in a cause's why
+
+
+def _fill(why: str, profile: str, doc_of) -> str:
+    """``why`` with each ``{notebook:key}`` replaced by that value at ``profile`` ("not measured" where absent)."""
+    def value(m: re.Match) -> str:
+        doc = doc_of(m.group(1), profile)
+        v = None if doc is None else _value(doc.get("values", {}), m.group(2))
+        return "not measured" if v is None else _fmt(v)
+
+    return MEASURED.sub(value, why)
+
+
+def _incompetent(rule: Competence, profile: str, doc_of) -> str | None:
+    """What fails ``rule`` at ``profile`` (None: it holds, or cannot be judged there for want of results)."""
+    docs = doc_of(rule.notebook, profile)
+    if docs is None:
+        return None
+    values = docs.get("values", {})
+    if rule.share:
+        part, whole = (_value(values, k) for k in rule.share)  # counts: shown as whole numbers
+        part, whole = (round(x) if x is not None and float(x).is_integer() else x for x in (part, whole))
+        if part is None or not whole or part / whole <= rule.max_share:
+            return None
+        return f"{_fmt(part)} of {_fmt(whole)}, more than a share of {rule.max_share:g}"
+    ref_nb, prefix = rule.reference.split(":", 1)
+    if (ref := doc_of(ref_nb, profile)) is None:
+        return None
+    rnd = _value(ref.get("values", {}), f"{prefix}.random_return")
+    demo = _value(ref.get("values", {}), f"{prefix}.return_min")
+    if rnd is None or demo is None or demo == rnd:
+        return None
+    norm = {k: (v - rnd) / (demo - rnd) for k in rule.returns if (v := _value(values, k)) is not None}
+    if not norm or min(norm.values()) >= rule.min_normalised:
+        return None
+    k = min(norm, key=norm.get)
+    return (f"normalised return of {k} {norm[k]:.2f} < {rule.min_normalised:g} (0: random policy, 1: the weakest "
+            "demonstration)")
 
 
 def _fmt(x: float | None) -> str:

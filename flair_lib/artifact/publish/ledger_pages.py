@@ -158,7 +158,9 @@ def render_claims(assessments: list[Assessment], link_results: bool = True, figu
         "qualitative direction holds), *same direction* (the number differs but the qualitative claim holds), "
         "*not reproduced*, *never reached* (the method never reached the target within its budget: ours is a "
         "lower bound, shown as > x), *underpowered* (at this profile the learners do not reach the competence the "
-        "claim needs, so the value is evidence neither way), *not yet run*.",
+        "claim needs, so the value is evidence neither way: judged by the policies' returns, normalised from the "
+        "random policy's, 0, to the weakest demonstration's, 1, or for Figure 8's strategy counts by the share of "
+        "new strategies the loop trained and then dropped for a mixture), *not yet run*.",
         "",
         "Causes (the *why* column, from `claims.toml`'s `[[competence]]`, `[[variant]]` and `[[cause]]` rules): "
         + ", ".join(f"{causes[c]} {c}" for c in CAUSES if causes[c]) + ". *Unexplained*: no measurement says "
