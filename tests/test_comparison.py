@@ -201,26 +201,31 @@ def test_a_task_starts_only_after_the_tasks_it_waits_for(tmp_path, monkeypatch, 
 
 
 def test_the_comparison_trains_each_baseline_after_its_own_flair_run(monkeypatch):
-    """``prepare`` declares one set of tasks: per seed, FLAIR's run and every baseline of it, each baseline
+    """``prepare`` runs one set of tasks: per seed, FLAIR's run and every baseline of it, each baseline
     waiting for that run only, so a seed's comparison is whole before a later seed's run is done."""
     from flair_lib.artifact import experiments
     from flair_lib.artifact.profiles import get_profile
     from flair_lib.artifact.studies import table4_policy_metrics as t4
 
     P, seen = get_profile("smoke"), {}
+    monkeypatch.setattr(experiments, "lifelong_checkpoint", lambda P, spec: (f"run-{spec.seed}", None))
     monkeypatch.setattr(experiments, "lifelong_finished", lambda P, spec: False)
     monkeypatch.setattr(experiments, "arrivals", lambda P, spec: 2)
-    monkeypatch.setattr(t4.parallel, "runner", lambda side_by_side: lambda fn, tasks, what, after: seen.update(
-        tasks=tasks, after=after))
+    monkeypatch.setattr(t4.pipeline_tasks.parallel, "runner",
+                        lambda side_by_side: lambda fn, tasks, what, after: seen.update(tasks=tasks, after=after))
     t4.prepare(P, ["inverted_pendulum"], batch=True)
-    seeds = [t4.comparison_seed(P, k) for k in range(t4.seeds_of(P, "inverted_pendulum"))]
-    runs = [f"FLAIR inverted_pendulum seed {s}" for s in seeds]
-    assert [n for n in seen["tasks"] if n.startswith("FLAIR")] == runs
-    for s, run in zip(seeds, runs, strict=True):
-        mine = [n for n in seen["tasks"] if n.endswith(f"inverted_pendulum seed {s}") and n != run]
-        assert {n.split()[0] for n in mine} == {"airl_0", "airl_1", "msrd"} | ({"airl_batch"} if s == P.seed else set())
+    names = list(seen["tasks"])
+    runs = [f"comparison: FLAIR inverted_pendulum seed {k}" for k in range(t4.seeds_of(P, "inverted_pendulum"))]
+    assert [n for n in names if "FLAIR" in n] == runs
+    for k, run in enumerate(runs):
+        mine = [n for n in names if n.endswith(f", inverted_pendulum seed {k}")]
+        assert {n.split()[1].rstrip(",") for n in mine} == {"airl_0", "airl_1", "msrd"} | ({"airl_batch"} if k == 0
+                                                                                         else set())
         assert all(seen["after"][n] == [run] for n in mine)
-        assert list(seen["tasks"]).index(run) < min(list(seen["tasks"]).index(n) for n in mine)
+        assert names.index(run) < min(names.index(n) for n in mine)
+        assert all(seen["tasks"][n]["kwargs"]["seed"] == t4.comparison_seed(P, k) for n in [run, *mine])
+    listed = [a for a in t4.artefacts(P) if a.kind == "baseline"]  # the same trainings, waiting for their run
+    assert {a.name for a in listed} >= set(names) - set(runs) and all(a.key is None and a.waits for a in listed)
 
 
 def test_a_later_pool_sees_the_environment_of_its_own_time(tmp_path, monkeypatch):
@@ -287,6 +292,7 @@ def test_the_inventory_lists_a_finished_runs_baselines_under_the_keys_prepare_tr
     monkeypatch.setattr(experiments, "lifelong_checkpoint", lambda P, spec: (f"run-{spec.seed}", None))
     monkeypatch.setattr(t4, "_learner", lambda P, d, seed, progress=True: learner)
     monkeypatch.setattr(experiments, "lifelong_finished", lambda P, spec: False)
+    monkeypatch.setattr(experiments, "arrivals", lambda P, spec: len(demos))
     waiting = [a for a in t4.artefacts(P) if a.kind == "baseline"]
     assert waiting and all(a.key is None and "comparison: FLAIR" in a.waits for a in waiting)
 
@@ -294,7 +300,7 @@ def test_the_inventory_lists_a_finished_runs_baselines_under_the_keys_prepare_tr
     listed = {a.key for a in t4.artefacts(P) if a.kind == "baseline"}
     trained = []
     monkeypatch.setattr(t4, "_cached", lambda P, d, s, w, lr: trained.append(t4._baseline_key(P, d, s, w, lr)))
-    monkeypatch.setattr(t4.parallel, "runner", lambda parallel: lambda fn, tasks, what, after: None)
+    monkeypatch.setattr(t4.pipeline_tasks.parallel, "runner", lambda parallel: lambda fn, tasks, what, after: None)
     t4.prepare(P, list(P.comparison.domains), batch=True)
     assert None not in listed and listed == set(trained)
     per_run = len(demos) + 1  # AIRL per arrival and MSRD; pooled AIRL once per domain, at seed 0

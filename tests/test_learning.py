@@ -201,12 +201,12 @@ def test_airl_learning_curves_declares_its_trainings_once(monkeypatch):
 
     P, declared, run_serially = get_profile("smoke"), [], parallel.run_serially
 
-    def serially(fn, tasks, desc="tasks"):
+    def serially(fn, tasks, desc="tasks", after=None):
         declared.append(sorted(tasks))
-        run_serially(fn, tasks, desc)
+        run_serially(fn, tasks, desc, after)
 
-    monkeypatch.setattr(study.parallel, "run_tasks", serially)
-    monkeypatch.setattr(study.parallel, "run_serially", serially)
+    monkeypatch.setattr(parallel, "run_tasks", serially)
+    monkeypatch.setattr(parallel, "run_serially", serially)
     study.prepare(P, ["inverted_pendulum"])
     assert len(declared[0]) == 2 * P.learning.seeds + 1 and "second expert" in declared[0]
     study.prepare(P, ["inverted_pendulum"])
@@ -226,19 +226,19 @@ def test_figure9_declares_one_training_per_demonstration_once(monkeypatch):
 
     P, declared, run_serially = get_profile("smoke"), [], parallel.run_serially
 
-    def serially(fn, tasks, desc="tasks"):
+    def serially(fn, tasks, desc="tasks", after=None):
         declared.append(sorted(tasks))
-        run_serially(fn, tasks, desc)
+        run_serially(fn, tasks, desc, after)
 
     from conftest import make_demoset
 
     ds = make_demoset(n_demos=3, per_demo=1, domain=study.DOMAIN)  # in this test's own empty cache
     monkeypatch.setattr(study.experiments, "load_demos", lambda *a, **k: ds)
-    monkeypatch.setattr(study.parallel, "run_tasks", serially)
-    monkeypatch.setattr(study.parallel, "run_serially", serially)
+    monkeypatch.setattr(parallel, "run_tasks", serially)
+    monkeypatch.setattr(parallel, "run_serially", serially)
     study.prepare(P)
     study.prepare(P)
-    assert declared == [["AIRL demo 0", "AIRL demo 1", "AIRL demo 2"], []]
+    assert declared == [[f"Figure 9's AIRL strategy (IP demo {i})" for i in range(3)], []]
     cfg = study.experiments.config_from_profile(study.DOMAIN, P.name)
     _, _, built = train_airl(study.DOMAIN, *ds.transitions(2), cfg.airl, seed=P.seed, progress=False)
     assert not built

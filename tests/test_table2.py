@@ -36,16 +36,16 @@ def test_table2_declares_its_searches_once_and_then_loads_them(tiny, monkeypatch
     P, (pool, tests) = tiny
     declared, run_serially = [], parallel.run_serially
 
-    def serially(fn, tasks, desc="tasks"):
+    def serially(fn, tasks, desc="tasks", after=None):
         declared.append(sorted(tasks))
-        run_serially(fn, tasks, desc)
+        run_serially(fn, tasks, desc, after)
 
-    monkeypatch.setattr(study.parallel, "run_tasks", serially)
-    monkeypatch.setattr(study.parallel, "run_serially", serially)
+    monkeypatch.setattr(parallel, "run_tasks", serially)
+    monkeypatch.setattr(parallel, "run_serially", serially)
     study.prepare(P)
     expected = len(study.SEARCHED) * P.mixture_optimisers.seeds * len(tests)  # ours and the authors' variants
-    assert len(declared[0]) == expected and {"gpo seed 0 mixture 1", "cmaes_authors seed 0 mixture 1"} <= set(
-        declared[0])
+    named = {"Table 2: gpo seed 0, mixture 1", "Table 2: cmaes_authors seed 0, mixture 1"}
+    assert len(declared[0]) == expected and named <= set(declared[0])
     searched, search = [], study.search
     monkeypatch.setattr(study, "search", lambda *a: searched.append(a) or search(*a))
     res = study.compute(P)

@@ -60,18 +60,20 @@ def test_table6_declares_its_trainings_once(monkeypatch):
     P, declared, run_serially, finished = get_profile("smoke"), [], parallel.run_serially, set()
     monkeypatch.setattr(study, "check_inputs", lambda P, domain: _inputs())
 
-    def serially(fn, tasks, desc="tasks"):
+    def serially(fn, tasks, desc="tasks", after=None):
         declared.append(sorted(tasks))
-        run_serially(fn, tasks, desc)
+        run_serially(fn, tasks, desc, after)
 
-    monkeypatch.setattr(study.parallel, "run_tasks", serially)
-    monkeypatch.setattr(study.parallel, "run_serially", serially)
+    monkeypatch.setattr(parallel, "run_tasks", serially)
+    monkeypatch.setattr(parallel, "run_serially", serially)
     monkeypatch.setattr(study.experiments, "lifelong_finished", lambda P, spec: spec in finished)
+    monkeypatch.setattr(study.experiments, "lifelong_checkpoint", lambda P, spec: (spec.tag, None))
     monkeypatch.setattr(study.experiments, "lifelong", lambda P, spec, progress: finished.add(spec))
     study.prepare(P, ["ip"])
     study.prepare(P, ["ip"])
-    assert declared == [["FLAIR ip with_bcd", "FLAIR ip without_bcd", "known weights with_bcd",
-                         "known weights without_bcd"], []]
+    check = "Table 6's known-weights check (IP)"
+    assert declared == [[f"{check}, with_bcd", f"{check}, without_bcd", "Table 6: ip, with_bcd",
+                         "Table 6: ip, without_bcd"], []]
     built = []
     zeros = {"r_S": np.zeros(2), "r_T + r_S": np.zeros(2), "wall_s": 0.0}
     monkeypatch.setattr(study, "known_weights_arm", lambda *a, **k: built.append(a) or zeros)

@@ -8,7 +8,8 @@ can be regenerated without a notebook.
 Everything else the artifact layer needs to know of a study is declared once, in its module: ``STUDY``
 (a ``Study``: the profile sections it reads, its version, its wall-clock keys, whether it shares FLAIR's
 lifelong runs), where its training has a cost model ``cost(profile) -> costs.Work``, and where it makes
-cache artefacts of its own ``artefacts(profile) -> list[Artefact]`` (computed without training). Staleness,
+cache artefacts of its own ``artefacts(profile) -> list[Artefact]`` (computed without training); a study
+that trains declares each training once, as a ``Task`` (``pipeline.tasks``), and lists and runs that. Staleness,
 the lanes of ``make book`` and the Reproducing page's cost table read them from here; a new study
 needs its module, its notebook, its claims and its table-of-contents entry. The catalogue
 (``flair_lib.artifact.catalogue.studies``) lists these modules and reads their declarations.
@@ -19,6 +20,8 @@ from __future__ import annotations
 import fnmatch
 from dataclasses import dataclass, field
 from typing import Any
+
+from flair_lib.artifact.pipeline.tasks import Artefact, Task  # noqa: F401  (the studies import them from here)
 
 # the profile sections a control-domain study reads (the data and expert settings through ``demo_sets``)
 CONTROL_READS = ("learning", "demos", "mixture_optimisers", "lifelong")
@@ -43,18 +46,6 @@ class Study:
     timing: tuple[str, ...] = ()
     lifelong: bool = False
     expected_cost: str | None = None
-
-
-@dataclass(frozen=True)
-class Artefact:
-    """One cache artefact a study makes at a profile (its module's ``artefacts(profile)`` lists them for
-    ``flair cache keys``): its kind, a name for people, and its key, or, while its inputs are still to be
-    made, None and what it waits for."""
-
-    kind: str
-    name: str
-    key: str | None = None
-    waits: str = ""
 
 
 @dataclass

@@ -8,9 +8,10 @@ import pandas as pd
 import torch
 
 from flair_lib.artifact import demo_sets
-from flair_lib.artifact.pipeline import costs, parallel
+from flair_lib.artifact.pipeline import costs
+from flair_lib.artifact.pipeline import tasks as pipeline_tasks
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import CONTROL_READS, Result, Study
+from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study, Task
 from flair_lib.base.cache import Entry
 from flair_lib.base.seeding import int_seed, seed_sequence
 from flair_lib.data.domains import DOMAINS
@@ -71,24 +72,33 @@ def _train_task(profile: str, domain: str, variant: str, k: int) -> None:
                label=f"AIRL {variant}, seed + {k}")
 
 
-def prepare(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> None:
-    """Every AIRL training of the study, and the second expert, that is not cached yet, side by side
-    (``Comparison.parallel``; each in its own process, longest domains first); ``compute`` then loads
-    them. The first experts come from ``make data``'s cache (the demonstrations start from them)."""
-    tasks = {}
+def tasks(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> list[Task]:
+    """Every AIRL training of the study (longest domains first) and the second expert. Their keys hold the
+    expert's demonstrations, which are recorded (and the expert loaded) to make them, so the study lists no
+    artefacts for ``flair cache keys`` (its results name them)."""
+    out = []
     for domain in sorted(domains, key=BACKBONE_DOMAINS.index, reverse=True):
         demos = _expert_demos(P, domain)
         for variant in ("batch", "single"):
             states, actions = demos.transitions(_which(P, variant))
             for k in range(P.learning.seeds if domain == "inverted_pendulum" else 1):
                 key = airl_key(domain, states, actions, P.learning.airl_config(domain), P.seed + k)
-                if not Entry("airl", key).exists():
-                    tasks[f"AIRL {variant} {domain} seed + {k}"] = {"profile": P.name, "domain": domain,
-                                                                    "variant": variant, "k": k}
+                out.append(Task(Artefact("airl", f"AIRL {variant} {domain} seed + {k}", key), _train_task,
+                                {"profile": P.name, "domain": domain, "variant": variant, "k": k},
+                                done=Entry("airl", key).exists()))
     ip = "inverted_pendulum"
-    if not Entry("expert", expert_key(ip, demo_sets.expert_config(ip, P), P.seed + 1)).exists():
-        tasks["second expert"] = {"profile": P.name, "domain": ip, "variant": "second expert", "k": 1}
-    parallel.runner(P.comparison.parallel)(_train_task, tasks, "AIRL trainings")
+    key = expert_key(ip, demo_sets.expert_config(ip, P), P.seed + 1)
+    out.append(Task(Artefact("expert", "second expert", key), _train_task,
+                    {"profile": P.name, "domain": ip, "variant": "second expert", "k": 1},
+                    done=Entry("expert", key).exists()))
+    return out
+
+
+def prepare(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> None:
+    """Every AIRL training of the study, and the second expert, that is not cached yet, side by side
+    (``Comparison.parallel``; each in its own process, longest domains first); ``compute`` then loads
+    them. The first experts come from ``make data``'s cache (the demonstrations start from them)."""
+    pipeline_tasks.run(tasks(P, domains), "AIRL trainings", P.comparison.parallel)
 
 
 def cost(P: Profile) -> costs.Work:

@@ -10,9 +10,10 @@ import torch
 from sklearn.metrics import roc_auc_score, roc_curve
 
 from flair_lib.artifact import experiments
-from flair_lib.artifact.pipeline import costs, parallel
+from flair_lib.artifact.pipeline import costs
+from flair_lib.artifact.pipeline import tasks as pipeline_tasks
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
+from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study, Task
 from flair_lib.base.cache import Entry, artefact_key, declare_kind, load_or_build
 from flair_lib.base.seeding import int_seed
 from flair_lib.data import DataFormatError
@@ -62,12 +63,21 @@ def _airl_keys(P: Profile) -> list[str]:
     return [airl_key(DOMAIN, *ds.transitions(i), cfg.airl, P.seed) for i in range(ds.n_demonstrations)]
 
 
+def tasks(P: Profile) -> list[Task]:
+    """Each demonstration's AIRL training (the lifelong runs' new strategies too); until the IP demonstrations
+    exist they wait for them."""
+    try:
+        keys = _airl_keys(P)
+    except DataFormatError:
+        return [Task(Artefact("airl", "Figure 9's AIRL strategies (IP)", waits="the IP demonstrations (make data)"))]
+    return [Task(Artefact("airl", f"Figure 9's AIRL strategy (IP demo {i})", key), _train_task,
+                 {"profile": P.name, "i": i}, done=Entry("airl", key).exists()) for i, key in enumerate(keys)]
+
+
 def prepare(P: Profile) -> None:
     """Every demonstration's AIRL training that is not cached yet, side by side
     (``Comparison.parallel``); ``compute`` then loads them."""
-    tasks = {f"AIRL demo {i}": {"profile": P.name, "i": i} for i, key in enumerate(_airl_keys(P))
-             if not Entry("airl", key).exists()}
-    parallel.runner(P.comparison.parallel)(_train_task, tasks, "AIRL trainings")
+    pipeline_tasks.run(tasks(P), "AIRL trainings", P.comparison.parallel)
 
 
 def cases_key(P: Profile, kl: str = "ours") -> str:
@@ -84,10 +94,7 @@ def cases_key(P: Profile, kl: str = "ours") -> str:
 def artefacts(P: Profile) -> list[Artefact]:
     """Each demonstration's AIRL strategy (the lifelong runs' new strategies too) and its cases, once per
     estimator (``KLS``); until the IP demonstrations exist they wait for them."""
-    try:
-        out = [Artefact("airl", f"Figure 9's AIRL strategy (IP demo {i})", key) for i, key in enumerate(_airl_keys(P))]
-    except DataFormatError:
-        out = [Artefact("airl", "Figure 9's AIRL strategies (IP)", waits="the IP demonstrations (make data)")]
+    out = pipeline_tasks.artefacts(tasks(P))
     for kl in KLS:
         name = "Figure 9's cases (IP)" + ("" if kl == "ours" else f", by the {kl} KL")
         try:

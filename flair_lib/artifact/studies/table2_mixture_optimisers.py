@@ -12,9 +12,10 @@ from scipy import stats
 
 from flair_lib.artifact import demo_sets
 from flair_lib.artifact.demo_sets import StaleDataset
-from flair_lib.artifact.pipeline import costs, parallel
+from flair_lib.artifact.pipeline import costs
+from flair_lib.artifact.pipeline import tasks as pipeline_tasks
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
+from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study, Task
 from flair_lib.base.cache import Entry, arrays_sha256, artefact_key, declare_kind, load_or_build, tensors_sha256
 from flair_lib.base.seeding import int_seed
 from flair_lib.data import DataFormatError
@@ -97,21 +98,38 @@ def search_key(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) 
                         [arrays_sha256(states), tensors_sha256({str(k): p.state_dict() for k, p in enumerate(pool)})])
 
 
+def _cached_inputs(P: Profile):
+    """``inputs(P)`` where the IP skills are cached and the sets current, else None (never trains)."""
+    if not demo_sets.skills_cached(DOMAIN, P):
+        return None
+    try:
+        return inputs(P)
+    except (DataFormatError, StaleDataset):
+        return None
+
+
+def tasks(P: Profile, made=None) -> list[Task]:
+    """One per search: every optimiser, seed and test. Their keys hold the pool's weights, so they come from
+    ``made`` (``inputs(P)``), or, when None, from the cached inputs; without those, one task waits for them
+    (listing never trains)."""
+    if (made := made or _cached_inputs(P)) is None:
+        return [Task(Artefact("table2_search", "Table 2's searches (IP)",
+                              waits="the IP skills, demonstrations and scalability set (make data)"))]
+    pool, tests = made
+    out = []
+    for name in SEARCHED:
+        for s in range(P.mixture_optimisers.seeds):
+            for d, (label, states, _) in enumerate(tests):
+                key = search_key(P, name, s, d, pool, states)
+                out.append(Task(Artefact("table2_search", f"Table 2: {name} seed {s}, {label}", key), _task,
+                                {"profile": P.name, "name": name, "s": s, "d": d},
+                                done=Entry("table2_search", key).exists()))
+    return out
+
+
 def artefacts(P: Profile) -> list[Artefact]:
-    """One per search. Their keys hold the pool's weights, so they are computed only where the IP skills
-    are cached (else listing them would train them)."""
-    pool = None
-    if demo_sets.skills_cached(DOMAIN, P):
-        try:
-            pool, tests = inputs(P)
-        except (DataFormatError, StaleDataset):
-            pass
-    if pool is None:
-        return [Artefact("table2_search", "Table 2's searches (IP)",
-                         waits="the IP skills, demonstrations and scalability set (make data)")]
-    return [Artefact("table2_search", f"Table 2: {name} seed {s}, {label}", search_key(P, name, s, d, pool, states))
-            for name in SEARCHED for s in range(P.mixture_optimisers.seeds)
-            for d, (label, states, _) in enumerate(tests)]
+    """One per search (``tasks``), where the IP skills are cached."""
+    return pipeline_tasks.artefacts(tasks(P))
 
 
 def _search(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) -> SearchResult:
@@ -141,12 +159,7 @@ def _task(profile: str, name: str, s: int, d: int) -> None:
 
 def prepare(P: Profile) -> None:
     """Every search not cached yet, side by side (``Comparison.parallel``); ``compute`` then loads them."""
-    pool, tests = inputs(P)
-    tasks = {f"{name} seed {s} {label}": {"profile": P.name, "name": name, "s": s, "d": d}
-             for name in SEARCHED for s in range(P.mixture_optimisers.seeds)
-             for d, (label, states, _) in enumerate(tests)
-             if not Entry("table2_search", search_key(P, name, s, d, pool, states)).exists()}
-    parallel.runner(P.comparison.parallel)(_task, tasks, "Table 2 searches")
+    pipeline_tasks.run(tasks(P, inputs(P)), "Table 2 searches", P.comparison.parallel)
 
 
 def cost(P: Profile) -> costs.Work:

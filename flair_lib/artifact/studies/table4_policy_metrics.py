@@ -15,9 +15,10 @@ import pandas as pd
 from scipy import stats
 
 from flair_lib.artifact import experiments
-from flair_lib.artifact.pipeline import costs, parallel
+from flair_lib.artifact.pipeline import costs
+from flair_lib.artifact.pipeline import tasks as pipeline_tasks
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
+from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study, Task
 from flair_lib.base.cache import Entry
 from flair_lib.base.seeding import int_seed
 from flair_lib.data import DataFormatError
@@ -118,26 +119,42 @@ def _baselines_of(P: Profile, seed: int, arrivals: int, batch: bool) -> list[str
     return [f"airl_{i}" for i in range(arrivals)] + ["msrd"] + (["airl_batch"] if batch and seed == P.seed else [])
 
 
-def artefacts(P: Profile) -> list[Artefact]:
-    """Every comparison's FLAIR run (domain and seed) and, once that run is finished, its baselines (their keys
-    hold FLAIR's episode count, so until then they wait for it), pooled AIRL included."""
+def tasks(P: Profile, domains: list[str] | None = None, batch: bool = True) -> list[Task]:
+    """Every training of the comparisons on ``domains`` (default the profile's), seed by seed: FLAIR's run,
+    then its baselines (AIRL per arrival, MSRD and, with ``batch``, pooled AIRL at seed 0), each after that
+    run: its episode count is their budget, so until it is finished their keys wait for it. Where a domain's
+    demonstrations are not made yet, its runs wait for them."""
     out = []
-    for d in P.comparison.domains:
+    for d in P.comparison.domains if domains is None else domains:
         for k in range(seeds_of(P, d)):
-            seed, name = comparison_seed(P, k), f"comparison: FLAIR {d} seed {k}"
+            seed, run = comparison_seed(P, k), f"comparison: FLAIR {d} seed {k}"
             spec = lifelong_spec(P, d, seed)
             try:
-                out.append(Artefact("lifelong", name, experiments.lifelong_checkpoint(P, spec)[0]))
-            except DataFormatError:  # StaleDataset too
-                out.append(Artefact("lifelong", name, waits=f"its demonstrations (make data PROFILE={P.name})"))
+                key = experiments.lifelong_checkpoint(P, spec)[0]
+            except DataFormatError:  # StaleDataset too: the run raises it, naming the file
+                out.append(Task(Artefact("lifelong", run, waits=f"its demonstrations (make data PROFILE={P.name})"),
+                                _train_task, _job(P, d, seed, "lifelong")))
                 continue
-            if not experiments.lifelong_finished(P, spec):
-                out.append(Artefact("baseline", f"comparison: AIRL and MSRD, {d} seed {k}", waits=name))
-                continue
-            learner = _learner(P, d, seed, progress=False)
-            out += [Artefact("baseline", f"comparison: {w}, {d} seed {k}", _baseline_key(P, d, seed, w, learner))
-                    for w in _baselines_of(P, seed, len(learner.demos), batch=True)]
+            finished = experiments.lifelong_finished(P, spec)
+            out.append(Task(Artefact("lifelong", run, key), _train_task, _job(P, d, seed, "lifelong"), done=finished))
+            learner = _learner(P, d, seed, progress=False) if finished else None
+            arrivals = len(learner.demos) if finished else experiments.arrivals(P, spec)
+            for w in _baselines_of(P, seed, arrivals, batch):
+                name = f"comparison: {w}, {d} seed {k}"
+                art = Artefact("baseline", name, waits=run) if learner is None else \
+                    Artefact("baseline", name, _baseline_key(P, d, seed, w, learner))
+                done = learner is not None and _cached(P, d, seed, w, learner)
+                out.append(Task(art, _train_task, _job(P, d, seed, w), done=done, after=(run,)))
     return out
+
+
+def _job(P: Profile, domain: str, seed: int, which: str) -> dict:
+    return {"profile": P.name, "domain": domain, "seed": seed, "which": which}
+
+
+def artefacts(P: Profile) -> list[Artefact]:
+    """Every comparison's FLAIR run (domain and seed) and its baselines, pooled AIRL included (``tasks``)."""
+    return pipeline_tasks.artefacts(tasks(P))
 
 
 def _train_task(profile: str, domain: str, seed: int, which: str) -> None:
@@ -146,22 +163,9 @@ def _train_task(profile: str, domain: str, seed: int, which: str) -> None:
 
 def prepare(P: Profile, domains: list[str], batch: bool = False) -> None:
     """Every training of the comparisons on ``domains`` (every seed) that is not cached yet, as one set of
-    tasks side by side (``Comparison.parallel``): seed by seed, FLAIR's run and then its baselines, each
-    baseline after its own FLAIR run (its budget is counted from that run). So one comparison is whole as
-    soon as its own tasks are, and a stop loses only the tasks under way, not a wave of them."""
-    tasks, after = {}, {}
-    for d, s in [(dom, comparison_seed(P, k)) for dom in domains for k in range(seeds_of(P, dom))]:
-        spec, run = lifelong_spec(P, d, s), f"FLAIR {d} seed {s}"
-        if experiments.lifelong_finished(P, spec):
-            learner = _learner(P, d, s, progress=False)
-            whiches = [w for w in _baselines_of(P, s, len(learner.demos), batch) if not _cached(P, d, s, w, learner)]
-        else:  # the baselines' keys wait for the run's episode count; each task loads what is cached then
-            tasks[run] = {"profile": P.name, "domain": d, "seed": s, "which": "lifelong"}
-            whiches = _baselines_of(P, s, experiments.arrivals(P, spec), batch)
-        for w in whiches:
-            tasks[f"{w} {d} seed {s}"] = {"profile": P.name, "domain": d, "seed": s, "which": w}
-            after[f"{w} {d} seed {s}"] = [run]
-    parallel.runner(P.comparison.parallel)(_train_task, tasks, "comparison trainings", after=after)
+    tasks side by side (``Comparison.parallel``), each baseline after its own FLAIR run: one comparison is
+    whole as soon as its own tasks are, and a stop loses only the tasks under way, not a wave of them."""
+    pipeline_tasks.run(tasks(P, domains, batch), "comparison trainings", P.comparison.parallel)
 
 
 def comparison(P: Profile, domain: str, seed: int, progress: bool = True) -> dict:

@@ -12,9 +12,10 @@ import torch
 
 from flair_lib.artifact import demo_sets, experiments
 from flair_lib.artifact.demo_sets import StaleDataset
-from flair_lib.artifact.pipeline import costs, parallel
+from flair_lib.artifact.pipeline import costs
+from flair_lib.artifact.pipeline import tasks as pipeline_tasks
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
+from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study, Task
 from flair_lib.base.cache import (
     Entry,
     arrays_sha256,
@@ -117,22 +118,40 @@ def cached_check_inputs(P: Profile):
         return None
 
 
-def artefacts(P: Profile) -> list[Artefact]:
-    """The profile's runs in both arms and the known-weights check's two arms. The check's keys hold the IP
-    skills' weights, so they are computed only where the skills are cached (else listing them would train
-    them)."""
-    out = []
-    for r in (r for r in RUNS if r.short in P.lifelong.table6_runs):
-        for bcd, arm in ARMS.items():
-            name = f"Table 6: {r.short}, {arm}"
+def tasks(P: Profile, runs: list[str] | None = None, made=None) -> list[Task]:
+    """Every training of Table 6: each of ``runs`` (short names; default the profile's ``table6_runs``) with
+    BCD, then each without, then the known-weights check's two arms. Runs before arms: a run's two arms share
+    their AIRL strategies up to the first MSRD, so side by side one would wait on the other's cache lock. The
+    check's keys hold the IP skills' weights, so they come from ``made`` (``check_inputs``), or, when None,
+    from the cached inputs; without those the check's arms wait for them (listing never trains)."""
+    runs, out = P.lifelong.table6_runs if runs is None else runs, []
+    for bcd, arm in ARMS.items():
+        for r in (r for r in RUNS if r.short in runs):
+            name, job = f"Table 6: {r.short}, {arm}", {"profile": P.name, "bcd": bcd, "run": r.short}
             try:
-                out.append(Artefact("lifelong", name, experiments.lifelong_checkpoint(P, r.spec(bcd))[0]))
-            except DataFormatError:  # StaleDataset too
-                out.append(Artefact("lifelong", name, waits=f"its demonstrations (make data PROFILE={P.name})"))
-    inputs = cached_check_inputs(P)
-    return out + [Artefact("table6_known_weights", f"Table 6's known-weights check (IP), {arm}",
-                           None if inputs is None else known_weights_key(P, IP, bcd, inputs),
-                           "the IP skills and scalability set (make data)") for bcd, arm in ARMS.items()]
+                key = experiments.lifelong_checkpoint(P, r.spec(bcd))[0]
+            except DataFormatError:  # StaleDataset too: the run raises it, naming the file
+                out.append(Task(Artefact("lifelong", name, waits=f"its demonstrations (make data PROFILE={P.name})"),
+                                _task, job))
+                continue
+            out.append(Task(Artefact("lifelong", name, key), _task, job,
+                            done=experiments.lifelong_finished(P, r.spec(bcd))))
+    made = made or cached_check_inputs(P)
+    for bcd, arm in ARMS.items():
+        name = f"Table 6's known-weights check (IP), {arm}"
+        if made is None:
+            out.append(Task(Artefact("table6_known_weights", name,
+                                     waits="the IP skills and scalability set (make data)")))
+            continue
+        key = known_weights_key(P, IP, bcd, made)
+        out.append(Task(Artefact("table6_known_weights", name, key), _task,
+                        {"profile": P.name, "bcd": bcd, "run": None}, done=Entry("table6_known_weights", key).exists()))
+    return out
+
+
+def artefacts(P: Profile) -> list[Artefact]:
+    """The profile's runs in both arms and the known-weights check's two arms (``tasks``)."""
+    return pipeline_tasks.artefacts(tasks(P))
 
 
 def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations: int, seed: int,
@@ -219,16 +238,8 @@ def _task(profile: str, bcd: bool, run: str | None) -> None:
 
 
 def prepare(P: Profile, runs: list[str]) -> None:
-    """Every training of Table 6 not cached yet, side by side (``Comparison.parallel``): every run with BCD,
-    then every run without, then the known-weights check's two arms. Runs before arms: a run's two arms share
-    their AIRL strategies up to the first MSRD, so side by side one would wait on the other's cache lock."""
-    tasks = {f"FLAIR {r.short} {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": r.short}
-             for bcd in ARMS for r in RUNS if r.short in runs
-             if not experiments.lifelong_finished(P, r.spec(bcd))}
-    inputs = check_inputs(P, IP)
-    tasks.update({f"known weights {ARMS[bcd]}": {"profile": P.name, "bcd": bcd, "run": None} for bcd in ARMS
-                  if not Entry("table6_known_weights", known_weights_key(P, IP, bcd, inputs)).exists()})
-    parallel.runner(P.comparison.parallel)(_task, tasks, "Table 6 trainings")
+    """Every training of Table 6 (``tasks``) not cached yet, side by side (``Comparison.parallel``)."""
+    pipeline_tasks.run(tasks(P, runs, check_inputs(P, IP)), "Table 6 trainings", P.comparison.parallel)
 
 
 def cost(P: Profile) -> costs.Work:

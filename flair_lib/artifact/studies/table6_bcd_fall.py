@@ -18,9 +18,10 @@ import pandas as pd
 import torch
 
 from flair_lib.artifact import experiments
-from flair_lib.artifact.pipeline import costs, parallel
+from flair_lib.artifact.pipeline import costs
+from flair_lib.artifact.pipeline import tasks as pipeline_tasks
 from flair_lib.artifact.profiles import Profile, get_profile
-from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study
+from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study, Task
 from flair_lib.artifact.studies.table6_bcd_ablation import (
     IP,
     cached_check_inputs,
@@ -62,15 +63,30 @@ def arm_key(P: Profile, arm: str, iterations: int, inputs) -> str:
                         inputs_digests(inputs))
 
 
+def tasks(P: Profile, arms=None, budgets=None, made=None) -> list[Task]:
+    """The skills untrained (0 iterations), then every arm of ``arms`` (default all of ``ARMS``) at every budget
+    of ``budgets`` (default the profile's ``check_iterations``). Their keys hold the IP skills' weights, so they
+    come from ``made`` (``check_inputs``), or, when None, from the cached inputs; without those the arms wait
+    for them (listing never trains)."""
+    arms = list(ARMS) if arms is None else arms
+    budgets = (P.lifelong.check_iterations,) if budgets is None else budgets
+    made = made or cached_check_inputs(P)
+    out = []
+    for arm, n, label in [("without_bcd", 0, "untrained")] + [(a, n, a) for n in budgets for a in arms]:
+        name = f"Table 6's fall probe (IP): {label}, {n} iterations"
+        if made is None:
+            out.append(Task(Artefact("table6_fall", name, waits="the IP skills and scalability set (make data)")))
+            continue
+        key = arm_key(P, arm, n, made)
+        out.append(Task(Artefact("table6_fall", name, key), _task, {"profile": P.name, "arm": arm, "iterations": n},
+                        done=Entry("table6_fall", key).exists()))
+    return out
+
 
 def artefacts(P: Profile) -> list[Artefact]:
-    """Every arm at the profile's budget, and the skills untrained (0 iterations). Their keys hold the IP
-    skills' weights: computed only where the skills are cached."""
-    inputs = cached_check_inputs(P)
-    arms = [("without_bcd", 0, "untrained")] + [(a, P.lifelong.check_iterations, a) for a in ARMS]
-    return [Artefact("table6_fall", f"Table 6's fall probe (IP): {label}, {n} iterations",
-                     None if inputs is None else arm_key(P, arm, n, inputs),
-                     "the IP skills and scalability set (make data)") for arm, n, label in arms]
+    """Every arm at the profile's budget, and the skills untrained (``tasks``)."""
+    return pipeline_tasks.artefacts(tasks(P))
+
 
 def fall_arm(P: Profile, arm: str, iterations: int, inputs=None) -> pd.DataFrame:
     """One arm (cached, kind ``table6_fall``, checkpointed while it trains): MSRD for ``iterations`` on the check's
@@ -106,11 +122,8 @@ def _task(profile: str, arm: str, iterations: int) -> None:
 
 
 def prepare(P: Profile, arms, budgets) -> None:
-    """Every arm at every budget not cached yet, side by side (``Comparison.parallel``)."""
-    inputs = check_inputs(P, IP)
-    tasks = {f"{arm} at {n}": {"profile": P.name, "arm": arm, "iterations": n} for n in budgets for arm in arms
-             if not Entry("table6_fall", arm_key(P, arm, n, inputs)).exists()}
-    parallel.runner(P.comparison.parallel)(_task, tasks, "fall probe arms")
+    """Every arm at every budget not cached yet, and the skills untrained, side by side (``Comparison.parallel``)."""
+    pipeline_tasks.run(tasks(P, arms, budgets, check_inputs(P, IP)), "fall probe arms", P.comparison.parallel)
 
 
 def cost(P: Profile) -> costs.Work:
