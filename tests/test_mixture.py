@@ -45,6 +45,25 @@ def test_search_stops_at_the_first_batch_below_epsilon():
     assert res.stopped_early and len(res.kl) == 4  # the one-hot [1, 0] is in the first batch
 
 
+def test_a_named_search_shows_its_candidates_and_best_kl_in_a_bar(monkeypatch):
+    from flair_lib.base import progress
+
+    bars = []
+
+    class Recording(progress.tqdm):
+        def close(self):
+            if not self.disable:
+                bars.append((self.desc, self.n, self.total, self.postfix))
+            return super().close()
+
+    monkeypatch.setattr(progress, "tqdm", Recording)
+    obj = Quadratic([0.2, 0.8])
+    res = search(obj, make_optimiser("random", 2, seed=0, batch=4), SearchConfig(batch=4, cap=12, epsilon=-1.0),
+                 desc="mixtures for demo 3")
+    search(obj, make_optimiser("random", 2, seed=0, batch=4), SearchConfig(batch=4, cap=12, epsilon=-1.0))
+    assert bars == [("mixtures for demo 3", 12, 12, f"best KL={res.best_kl:.3g}")]  # and none without a name
+
+
 def test_one_strategy_has_only_the_trivial_mixture():
     obj = Quadratic([1.0])
     res = search(obj, make_optimiser("random", 1, seed=0), SearchConfig(batch=4, cap=40, epsilon=0.5))

@@ -83,6 +83,7 @@ class Flair:
     pure: list[int] = field(default_factory=list)  # per strategy, its demonstration's position in demos
     records: list[dict] = field(default_factory=list)
     msrd: MSRD | None = None
+    progress: bool = False  # bars for each arrival's mixture search and MSRD (``run`` sets it)
 
     @property
     def distilled(self) -> bool:
@@ -119,7 +120,8 @@ class Flair:
             k = len(self.strategies)
             obj = self._kl_objective(states, self.strategies, ("mixture", demo_id))
             res = search(obj, make_optimiser(cfg.optimiser, k, int_seed(self.seed, "flair-opt", demo_id),
-                                             batch=cfg.search.batch), cfg.search)
+                                             batch=cfg.search.batch), cfg.search,
+                         desc=f"mixtures for demo {demo_id}" if self.progress else None)
             rec.update(candidates=res.weights.tolist(), kl=res.kl.tolist(), best_kl=res.best_kl,
                        mixture_episodes=res.episodes)
             if res.best_kl < cfg.search.epsilon:
@@ -161,7 +163,8 @@ class Flair:
             if cfg.new_mixture_weights == "zero_first_round" and rec["decision"] == "mixture":
                 weights[-1] = 0.0
             self.msrd.set_demonstrations(self.demos, weights, self.pure)
-            self.msrd.train(tag=rec["demo"], start=done, after=chunk, every=MSRD_CHECKPOINT_EVERY)
+            self.msrd.train(tag=rec["demo"], start=done, after=chunk, every=MSRD_CHECKPOINT_EVERY,
+                            desc=f"MSRD after demo {rec['demo']} (K={len(self.strategies)})" if self.progress else None)
             rec["msrd_episodes"] = cfg.msrd.iterations * cfg.msrd.episodes_per_iteration * len(self.strategies)
         rec.update(weights=self.weights[-1].tolist(), strategies_after=len(self.strategies),
                    wall_s=time.perf_counter() - t0, horizon=get_domain(self.domain).horizon)
@@ -214,7 +217,7 @@ def run(domain: str, ds, order: list[int], cfg: FlairConfig, seed: int, checkpoi
     resuming from ``checkpoint`` if it exists (with the same data, order and configuration)."""
     from flair_lib.base.progress import tqdm
 
-    learner = Flair(domain, cfg, seed)
+    learner = Flair(domain, cfg, seed, progress=progress)
     meta = {"order": [int(i) for i in order], "config": repr(keyed_asdict(cfg)), "seed": seed,
             "torch_threads": torch.get_num_threads(), "version": LIFELONG_VERSION, "msrd_version": MSRD_VERSION}
     ck = Checkpoint(checkpoint, meta, f"FLAIR lifelong run ({domain})")

@@ -423,8 +423,11 @@ class SearchResult:
         return float(self.kl[self.best])
 
 
-def search(objective: MixtureObjective, optimiser, cfg: SearchConfig) -> SearchResult:
-    """Batches of candidates until one is below ``cfg.epsilon`` or ``cfg.cap`` are tried."""
+def search(objective: MixtureObjective, optimiser, cfg: SearchConfig, desc: str | None = None) -> SearchResult:
+    """Batches of candidates until one is below ``cfg.epsilon`` or ``cfg.cap`` are tried; ``desc``: a progress
+    bar of that name over the candidates, with the best KL so far (none without)."""
+    from flair_lib.base.progress import tqdm
+
     t0, ws, kls, early = time.perf_counter(), [], [], False
     k = len(objective.strategies)
     if k == 1:  # one strategy: the only mixture is w = [1]
@@ -432,6 +435,7 @@ def search(objective: MixtureObjective, optimiser, cfg: SearchConfig) -> SearchR
         return SearchResult(np.ones((1, 1)), kl, objective.rollouts, bool(kl[0] < cfg.epsilon),
                             time.perf_counter() - t0)
     tried, batch = 0, getattr(optimiser, "batch", cfg.batch)  # the authors' optimisers keep their own
+    bar = tqdm(total=cfg.cap, desc=desc, disable=desc is None, unit="candidate", mininterval=2.0, leave=False)
     while tried < cfg.cap:
         n = min(batch, cfg.cap - tried)
         if tried and getattr(optimiser, "whole_batches", False) and (n < batch or getattr(optimiser, "stopped", False)):
@@ -443,9 +447,12 @@ def search(objective: MixtureObjective, optimiser, cfg: SearchConfig) -> SearchR
         ws.append(w)
         kls.append(kl)
         tried += len(kl)
+        bar.set_postfix({"best KL": f"{min(float(np.min(k)) for k in kls):.3g}"}, refresh=False)
+        bar.update(len(kl))
         if (kl < cfg.epsilon).any():
             early = True
             break
+    bar.close()
     w_all, kl_all = np.concatenate(ws), np.concatenate(kls)
     reported = optimiser.reported(kl_all) if hasattr(optimiser, "reported") else None
     return SearchResult(w_all, kl_all, len(kl_all) * objective.rollouts, early, time.perf_counter() - t0, reported)

@@ -295,16 +295,22 @@ class MSRD:
                 "bcd_loss": float(np.mean(bcd)) if bcd else 0.0}
 
     def train(self, tag: int = 0, start: int = 0, after: Callable[[int], None] | None = None,
-              every: int = 25) -> list[dict[str, float]]:
+              every: int = 25, desc: str | None = None) -> list[dict[str, float]]:
         """Iterations ``start`` to ``cfg.iterations - 1`` of round ``tag``; ``after(done)`` follows every
-        ``every``-th but the last, where a caller checkpoints (``state()``) to resume from ``done``."""
+        ``every``-th but the last, where a caller checkpoints (``state()``) to resume from ``done``. ``desc``:
+        a progress bar of that name over the iterations (none without)."""
+        from flair_lib.base.progress import tqdm
+
         out = []
         if start == 0 and self.cfg.adam_state == "per_round":
             self._fresh_optimisers()
-        for i in range(start, self.cfg.iterations):
-            out.append(self.iteration(i, tag))
-            if after is not None and (i + 1) % every == 0 and i + 1 < self.cfg.iterations:
-                after(i + 1)
+        with tqdm(total=self.cfg.iterations, initial=start, desc=desc, disable=desc is None, mininterval=2.0,
+                  leave=False) as bar:
+            for i in range(start, self.cfg.iterations):
+                out.append(self.iteration(i, tag))
+                bar.update()
+                if after is not None and (i + 1) % every == 0 and i + 1 < self.cfg.iterations:
+                    after(i + 1)
         return out
 
     # -- checkpoints: tensors and plain containers only (read back with weights_only=True) --

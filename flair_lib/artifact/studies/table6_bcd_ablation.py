@@ -181,7 +181,8 @@ def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations
         ck.save({"done": d, "wall_s": time.perf_counter() - t0, "msrd": m.state(),
                  "policies": [p.state_dict() for p in pols]})
 
-    m.train(start=done, after=save, every=CHECK_EVERY)
+    m.train(start=done, after=save, every=CHECK_EVERY,
+            desc=f"known-weights MSRD ({domain}, {'with' if cfg.bcd else 'without'} BCD)")
     out = {"wall_s": time.perf_counter() - t0, "policies": pols}
     for name, combined in (("r_S", False), ("r_T + r_S", True)):
         means = np.stack([m.strategy_rewards(s[:, :-1], combined).mean(axis=(1, 2)) for s, _ in demos], 1)
