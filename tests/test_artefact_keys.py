@@ -19,7 +19,7 @@ from flair_lib.base.paths import repo_root
 from flair_lib.data import DemoSet, save_demoset
 
 _KEYS = ("import json, sys; from flair_lib.artifact.catalogue.inventory import artefacts; "
-         "print(json.dumps(artefacts(sys.argv[1])))")
+         "from flair_lib.artifact.profiles import get_profile; print(json.dumps(artefacts(get_profile(sys.argv[1]))))")
 
 
 def _keys(package_parent: Path, profile: str, cache_dir: Path) -> dict:
@@ -133,8 +133,9 @@ def test_committed_sets_are_current():
 def test_cache_keys_lists_every_kind():
     from flair_lib.artifact.catalogue.inventory import artefacts
     from flair_lib.artifact.cli import main
+    from flair_lib.artifact.profiles import get_profile
 
-    kinds = {r["kind"] for r in artefacts("smoke")}
+    kinds = {r["kind"] for r in artefacts(get_profile("smoke"))}
     assert {"expert", "skills", "set-diayn", "set-test_set", "set-scalability", "lifelong", "strike", "scratch",
             "tt_airl", "airl", "baseline"} <= kinds
     assert main(["cache", "keys", "--profile", "smoke"]) == 0

@@ -297,8 +297,9 @@ def _cmd_lifelong(args) -> int:
 
 def _cmd_cache_keys(args) -> int:
     from flair_lib.artifact.catalogue.inventory import artefacts
+    from flair_lib.artifact.profiles import get_profile
 
-    rows = artefacts(args.profile)
+    rows = artefacts(get_profile(args.profile))
     if args.json:
         print(json.dumps(rows, indent=1))
     else:
@@ -309,9 +310,11 @@ def _cmd_cache_keys(args) -> int:
 
 def _cmd_cache_pack(args) -> int:
     from flair_lib.artifact.catalogue.carry import carry_dir, pack
+    from flair_lib.artifact.profiles import get_profile
 
-    m = pack(args.profile)
-    size = sum((carry_dir(args.profile) / f).stat().st_size for f in m["files"])
+    P = get_profile(args.profile)
+    m = pack(P)
+    size = sum((carry_dir(P) / f).stat().st_size for f in m["files"])
     print(f"carry/{args.profile}: {len(m['units'])} items (entries, sets, checkpoints), {len(m['files'])} files, "
           f"{size / 2**20:.1f} MiB")
     for unit, why in m["left_out"].items():
@@ -327,8 +330,9 @@ def _cmd_cache_unpack(args) -> int:
 def _unpack(profile: str, quiet: bool = True) -> None:
     """Restore what ``carry/<profile>/`` holds and the cache does not (a new machine's first run)."""
     from flair_lib.artifact.catalogue.carry import unpack
+    from flair_lib.artifact.profiles import get_profile
 
-    copied = unpack(profile)
+    copied = unpack(get_profile(profile))
     if copied or not quiet:
         print(f"carry/{profile}: restored {len(copied)} items (entries, sets, checkpoints) into the cache",
               file=sys.stderr)

@@ -20,6 +20,7 @@ import shutil
 import time
 from pathlib import Path
 
+from flair_lib.artifact.profiles import Profile
 from flair_lib.base.files import sha256_file, write_json_atomic
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.provenance import git_commit
@@ -39,12 +40,12 @@ class CarryError(RuntimeError):
     """A carried folder that is not what its manifest says."""
 
 
-def carry_dir(profile: str) -> Path:
-    return repo_root() / "carry" / profile
+def carry_dir(P: Profile) -> Path:
+    return repo_root() / "carry" / P.name
 
 
-def units(profile: str) -> tuple[list[Path], dict[str, str]]:
-    """What of ``profile``'s cache is carried, as paths relative to the cache, and what is left out and why.
+def units(P: Profile) -> tuple[list[Path], dict[str, str]]:
+    """What of profile ``P``'s cache is carried, as paths relative to the cache, and what is left out and why.
 
     Candidates: every entry the inventory names, made (its folder) or half built (its ``.work`` checkpoint
     folder), the profile's demonstration sets held in the cache, and every lifelong run's checkpoint with its
@@ -52,7 +53,7 @@ def units(profile: str) -> tuple[list[Path], dict[str, str]]:
     from flair_lib.artifact.catalogue.inventory import artefacts
 
     root, found = cache_dir(), []
-    for r in artefacts(profile):
+    for r in artefacts(P):
         if r["key"] is None:
             continue
         if r["kind"] == "lifelong":
@@ -89,11 +90,11 @@ def _files(root: Path, rel: Path) -> list[Path]:
                   and "quarantine" not in f.relative_to(root).parts)
 
 
-def pack(profile: str) -> dict:
+def pack(P: Profile) -> dict:
     """Write ``carry/<profile>/`` afresh from the cache (what ``units`` carries; what it leaves out is listed
     under ``left_out``); returns its manifest."""
-    root, dest = cache_dir(), carry_dir(profile)
-    rels, left_out = units(profile)
+    root, dest, profile = cache_dir(), carry_dir(P), P.name
+    rels, left_out = units(P)
     files = [f for rel in rels for f in _files(root, rel)]
     size = sum((root / f).stat().st_size for f in files)
     if size > MAX_BYTES:
@@ -128,10 +129,10 @@ def _copy_pair(root: Path, tmp: Path, f: Path, side: Path, tries: int = 5) -> No
     raise CarryError(f"{root / f}: does not match its sidecar {side.name} after {tries} copies")
 
 
-def read_manifest(profile: str) -> dict | None:
-    """The carried manifest of ``profile``, or None when nothing is carried; ``CarryError`` naming the field
+def read_manifest(P: Profile) -> dict | None:
+    """The carried manifest of profile ``P``, or None when nothing is carried; ``CarryError`` naming the field
     when it is malformed."""
-    path = carry_dir(profile) / MANIFEST
+    path = carry_dir(P) / MANIFEST
     if not path.exists():
         return None
     try:
@@ -149,14 +150,14 @@ def read_manifest(profile: str) -> dict | None:
     return m
 
 
-def unpack(profile: str) -> list[str]:
+def unpack(P: Profile) -> list[str]:
     """Copy each carried unit into the cache where the cache has nothing at its place (a unit the cache
     already has, made or further along, is left as it is). Every file is checked against the manifest
     before anything is copied. Returns the units copied."""
-    m = read_manifest(profile)
+    m = read_manifest(P)
     if m is None:
         return []
-    src, root = carry_dir(profile), cache_dir()
+    src, root = carry_dir(P), cache_dir()
     for rel, sha in m["files"].items():
         f = src / rel
         if f.is_symlink() or not f.is_file():

@@ -14,7 +14,7 @@ from importlib import import_module
 from flair_lib.artifact import demo_sets, experiments
 from flair_lib.artifact.catalogue.studies import STUDIES, study
 from flair_lib.artifact.demo_sets import StaleDataset
-from flair_lib.artifact.profiles import get_profile
+from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.base.cache import KINDS, Entry, load_checkpoint
 from flair_lib.base.paths import cache_dir, repo_root
 from flair_lib.base.resume import META
@@ -86,7 +86,7 @@ def stale_reasons(doc: dict) -> list[str]:
             reasons.append(f"{kind} {key}: made at version {version}, the code declares {now}")
         elif kind.startswith("set-") and profile in PROFILE_NAMES:
             if sets is None:
-                sets = {r["key"] for r in artefacts_of_sets(profile)}
+                sets = {r["key"] for r in artefacts_of_sets(get_profile(profile))}
             if key not in sets:
                 reasons.append(f"{kind} {key}: not a set the code makes at {profile} now")
     return reasons
@@ -100,8 +100,7 @@ def _jsonable_settings(profile: str) -> dict:
     return json.loads(json.dumps(to_jsonable(get_profile(profile).to_dict())))
 
 
-def artefacts_of_sets(profile: str) -> list[dict]:
-    P = get_profile(profile)
+def artefacts_of_sets(P: Profile) -> list[dict]:
     return [{"name": f"{d}_{w}", "key": demo_sets.set_key(d, w, P)} for d in demo_sets.CONTROL_DOMAINS
             for w in demo_sets.SETS]
 
@@ -119,10 +118,9 @@ def _where(path) -> str:
     return str(path.relative_to(repo_root())) if path.is_relative_to(repo_root()) else str(path)
 
 
-def artefacts(profile: str) -> list[dict]:
-    """One row per artefact of ``profile``: kind, name, key (or None), state
+def artefacts(p: Profile) -> list[dict]:
+    """One row per artefact of profile ``p``: kind, name, key (or None), state
     (cached / missing / current / stale / waits for ...) and where it lives."""
-    p = get_profile(profile)
     rows = []
     for domain in demo_sets.CONTROL_DOMAINS:
         rows.append(_entry("expert", domain, expert_key(domain, demo_sets.expert_config(domain, p), p.seed)))
@@ -135,8 +133,8 @@ def artefacts(profile: str) -> list[dict]:
             rows.append(_row(f"set-{which}", f"{domain}_{which}", demo_sets.set_key(domain, which, p), state,
                              _where(path)))
         for bcd in (True, False):
-            rows.append(_lifelong(domain, profile, bcd, "diayn"))
-    rows.append(_lifelong("lunar_lander", profile, True, "reference"))
+            rows.append(_lifelong(domain, p, bcd, "diayn"))
+    rows.append(_lifelong("lunar_lander", p, True, "reference"))
     t = p.table_tennis
     keys = [strike_key(strike, t.warm_start(), p.seed, t.demos_per_strike, replays=t.demo_replays)
             for strike in STRIKES.values()]
@@ -162,15 +160,15 @@ def artefacts(profile: str) -> list[dict]:
     return rows
 
 
-def _lifelong(domain: str, profile: str, bcd: bool, demos: str) -> dict:
+def _lifelong(domain: str, P: Profile, bcd: bool, demos: str) -> dict:
     spec = experiments.LifelongSpec(domain, demos, bcd=bcd)
     name = spec.tag
     try:
-        key, _ = experiments.lifelong_checkpoint(get_profile(profile), spec)
+        key, _ = experiments.lifelong_checkpoint(P, spec)
     except StaleDataset:
-        return _row("lifelong", name, None, f"waits for current demonstrations (make data PROFILE={profile})")
+        return _row("lifelong", name, None, f"waits for current demonstrations (make data PROFILE={P.name})")
     except DataFormatError:
-        return _row("lifelong", name, None, f"waits for its demonstrations (make data PROFILE={profile})")
+        return _row("lifelong", name, None, f"waits for its demonstrations (make data PROFILE={P.name})")
     return _lifelong_row(name, key)
 
 
