@@ -74,8 +74,8 @@ def _train_task(profile: str, domain: str, variant: str, k: int) -> None:
 
 def tasks(P: Profile, domains: list[str] = BACKBONE_DOMAINS) -> list[Task]:
     """Every AIRL training of the study (longest domains first) and the second expert. Their keys hold the
-    expert's demonstrations, which are recorded (and the expert loaded) to make them, so the study lists no
-    artefacts for ``flair cache keys`` (its results name them)."""
+    expert's demonstrations, which are recorded (the expert loaded and rolled out) to make them, so the study
+    lists no artefacts for ``flair cache keys``: listing would run policies (its results name them)."""
     out = []
     for domain in sorted(domains, key=BACKBONE_DOMAINS.index, reverse=True):
         demos = _expert_demos(P, domain)
