@@ -36,3 +36,27 @@ def test_a_study_shows_what_it_reads_costs_and_how_much_of_what_it_was_made_from
     assert "table2_search ×2; 1 of 2 cached" in text
     assert "table1_user_study  [results missing; cost not modelled]" in text
     json.dumps([row, none])  # --json
+
+
+def test_a_study_shows_how_many_of_its_trainings_are_made_under_way_to_make_or_waiting(tmp_path, monkeypatch):
+    from flair_lib.artifact.experiments import checkpoint_path
+    from flair_lib.artifact.studies import Artefact
+    from flair_lib.base.cache import save_checkpoint
+    from flair_lib.base.resume import META
+
+    monkeypatch.setenv("FLAIR_RESULTS", str(tmp_path / "results"))
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path / "cache"))
+    Entry("airl", "made").save({}, {"note": "made"})
+    Entry("airl", "going").checkpoint_dir.mkdir(parents=True)
+    save_checkpoint(checkpoint_path("run2of3"), {"learner": {"records": [{}, {}]}, META: {"order": [0, 1, 2]}})
+    save_checkpoint(checkpoint_path("run3of3"), {"learner": {"records": [{}] * 3}, META: {"order": [0, 1, 2]}})
+    listed = [Artefact("airl", "a", "made"), Artefact("airl", "b", "going"), Artefact("airl", "c", "absent"),
+              Artefact("baseline", "d", waits="a run"), Artefact("lifelong", "e", "run2of3"),
+              Artefact("lifelong", "f", "run3of3"), Artefact("lifelong", "g", "none")]
+    assert [graph.state(a) for a in listed] == ["made", "under way", "to make", "waiting", "under way", "made",
+                                                "to make"]
+    monkeypatch.setattr(graph, "listed_artefacts", lambda nb, P: listed if nb == "figure9_threshold_roc" else None)
+    with_list, without = graph.nodes("smoke", ["figure9_threshold_roc", "table1_user_study"])
+    assert with_list["now"] == {"made": 2, "under way": 2, "to make": 2, "waiting": 1} and without["now"] is None
+    text = graph.render([with_list, without], "smoke")
+    assert "  its trainings now: 2 made, 2 under way, 2 to make, 1 waiting" in text and text.count("trainings now") == 1

@@ -52,6 +52,13 @@ def cost_model(notebook: str) -> Callable | None:
     return getattr(study(notebook), "cost", None) if notebook in STUDIES else None
 
 
+def listed_artefacts(notebook: str, P) -> list | None:
+    """What ``notebook``'s study makes at profile ``P`` (its module's ``artefacts``, computed without training),
+    or None when it lists none."""
+    fn = getattr(study(notebook), "artefacts", None) if notebook in STUDIES else None
+    return None if fn is None else fn(P)
+
+
 def cost_models() -> dict[str, Callable]:
     """Every study's cost model (its module's ``cost``), by notebook."""
     return {nb: m for nb in STUDIES if (m := cost_model(nb)) is not None}

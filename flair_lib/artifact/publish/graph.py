@@ -2,19 +2,24 @@
 
 Each notebook is a node: the profile sections its study reads (``Study.reads``), its training's estimated
 cost (``cost``, priced with the units ``rollout_throughput`` measured), its results file (current, stale or
-missing), and the artefacts its last run was made from (the results file records them: kind and key), each
-looked up in the cache now. A notebook whose artefacts are all there re-runs from the cache; one with
-missing artefacts trains them again, at about its cost.
+missing), the artefacts its last run was made from (the results file records them: kind and key), each
+looked up in the cache now, and, for a study that lists what it makes (its ``artefacts``: the trainings it
+declares), how many of those are made, under way (a checkpoint), still to make, or waiting for inputs. A
+notebook whose artefacts are all there re-runs from the cache; one with missing artefacts trains them
+again, at about its cost.
 """
 
 from __future__ import annotations
 
 from collections import Counter
 
-from flair_lib.artifact.catalogue.studies import STUDIES, cost_model, declared
+from flair_lib.artifact.catalogue.studies import STUDIES, cost_model, declared, listed_artefacts
 from flair_lib.artifact.experiments import checkpoint_path
 from flair_lib.artifact.profiles import get_profile
-from flair_lib.base.cache import Entry
+from flair_lib.base.cache import Entry, load_checkpoint
+from flair_lib.base.resume import META
+
+STATES = ("made", "under way", "to make", "waiting")  # of an artefact a study lists
 
 
 def _present(kind: str, key: str, sets: dict[str, bool]) -> bool:
@@ -25,10 +30,27 @@ def _present(kind: str, key: str, sets: dict[str, bool]) -> bool:
     return Entry(kind, key).exists()
 
 
+def state(a) -> str:
+    """Where an artefact a study lists stands now (``STATES``); a lifelong run is made once every arrival is in
+    its checkpoint (read, never moved: the run may be writing it)."""
+    if a.key is None:
+        return "waiting"
+    if a.kind == "lifelong":
+        if not checkpoint_path(a.key).exists():
+            return "to make"
+        ck = load_checkpoint(checkpoint_path(a.key), owner=False)
+        order = (ck or {}).get(META, {}).get("order")
+        return "made" if ck is not None and order is not None and len(ck["learner"]["records"]) == len(order) \
+            else "under way"
+    e = Entry(a.kind, a.key)
+    return "made" if e.exists() else "under way" if e.checkpoint_dir.exists() else "to make"
+
+
 def nodes(profile: str, names: list[str]) -> list[dict]:
     """One row per notebook of ``names``: ``notebook``, ``reads``, ``cpu_h`` (estimated, None without a cost
     model or units), ``results`` (current / stale / missing), ``artefacts`` (kind -> count recorded),
-    ``cached`` and ``missing`` (how many of those the cache holds now)."""
+    ``cached`` and ``missing`` (how many of those the cache holds now), and ``now`` (state -> how many of the
+    artefacts the study lists at this profile; None where it lists none)."""
     from flair_lib.artifact import demo_sets
     from flair_lib.artifact.catalogue.inventory import stale_reasons
     from flair_lib.artifact.pipeline import costs
@@ -49,10 +71,13 @@ def nodes(profile: str, names: list[str]) -> list[dict]:
         doc = load_results(nb, profile)
         used = [(a["kind"], a["key"]) for a in (doc or {}).get("artefacts", [])]
         there = sum(_present(k, key, sets) for k, key in used)
+        listed = listed_artefacts(nb, P)
+        now = None if listed is None else {s: n for s in STATES if (n := sum(state(a) == s for a in listed))}
         out.append({"notebook": nb, "reads": ", ".join(study.reads) if study and study.reads else "all",
                     "cpu_h": costs.estimate(model(P), units)["cpu_s"] / 3600 if model and units else None,
                     "results": "missing" if doc is None else "stale" if stale_reasons(doc) else "current",
-                    "artefacts": dict(Counter(k for k, _ in used)), "cached": there, "missing": len(used) - there})
+                    "artefacts": dict(Counter(k for k, _ in used)), "cached": there, "missing": len(used) - there,
+                    "now": now})
     return out
 
 
@@ -66,4 +91,6 @@ def render(rows: list[dict], profile: str) -> str:
         lines += [f"{r['notebook']}  [results {r['results']}; {cost}]",
                   f"  reads: {r['reads']}",
                   f"  made from: {made}; {r['cached']} of {r['cached'] + r['missing']} cached"]
+        if r.get("now"):
+            lines.append("  its trainings now: " + ", ".join(f"{n} {s}" for s, n in r["now"].items()))
     return "\n".join(lines)
