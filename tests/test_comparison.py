@@ -299,7 +299,7 @@ def test_the_inventory_lists_a_finished_runs_baselines_under_the_keys_prepare_tr
     monkeypatch.setattr(experiments, "lifelong_finished", lambda P, spec: True)
     listed = {a.key for a in t4.artefacts(P) if a.kind == "baseline"}
     trained = []
-    monkeypatch.setattr(t4, "_cached", lambda P, d, s, w, lr: trained.append(t4._baseline_key(P, d, s, w, lr)))
+    monkeypatch.setattr(t4, "_made", lambda key: trained.append(key))
     monkeypatch.setattr(t4.pipeline_tasks.parallel, "runner", lambda parallel: lambda fn, tasks, what, after: None)
     t4.prepare(P, list(P.comparison.domains), batch=True)
     assert None not in listed and listed == set(trained)

@@ -436,6 +436,7 @@ def search(objective: MixtureObjective, optimiser, cfg: SearchConfig, desc: str 
                             time.perf_counter() - t0)
     tried, batch = 0, getattr(optimiser, "batch", cfg.batch)  # the authors' optimisers keep their own
     bar = tqdm(total=cfg.cap, desc=desc, disable=desc is None, unit="candidate", mininterval=2.0, leave=False)
+    best = np.inf
     while tried < cfg.cap:
         n = min(batch, cfg.cap - tried)
         if tried and getattr(optimiser, "whole_batches", False) and (n < batch or getattr(optimiser, "stopped", False)):
@@ -447,7 +448,8 @@ def search(objective: MixtureObjective, optimiser, cfg: SearchConfig, desc: str 
         ws.append(w)
         kls.append(kl)
         tried += len(kl)
-        bar.set_postfix({"best KL": f"{min(float(np.min(k)) for k in kls):.3g}"}, refresh=False)
+        best = min(best, float(np.min(kl)))
+        bar.set_postfix({"best KL": f"{best:.3g}"}, refresh=False)
         bar.update(len(kl))
         if (kl < cfg.epsilon).any():
             early = True

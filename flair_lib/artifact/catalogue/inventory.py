@@ -177,10 +177,19 @@ def _lifelong_row(name: str, key: str) -> dict:
     return _row("lifelong", name, key, _lifelong_state(path) if path.exists() else "missing", _where(path))
 
 
-def _lifelong_state(path) -> str:
-    """``checkpointed: k of n arrivals`` from the run's checkpoint (read, never moved: the run may be writing it)."""
+def lifelong_progress(path) -> tuple[int, int | None] | None:
+    """(arrivals done, arrivals in all, None where the checkpoint predates its order) from a lifelong run's
+    checkpoint at ``path``, read and never moved (the run may be writing it); None when it cannot be read."""
     state = load_checkpoint(path, owner=False)
     if state is None:
+        return None
+    order = state.get(META, {}).get("order")
+    return len(state["learner"]["records"]), None if order is None else len(order)
+
+
+def _lifelong_state(path) -> str:
+    """``checkpointed: k of n arrivals`` from the run's checkpoint."""
+    if (got := lifelong_progress(path)) is None:
         return "checkpointed (being written, or unreadable)"
-    done, order = len(state["learner"]["records"]), state.get(META, {}).get("order")
-    return f"checkpointed: {done} of {len(order) if order is not None else '?'} arrivals"
+    done, total = got
+    return f"checkpointed: {done} of {'?' if total is None else total} arrivals"

@@ -99,7 +99,6 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "task
     type) carries a note naming it."""
     if not tasks:
         return
-    deps = waits(tasks, after)
     if (address := ray_address()) is not None:
         from flair_lib.artifact.pipeline import ray_runner
 
@@ -109,6 +108,7 @@ def run_tasks(fn: Callable[..., None], tasks: dict[str, dict], desc: str = "task
     if workers <= 1:
         run_serially(fn, tasks, desc, after)
         return
+    deps = waits(tasks, after)  # before the pool starts: a bad order is refused with nothing run
     ctx = _context()
     children = ctx.get_start_method() != "forkserver"  # spawned workers are counted when the pool ends
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,

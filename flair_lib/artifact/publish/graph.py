@@ -13,11 +13,11 @@ from __future__ import annotations
 
 from collections import Counter
 
+from flair_lib.artifact.catalogue.inventory import lifelong_progress
 from flair_lib.artifact.catalogue.studies import STUDIES, cost_model, declared, listed_artefacts
 from flair_lib.artifact.experiments import checkpoint_path
 from flair_lib.artifact.profiles import get_profile
-from flair_lib.base.cache import Entry, load_checkpoint
-from flair_lib.base.resume import META
+from flair_lib.base.cache import Entry
 
 STATES = ("made", "under way", "to make", "waiting")  # of an artefact a study lists
 
@@ -38,10 +38,8 @@ def state(a) -> str:
     if a.kind == "lifelong":
         if not checkpoint_path(a.key).exists():
             return "to make"
-        ck = load_checkpoint(checkpoint_path(a.key), owner=False)
-        order = (ck or {}).get(META, {}).get("order")
-        return "made" if ck is not None and order is not None and len(ck["learner"]["records"]) == len(order) \
-            else "under way"
+        got = lifelong_progress(checkpoint_path(a.key))
+        return "made" if got is not None and got[0] == got[1] else "under way"
     e = Entry(a.kind, a.key)
     return "made" if e.exists() else "under way" if e.checkpoint_dir.exists() else "to make"
 

@@ -109,8 +109,8 @@ def _baseline_key(P: Profile, domain: str, seed: int, which: str, learner) -> st
     return baselines.airl_baseline_key(domain, states, actions, cfg, seed)
 
 
-def _cached(P: Profile, domain: str, seed: int, which: str, learner) -> bool:
-    return Entry("baseline", _baseline_key(P, domain, seed, which, learner)).exists()
+def _made(key: str) -> bool:
+    return Entry("baseline", key).exists()
 
 
 def _baselines_of(P: Profile, seed: int, arrivals: int, batch: bool) -> list[str]:
@@ -141,9 +141,9 @@ def tasks(P: Profile, domains: list[str] | None = None, batch: bool = True) -> l
             arrivals = len(learner.demos) if finished else experiments.arrivals(P, spec)
             for w in _baselines_of(P, seed, arrivals, batch):
                 name = f"comparison: {w}, {d} seed {k}"
-                art = Artefact("baseline", name, waits=run) if learner is None else \
-                    Artefact("baseline", name, _baseline_key(P, d, seed, w, learner))
-                done = learner is not None and _cached(P, d, seed, w, learner)
+                key = None if learner is None else _baseline_key(P, d, seed, w, learner)
+                art = Artefact("baseline", name, key, waits="" if key else run)
+                done = key is not None and _made(key)
                 out.append(Task(art, _train_task, _job(P, d, seed, w), done=done, after=(run,)))
     return out
 
