@@ -419,7 +419,9 @@ PROFILES: dict[str, Profile] = {
                     test_snapshots=500),
         mixture_optimisers=MixtureOptimisers(cap=2000, seeds=5),
         lifelong=Lifelong(airl_iterations=_per_domain(600, 1000, 1800), msrd_iterations=_per_domain(400, 100, 100),
-                          cap=_per_domain(2000, 900, 900), check_iterations=400, table6_runs=("ip",)),
+                          cap=_per_domain(2000, 900, 900), check_iterations=400,
+                          # ours and the loop deciding by the authors' IP KL (issue 41); both arms of each
+                          table6_runs=("ip", "ip_kl_authors")),
         # 3 whole comparisons on IP (issue 44's minimum): the cost model puts IP's at about 17 CPU-h each here
         comparison=Comparison(seeds=3),
         table_tennis=TableTennis(vision_launches=100, dagger_iterations=20, dagger_episodes=10, eval_episodes=10,
