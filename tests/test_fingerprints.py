@@ -189,7 +189,7 @@ def test_table6_fall():
                                                                   "cosine_distance"]].to_numpy()))
 
 
-def test_table2_search():
+def test_table2_search(monkeypatch):
     from dataclasses import replace
 
     from flair_lib.artifact.profiles import MixtureOptimisers, get_profile
@@ -198,7 +198,8 @@ def test_table2_search():
     P = replace(get_profile("smoke"), mixture_optimisers=MixtureOptimisers(cap=6, seeds=1, batch=3))
     pols = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(k)) for k in range(2)]
     states = np.random.default_rng(0).normal(size=(50, 4))
-    outs = [t2._search(P, name, 0, 0, pols, states) for name in t2.SEARCHED]
+    monkeypatch.setattr(t2, "inputs", lambda P: (pols, [("mixture 1", states, None)]))
+    outs = [t2._search(P, name, 0, 0) for name in t2.SEARCHED]
     check("table2_search", t2.SEARCH_VERSION, cache.arrays_sha256(*[a for o in outs for a in (o.weights, o.kl)]))
 
 

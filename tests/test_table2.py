@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -56,15 +58,27 @@ def test_table2_declares_its_searches_once_and_then_loads_them(tiny, monkeypatch
 def test_a_cached_search_is_the_search_and_order_does_not_matter(tiny):
     P, (pool, tests) = tiny
     order = [("cmaes", 1), ("random", 0), ("gpo", 1), ("pso", 0), ("pso_authors", 1), ("cmaes_authors", 0)]
-    first = {(n, d): study._search(P, n, 0, d, pool, tests[d][1]) for n, d in order}
-    again = {(n, d): study._search(P, n, 0, d, pool, tests[d][1]) for n, d in reversed(order)}
+    first = {(n, d): study._search(P, n, 0, d) for n, d in order}
+    again = {(n, d): study._search(P, n, 0, d) for n, d in reversed(order)}
     for k, out in first.items():
         np.testing.assert_array_equal(again[k].weights, out.weights)
         np.testing.assert_array_equal(again[k].kl, out.kl)
         assert (again[k].episodes, again[k].stopped_early, again[k].reported) == (out.episodes, out.stopped_early,
                                                                                    out.reported)
-    assert len({study.search_key(P, n, 0, d, pool, tests[d][1]) for n, d in order}) == len(order)
-    # the pool's weights are part of the key
-    other = [GaussianMLPPolicy(4, 1, generator=torch.Generator().manual_seed(9)), pool[1]]
-    assert study.search_key(P, "random", 0, 0, other, tests[0][1]) != study.search_key(P, "random", 0, 0, pool,
-                                                                                        tests[0][1])
+    assert len({study.search_key(P, n, 0, d) for n, d in order}) == len(order)
+
+
+def test_a_search_is_keyed_by_its_inputs_keys_without_loading_them(monkeypatch):
+    P = get_profile("smoke")
+    monkeypatch.setattr(study, "inputs", lambda P: pytest.fail("a key must not load the pool or the tests"))
+    keys = [t.artefact.key for t in study.tasks(P)]
+    assert len(set(keys)) == len(keys) == len(study.SEARCHED) * len(study.test_specs(P))
+    assert [label for label, _, _ in study.test_specs(P)] == ["mixture 1", "skill 2 (outside the pool)"]
+    # other skills (their training), another recording of the tests' set, another seed: other keys
+    more = replace(P, demos=replace(P.demos, skill_iterations={k: v + 1 for k, v in P.demos.skill_iterations.items()}))
+    recorded = replace(P, demos=replace(P.demos, scalability_trajectories=P.demos.scalability_trajectories + 1))
+    for other in (more, replace(P, seed=P.seed + 1)):
+        assert {study.search_key(other, "random", 0, d) for d in (0, 1)}.isdisjoint(keys)
+    # the scalability set holds the mixture tests only: recording it again re-keys those alone
+    assert study.search_key(recorded, "random", 0, 0) != study.search_key(P, "random", 0, 0)
+    assert study.search_key(recorded, "random", 0, 1) == study.search_key(P, "random", 0, 1)

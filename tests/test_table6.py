@@ -80,3 +80,25 @@ def test_table6_declares_its_trainings_once(monkeypatch):
     table, info = study.known_weights_check(P)
     assert len(built) == 1  # only the untrained arm is computed; the trained ones load
     assert list(table.index) == ["untrained", "without_bcd", "with_bcd"] and info["strategies"] == 2
+
+
+def test_the_checks_keys_name_their_inputs_keys_without_loading_them(monkeypatch):
+    """Table 6's known-weights arms and the fall probe's arms are keyed by the keys of the skills, their
+    selection and the scalability set, and the mixtures used: listing them loads nothing."""
+    from dataclasses import replace
+
+    from flair_lib.artifact.studies import table6_bcd_fall as fall
+
+    P = get_profile("smoke")
+    for mod in (study, fall):
+        monkeypatch.setattr(mod, "check_inputs", lambda P, domain: pytest.fail("a key must not load the inputs"))
+    listed = [t.artefact for t in study.tasks(P) + fall.tasks(P) if t.artefact.kind != "lifelong"]
+    assert all(a.key and not a.waits for a in listed) and len({a.key for a in listed}) == len(listed) == 2 + 8
+
+    def keys(Q):
+        return {study.known_weights_key(Q, DOMAIN, True), fall.arm_key(Q, "with_bcd", 3)}
+
+    recorded = replace(P, demos=replace(P.demos, scalability_trajectories=P.demos.scalability_trajectories + 1))
+    fewer = replace(P, lifelong=replace(P.lifelong, check_mixtures=P.lifelong.check_mixtures - 1))
+    for other in (recorded, fewer, replace(P, seed=P.seed + 1)):
+        assert keys(other).isdisjoint(keys(P))

@@ -11,14 +11,12 @@ import torch
 from scipy import stats
 
 from flair_lib.artifact import demo_sets
-from flair_lib.artifact.demo_sets import StaleDataset
 from flair_lib.artifact.pipeline import costs
 from flair_lib.artifact.pipeline import tasks as pipeline_tasks
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study, Task
-from flair_lib.base.cache import Entry, arrays_sha256, artefact_key, declare_kind, load_or_build, tensors_sha256
+from flair_lib.base.cache import Entry, artefact_key, declare_kind, load_or_build
 from flair_lib.base.seeding import int_seed
-from flair_lib.data import DataFormatError
 from flair_lib.flair.metrics import cosine_distance
 from flair_lib.flair.mixture import (
     AUTHORS_OPTIMISERS,
@@ -52,29 +50,35 @@ def bootstrap_ci(vals: np.ndarray, resamples: int, seed: int) -> list[float]:
 SEARCH_VERSION = declare_kind("table2_search", 2)  # 2: GPO keeps its model through a batch (mixture.GPO; issue 43)
 
 
+def test_specs(P: Profile) -> list[tuple[str, str, int]]:
+    """The tests, without loading anything, as ``(label, set, index)``: the first ``mixtures`` mixtures of the
+    scalability set (true weights known), then ``novel`` skills outside the pool, from our DIAYN set."""
+    T, base = P.mixture_optimisers, P.demos.scalability_base
+    return ([(f"mixture {i - base + 1}", "scalability", i) for i in range(base, base + T.mixtures)]
+            + [(f"skill {z} (outside the pool)", "diayn", z) for z in range(base, base + T.novel)])
+
+
 @functools.lru_cache(maxsize=2)
 def _inputs(profile: str, keys: tuple[str, ...]):
     """``inputs`` of ``profile``, loaded once per process (a task worker runs many searches); ``keys``
     (of the skills and sets) name the content, so that data made again is loaded again."""
     P = get_profile(profile)
-    T = P.mixture_optimisers
     sk = demo_sets.train_or_load_skills(DOMAIN, P, progress=False)
-    demos = demo_sets.load(DOMAIN, "diayn", P)
-    scal = demo_sets.load(DOMAIN, "scalability", P)
-    base = P.demos.scalability_base
-    tests = [(f"mixture {i - base + 1}", scal.pooled_states(i), np.asarray(scal.mixture_weights)[i])
-             for i in range(base, base + T.mixtures)]
-    tests += [(f"skill {z} (outside the pool)", demos.pooled_states(z), None) for z in range(base, base + T.novel)]
-    return sk.policies[:base], tests
+    sets = {w: demo_sets.load(DOMAIN, w, P) for w in ("diayn", "scalability")}
+    tests = [(label, sets[w].pooled_states(i), np.asarray(sets[w].mixture_weights)[i] if w == "scalability" else None)
+             for label, w, i in test_specs(P)]
+    return sk.policies[:P.demos.scalability_base], tests
+
+
+def _input_keys(P: Profile) -> tuple[str, ...]:
+    return (demo_sets.skills_key(DOMAIN, P), demo_sets.selection_key(DOMAIN, P),
+            *(demo_sets.set_key(DOMAIN, w, P) for w in ("diayn", "scalability")))
 
 
 def inputs(P: Profile):
-    """The pool (the scalability set's base skills) and the tests, ``(label, states (n, d), true
-    weights (K,) or None)``: the first ``mixtures`` mixtures of the pool (true weights known, from the
-    scalability set), then ``novel`` skills outside it."""
-    keys = (demo_sets.skills_key(DOMAIN, P), demo_sets.selection_key(DOMAIN, P),
-            *(demo_sets.set_key(DOMAIN, w, P) for w in ("diayn", "scalability")))
-    return _inputs(P.name, keys)
+    """The pool (the scalability set's base skills) and the tests (``test_specs``), ``(label, states (n, d),
+    true weights (K,) or None)``."""
+    return _inputs(P.name, _input_keys(P))
 
 
 def _config(P: Profile, name: str) -> SearchConfig:
@@ -88,39 +92,26 @@ def _seeds(P: Profile, name: str, s: int, d: int) -> tuple[int, int]:
     return (int_seed(P.seed, "table2", "objective", name, s, d), int_seed(P.seed, "table2", "optimiser", name, s, d))
 
 
-def search_key(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) -> str:
-    """The key of optimiser ``name``'s search ``s`` on test ``d``: the search settings, its two seeds
-    and the content of the pool and of the test's states."""
+def search_key(P: Profile, name: str, s: int, d: int) -> str:
+    """The key of optimiser ``name``'s search ``s`` on test ``d`` (``test_specs``): the search settings, its
+    two seeds, the test, and the keys of what it is made from (the pool's skills and their selection, the
+    test's set); computed without loading any of them."""
     T = P.mixture_optimisers
+    label, which, _ = test_specs(P)[d]
     return artefact_key("table2_search", SEARCH_VERSION,
-                        {"domain": DOMAIN, "optimiser": name, "search": _config(P, name),
-                         "rollouts": T.rollouts, "seeds": list(_seeds(P, name, s, d))},
-                        [arrays_sha256(states), tensors_sha256({str(k): p.state_dict() for k, p in enumerate(pool)})])
+                        {"domain": DOMAIN, "optimiser": name, "search": _config(P, name), "test": label,
+                         "pool": P.demos.scalability_base, "rollouts": T.rollouts,
+                         "seeds": list(_seeds(P, name, s, d))},
+                        [demo_sets.selection_key(DOMAIN, P), demo_sets.set_key(DOMAIN, which, P)])
 
 
-def _cached_inputs(P: Profile):
-    """``inputs(P)`` where the IP skills are cached and the sets current, else None (never trains)."""
-    if not demo_sets.skills_cached(DOMAIN, P):
-        return None
-    try:
-        return inputs(P)
-    except (DataFormatError, StaleDataset):
-        return None
-
-
-def tasks(P: Profile, made=None) -> list[Task]:
-    """One per search: every optimiser, seed and test. Their keys hold the pool's weights, so they come from
-    ``made`` (``inputs(P)``), or, when None, from the cached inputs; without those, one task waits for them
-    (listing never trains)."""
-    if (made := made or _cached_inputs(P)) is None:
-        return [Task(Artefact("table2_search", "Table 2's searches (IP)",
-                              waits="the IP skills, demonstrations and scalability set (make data)"))]
-    pool, tests = made
+def tasks(P: Profile) -> list[Task]:
+    """One per search: every optimiser, seed and test (listing loads nothing)."""
     out = []
     for name in SEARCHED:
         for s in range(P.mixture_optimisers.seeds):
-            for d, (label, states, _) in enumerate(tests):
-                key = search_key(P, name, s, d, pool, states)
+            for d, (label, _, _) in enumerate(test_specs(P)):
+                key = search_key(P, name, s, d)
                 out.append(Task(Artefact("table2_search", f"Table 2: {name} seed {s}, {label}", key), _task,
                                 {"profile": P.name, "name": name, "s": s, "d": d},
                                 done=Entry("table2_search", key).exists()))
@@ -128,38 +119,37 @@ def tasks(P: Profile, made=None) -> list[Task]:
 
 
 def artefacts(P: Profile) -> list[Artefact]:
-    """One per search (``tasks``), where the IP skills are cached."""
+    """One per search (``tasks``)."""
     return pipeline_tasks.artefacts(tasks(P))
 
 
-def _search(P: Profile, name: str, s: int, d: int, pool, states: np.ndarray) -> SearchResult:
-    """One search of the table, cached."""
+def _search(P: Profile, name: str, s: int, d: int) -> SearchResult:
+    """One search of the table on ``inputs(P)``, cached."""
     T = P.mixture_optimisers
     obj_seed, opt_seed = _seeds(P, name, s, d)
 
     def build(_work):
-        obj = MixtureObjective(DOMAIN, pool, states, rollouts=T.rollouts, seed=obj_seed)
+        pool, tests = inputs(P)
+        obj = MixtureObjective(DOMAIN, pool, tests[d][1], rollouts=T.rollouts, seed=obj_seed)
         cfg = _config(P, name)
         out = search(obj, make_optimiser(name, len(pool), opt_seed, batch=T.batch, cap=cfg.cap), cfg)
         return ({"search": {"weights": torch.as_tensor(out.weights), "kl": torch.as_tensor(out.kl)}},
                 {"episodes": out.episodes, "stopped_early": out.stopped_early, "wall_s": out.wall_s,
                  "reported": out.reported})
 
-    tensors, meta, _ = load_or_build(Entry("table2_search", search_key(P, name, s, d, pool, states)), build)
+    tensors, meta, _ = load_or_build(Entry("table2_search", search_key(P, name, s, d)), build)
     return SearchResult(tensors["search"]["weights"].numpy(), tensors["search"]["kl"].numpy(),
                         int(meta["episodes"]), bool(meta["stopped_early"]), float(meta["wall_s"]),
                         meta.get("reported"))
 
 
 def _task(profile: str, name: str, s: int, d: int) -> None:
-    P = get_profile(profile)
-    pool, tests = inputs(P)
-    _search(P, name, s, d, pool, tests[d][1])
+    _search(get_profile(profile), name, s, d)
 
 
 def prepare(P: Profile) -> None:
     """Every search not cached yet, side by side (``Comparison.parallel``); ``compute`` then loads them."""
-    pipeline_tasks.run(tasks(P, inputs(P)), "Table 2 searches", P.comparison.parallel)
+    pipeline_tasks.run(tasks(P), "Table 2 searches", P.comparison.parallel)
 
 
 def cost(P: Profile) -> costs.Work:
@@ -175,12 +165,12 @@ def compute(P: Profile) -> Result:
     -> best KL by candidate)."""
     T, res = P.mixture_optimisers, Result(timing=STUDY.timing)
     prepare(P)
-    pool, tests = inputs(P)
+    tests = inputs(P)[1]
     rows, traces = [], {}
     for name in SEARCHED:
         for s in range(T.seeds):
-            for d, (label, states, true_w) in enumerate(tests):
-                out = _search(P, name, s, d, pool, states)
+            for d, (label, _, true_w) in enumerate(tests):
+                out = _search(P, name, s, d)
                 cos = float(cosine_distance(out.best_weights, true_w)[0]) if true_w is not None else np.nan
                 rows.append({"optimiser": name, "seed": s, "demonstration": label, "best KL": out.best_kl,
                              "reported KL": out.best_kl if out.reported is None else out.reported,

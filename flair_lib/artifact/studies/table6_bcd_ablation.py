@@ -11,18 +11,15 @@ import pandas as pd
 import torch
 
 from flair_lib.artifact import demo_sets, experiments
-from flair_lib.artifact.demo_sets import StaleDataset
 from flair_lib.artifact.pipeline import costs
 from flair_lib.artifact.pipeline import tasks as pipeline_tasks
 from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study, Task
 from flair_lib.base.cache import (
     Entry,
-    arrays_sha256,
     artefact_key,
     declare_kind,
     load_or_build,
-    tensors_sha256,
 )
 from flair_lib.base.resume import Checkpoint
 from flair_lib.base.seeding import int_seed
@@ -92,38 +89,25 @@ def _check_cfg(P: Profile, domain: str, bcd: bool):
     return replace(experiments.config_from_profile(domain, P).msrd, bcd=bcd)
 
 
-def inputs_digests(inputs) -> list[str]:
-    """The content of the check's ``inputs`` (``check_inputs``: strategies, demonstrations, weights), for a key."""
-    skills, demos, w = inputs
-    return [arrays_sha256(w, *[a for pair in demos for a in pair]),
-            tensors_sha256({str(k): p.state_dict() for k, p in enumerate(skills)})]
+def check_input_keys(P: Profile, domain: str) -> list[str]:
+    """The keys of what the check is made from (``check_inputs``): the skills and their selection, and the
+    scalability set; computed without loading them."""
+    return [demo_sets.selection_key(domain, P), demo_sets.set_key(domain, "scalability", P)]
 
 
-def known_weights_key(P: Profile, domain: str, bcd: bool, inputs) -> str:
-    """The key of one trained arm of the check: MSRD's settings and iterations, the seed, and the
-    content of its ``inputs`` (``inputs_digests``)."""
+def known_weights_key(P: Profile, domain: str, bcd: bool) -> str:
+    """The key of one trained arm of the check: MSRD's settings and iterations, the seed, the mixtures used
+    and the keys of its inputs (``check_input_keys``)."""
     return artefact_key("table6_known_weights", KNOWN_WEIGHTS_VERSION,
-                        {"domain": domain, "msrd": _check_cfg(P, domain, bcd),
+                        {"domain": domain, "msrd": _check_cfg(P, domain, bcd), "mixtures": P.lifelong.check_mixtures,
                          "iterations": P.lifelong.check_iterations, "seed": P.seed, "msrd_version": MSRD_VERSION},
-                        inputs_digests(inputs))
+                        check_input_keys(P, domain))
 
 
-def cached_check_inputs(P: Profile):
-    """``check_inputs`` where the IP skills and their selection are cached, else None (never trains them)."""
-    if not demo_sets.skills_cached(IP, P):
-        return None
-    try:
-        return check_inputs(P, IP)
-    except (DataFormatError, StaleDataset):
-        return None
-
-
-def tasks(P: Profile, runs: list[str] | None = None, made=None) -> list[Task]:
+def tasks(P: Profile, runs: list[str] | None = None) -> list[Task]:
     """Every training of Table 6: each of ``runs`` (short names; default the profile's ``table6_runs``) with
     BCD, then each without, then the known-weights check's two arms. Runs before arms: a run's two arms share
-    their AIRL strategies up to the first MSRD, so side by side one would wait on the other's cache lock. The
-    check's keys hold the IP skills' weights, so they come from ``made`` (``check_inputs``), or, when None,
-    from the cached inputs; without those the check's arms wait for them (listing never trains)."""
+    their AIRL strategies up to the first MSRD, so side by side one would wait on the other's cache lock."""
     runs, out = P.lifelong.table6_runs if runs is None else runs, []
     for bcd, arm in ARMS.items():
         for r in (r for r in RUNS if r.short in runs):
@@ -136,14 +120,9 @@ def tasks(P: Profile, runs: list[str] | None = None, made=None) -> list[Task]:
                 continue
             out.append(Task(Artefact("lifelong", name, key), _task, job,
                             done=experiments.lifelong_finished(P, r.spec(bcd))))
-    made = made or cached_check_inputs(P)
     for bcd, arm in ARMS.items():
         name = f"Table 6's known-weights check (IP), {arm}"
-        if made is None:
-            out.append(Task(Artefact("table6_known_weights", name,
-                                     waits="the IP skills and scalability set (make data)")))
-            continue
-        key = known_weights_key(P, IP, bcd, made)
+        key = known_weights_key(P, IP, bcd)
         out.append(Task(Artefact("table6_known_weights", name, key), _task,
                         {"profile": P.name, "bcd": bcd, "run": None}, done=Entry("table6_known_weights", key).exists()))
     return out
@@ -191,15 +170,15 @@ def known_weights_arm(domain: str, cfg, skills, demos, w: np.ndarray, iterations
 
 
 def _known_weights(P: Profile, domain: str, bcd: bool, inputs) -> dict:
-    """One trained arm of the check at the profile's settings on ``inputs`` (``check_inputs``), cached
-    (checkpointed while it trains)."""
+    """One trained arm of the check at the profile's settings on ``inputs`` (``check_inputs(P, domain)``, which
+    its key names), cached (checkpointed while it trains)."""
     def build(work):
         out = known_weights_arm(domain, _check_cfg(P, domain, bcd), *inputs, P.lifelong.check_iterations,
                                 int_seed(P.seed, "table6-known-weights"), checkpoint=work / "msrd.pt")
         return ({"cosine": {k: torch.as_tensor(out[k], dtype=torch.float64) for k in ("r_S", "r_T + r_S")}},
                 {"wall_s": out["wall_s"]})
 
-    tensors, meta, _ = load_or_build(Entry("table6_known_weights", known_weights_key(P, domain, bcd, inputs)), build)
+    tensors, meta, _ = load_or_build(Entry("table6_known_weights", known_weights_key(P, domain, bcd)), build)
     return {"r_S": tensors["cosine"]["r_S"].numpy(), "r_T + r_S": tensors["cosine"]["r_T + r_S"].numpy(),
             "wall_s": float(meta["wall_s"])}
 
@@ -240,7 +219,7 @@ def _task(profile: str, bcd: bool, run: str | None) -> None:
 
 def prepare(P: Profile, runs: list[str]) -> None:
     """Every training of Table 6 (``tasks``) not cached yet, side by side (``Comparison.parallel``)."""
-    pipeline_tasks.run(tasks(P, runs, check_inputs(P, IP)), "Table 6 trainings", P.comparison.parallel)
+    pipeline_tasks.run(tasks(P, runs), "Table 6 trainings", P.comparison.parallel)
 
 
 def cost(P: Profile) -> costs.Work:

@@ -24,9 +24,8 @@ from flair_lib.artifact.profiles import Profile, get_profile
 from flair_lib.artifact.studies import CONTROL_READS, Artefact, Result, Study, Task
 from flair_lib.artifact.studies.table6_bcd_ablation import (
     IP,
-    cached_check_inputs,
+    check_input_keys,
     check_inputs,
-    inputs_digests,
     known_weights_arm,
 )
 from flair_lib.base.cache import Entry, artefact_key, declare_kind, load_or_build
@@ -55,29 +54,25 @@ def arm_config(P: Profile, arm: str):
     return replace(experiments.config_from_profile(IP, P, training=training).msrd, bcd=bcd)
 
 
-def arm_key(P: Profile, arm: str, iterations: int, inputs) -> str:
-    """The key of one arm: its MSRD settings, iterations, seed, scoring episodes and its inputs' content."""
+def arm_key(P: Profile, arm: str, iterations: int) -> str:
+    """The key of one arm: its MSRD settings, iterations, seed, scoring episodes, the check's mixtures and the
+    keys of its inputs (``check_input_keys``)."""
     return artefact_key("table6_fall", FALL_VERSION,
                         {"msrd": arm_config(P, arm), "iterations": iterations, "seed": P.seed,
-                         "episodes": P.lifelong.eval_episodes, "msrd_version": MSRD_VERSION},
-                        inputs_digests(inputs))
+                         "episodes": P.lifelong.eval_episodes, "mixtures": P.lifelong.check_mixtures,
+                         "msrd_version": MSRD_VERSION},
+                        check_input_keys(P, IP))
 
 
-def tasks(P: Profile, arms=None, budgets=None, made=None) -> list[Task]:
+def tasks(P: Profile, arms=None, budgets=None) -> list[Task]:
     """The skills untrained (0 iterations), then every arm of ``arms`` (default all of ``ARMS``) at every budget
-    of ``budgets`` (default the profile's ``check_iterations``). Their keys hold the IP skills' weights, so they
-    come from ``made`` (``check_inputs``), or, when None, from the cached inputs; without those the arms wait
-    for them (listing never trains)."""
+    of ``budgets`` (default the profile's ``check_iterations``); listing loads nothing."""
     arms = list(ARMS) if arms is None else arms
     budgets = (P.lifelong.check_iterations,) if budgets is None else budgets
-    made = made or cached_check_inputs(P)
     out = []
     for arm, n, label in [("without_bcd", 0, "untrained")] + [(a, n, a) for n in budgets for a in arms]:
         name = f"Table 6's fall probe (IP): {label}, {n} iterations"
-        if made is None:
-            out.append(Task(Artefact("table6_fall", name, waits="the IP skills and scalability set (make data)")))
-            continue
-        key = arm_key(P, arm, n, made)
+        key = arm_key(P, arm, n)
         out.append(Task(Artefact("table6_fall", name, key), _task, {"profile": P.name, "arm": arm, "iterations": n},
                         done=Entry("table6_fall", key).exists()))
     return out
@@ -90,10 +85,10 @@ def artefacts(P: Profile) -> list[Artefact]:
 
 def fall_arm(P: Profile, arm: str, iterations: int, inputs=None) -> pd.DataFrame:
     """One arm (cached, kind ``table6_fall``, checkpointed while it trains): MSRD for ``iterations`` on the check's
-    ``inputs`` (``check_inputs``) as ``ARMS[arm]`` trains it (0: the skills as they came), then each strategy's
-    policy on its own pure demonstration. Rows: strategy; columns: return and KL (``eval_episodes`` rollouts, the
-    same starts in every arm), the demonstration's log-likelihood, Equation 3's cosine distance from r_S, and
-    ``arm``, ``iterations``, ``wall_s``."""
+    ``inputs`` (``check_inputs``, which its key names) as ``ARMS[arm]`` trains it (0: the skills as they came),
+    then each strategy's policy on its own pure demonstration. Rows: strategy; columns: return and KL
+    (``eval_episodes`` rollouts, the same starts in every arm), the demonstration's log-likelihood, Equation 3's
+    cosine distance from r_S, and ``arm``, ``iterations``, ``wall_s``."""
     inputs = check_inputs(P, IP) if inputs is None else inputs
     skills, demos, w = inputs
 
@@ -112,7 +107,7 @@ def fall_arm(P: Profile, arm: str, iterations: int, inputs=None) -> pd.DataFrame
         tensors = {k: torch.as_tensor(v, dtype=torch.float64) for k, v in cols.items()}
         return {"fall": tensors}, {"wall_s": out["wall_s"]}
 
-    tensors, meta, _ = load_or_build(Entry("table6_fall", arm_key(P, arm, iterations, inputs)), build)
+    tensors, meta, _ = load_or_build(Entry("table6_fall", arm_key(P, arm, iterations)), build)
     df = pd.DataFrame({k: v.numpy() for k, v in tensors["fall"].items()}).rename_axis("strategy")
     return df.assign(arm=arm, iterations=iterations, wall_s=float(meta["wall_s"]))
 
@@ -123,7 +118,7 @@ def _task(profile: str, arm: str, iterations: int) -> None:
 
 def prepare(P: Profile, arms, budgets) -> None:
     """Every arm at every budget not cached yet, and the skills untrained, side by side (``Comparison.parallel``)."""
-    pipeline_tasks.run(tasks(P, arms, budgets, check_inputs(P, IP)), "fall probe arms", P.comparison.parallel)
+    pipeline_tasks.run(tasks(P, arms, budgets), "fall probe arms", P.comparison.parallel)
 
 
 def cost(P: Profile) -> costs.Work:
