@@ -306,16 +306,16 @@ def assess(claim: Claim, values: dict, profile: str) -> Assessment:
 
 def _covers(claim: Claim, values: dict) -> str | None:
     """"Inverted Pendulum only" when the results say (at ``claim.scope``) that ours averages fewer domains
-    than the paper's value (``claim.paper_scope``, else the paper profile's comparison domains); None when
-    it covers them all or does not say."""
+    than the paper's value (``claim.paper_scope``, else the paper's comparison: ``Comparison``'s default
+    domains, all three; the paper profile itself compares fewer); None when it covers them all or does not say."""
     from flair_lib.artifact.pipeline.names import title
-    from flair_lib.artifact.profiles import get_profile
+    from flair_lib.artifact.profiles import Comparison
 
     try:
         got = get_path(values, claim.scope) if claim.scope else None
     except KeyError:
         return None  # a file made before the study logged its domains
-    every = claim.paper_scope or get_profile("paper").comparison.domains
+    every = claim.paper_scope or Comparison().domains
     if not isinstance(got, list) or set(every) <= set(got):
         return None
     names = [title(d) for d in every if d in got]

@@ -422,8 +422,9 @@ PROFILES: dict[str, Profile] = {
                           cap=_per_domain(2000, 900, 900), check_iterations=400,
                           # ours and the loop deciding by the authors' IP KL (issue 41); both arms of each
                           table6_runs=("ip", "ip_kl_authors")),
-        # 3 whole comparisons on IP (issue 44's minimum): the cost model puts IP's at about 17 CPU-h each here
-        comparison=Comparison(seeds=3),
+        # 3 whole comparisons on IP (issue 44's minimum): the cost model puts IP's at about 17 CPU-h each here.
+        # IP only, as Table 6: Lunar Lander's and Bipedal Walker's paper budgets do not fit on 2 cores
+        comparison=Comparison(domains=("inverted_pendulum",), seeds=3),
         table_tennis=TableTennis(vision_launches=100, dagger_iterations=20, dagger_episodes=10, eval_episodes=10,
                                  strike_launches=100),
         user_study=UserStudy(airl_participants=28),
