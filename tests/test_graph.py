@@ -36,6 +36,10 @@ def test_a_study_shows_what_it_reads_costs_and_how_much_of_what_it_was_made_from
     assert "table2_search ×2; 1 of 2 cached" in text
     assert "table1_user_study  [results missing; cost not modelled]" in text
     json.dumps([row, none])  # --json
+    from flair_lib.artifact.studies import Study
+
+    monkeypatch.setattr(graph, "declared", lambda nb: Study(reads=()))  # a study that reads no section
+    assert graph.nodes("smoke", ["table1_user_study"])[0]["reads"] == "none"
 
 
 def test_a_study_shows_how_many_of_its_trainings_are_made_under_way_to_make_or_waiting(tmp_path, monkeypatch):

@@ -71,7 +71,8 @@ def nodes(profile: str, names: list[str]) -> list[dict]:
         there = sum(_present(k, key, sets) for k, key in used)
         listed = listed_artefacts(nb, P)
         now = None if listed is None else {s: n for s in STATES if (n := sum(state(a) == s for a in listed))}
-        out.append({"notebook": nb, "reads": ", ".join(study.reads) if study and study.reads else "all",
+        reads = "all" if study is None or study.reads is None else ", ".join(study.reads) or "none"
+        out.append({"notebook": nb, "reads": reads,
                     "cpu_h": costs.estimate(model(P), units)["cpu_s"] / 3600 if model and units else None,
                     "results": "missing" if doc is None else "stale" if stale_reasons(doc) else "current",
                     "artefacts": dict(Counter(k for k, _ in used)), "cached": there, "missing": len(used) - there,
