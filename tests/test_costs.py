@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import replace
 
 import pytest
 
@@ -123,3 +124,28 @@ def test_the_gpo_table_comes_from_the_last_bench(tmp_path):
     assert "(2026-12-22)" in md and "| 300 | 5.0 s | 12.5 s | 2.5 |" in md
     assert "| 2,000 | 100.0 s | 650.0 s | 6.5 |" in md
     assert "| 40 searches to 2,000 | 28.4 CPU-h | 153.3 CPU-h | |" in md
+
+
+@pytest.mark.parametrize("notebook", ["table2_mixture_optimisers", "table6_bcd_ablation", "table6_bcd_fall",
+                                      "figure9_threshold_roc"])
+def test_what_a_study_lists_costs_what_its_cost_model_counts(notebook, tmp_path, monkeypatch):
+    """Each listed artefact carries its share of the study's cost model (``flair graph`` prices the ones not
+    made), so the listed costs add up to the model's count, at every profile; the listing loads nothing here
+    (an empty cache and no data: what waits for inputs carries their cost too)."""
+    from flair_lib.artifact.catalogue.studies import listed_artefacts
+
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp_path))
+    for name in ("smoke", "quick", "paper"):
+        P = get_profile(name)
+        listed = sum((a.cost for a in listed_artefacts(notebook, P)), Counter())
+        assert listed == sum((t for stage in cost_models()[notebook](P) for t in stage), Counter()), name
+
+
+def test_a_baselines_listed_cost_is_the_iterations_table4_gives_it():
+    from flair_lib.artifact.studies import table4_policy_metrics as t4
+
+    P = get_profile("quick")
+    (flair,), stage = costs.comparison(replace(P, comparison=replace(P.comparison, seeds=1)), IP, batch=True)
+    episodes, n = round(costs.flair_episodes(flair, P.comparison.lifelong, IP, P.learning.episodes)), 5
+    assert [t4._baseline_cost(P, IP, w, episodes, n) for w in ("airl_0", "airl_4", "msrd", "airl_batch")] == \
+        [stage[0], stage[4], stage[5], stage[6]]

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
+from flair_lib.artifact.catalogue.studies import listed_artefacts
 from flair_lib.artifact.profiles import get_profile
 from flair_lib.artifact.publish import graph
 from flair_lib.artifact.results import Run
@@ -34,6 +37,11 @@ def test_a_study_shows_what_it_reads_costs_and_how_much_of_what_it_was_made_from
     assert none["results"] == "missing" and none["cpu_h"] is None and none["artefacts"] == {}
     text = graph.render([row, none], "smoke")
     assert "table2_search ×2; 1 of 2 cached" in text
+    # what is left of the study's listed trainings, priced: here every search to its cap, at 0.01 s a candidate
+    T = get_profile("smoke").mixture_optimisers
+    searches = len(listed_artefacts("table2_mixture_optimisers", get_profile("smoke")))
+    assert row["left_cpu_h"] == pytest.approx(searches * T.cap * 0.01 / 3600) and searches == row["now"]["to make"]
+    assert "leaving out GPO's Gaussian process" in text and "; the rest about 0.0 CPU-h" in text
     assert "table1_user_study  [results missing; cost not modelled]" in text
     json.dumps([row, none])  # --json
     from flair_lib.artifact.studies import Study

@@ -7,6 +7,7 @@ each after those it names in ``after``). So a training is named, keyed and sched
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
@@ -17,12 +18,15 @@ from flair_lib.artifact.pipeline import parallel
 class Artefact:
     """One cache artefact a study makes at a profile (its module's ``artefacts(profile)`` lists them for
     ``flair cache keys``): its kind, a name for people, and its key, or, while its inputs are still to be
-    made, None and what it waits for."""
+    made, None and what it waits for. ``cost``: the work of making it (``costs.Task``: AIRL iterations and
+    mixture candidates by domain; an upper bound where the work depends on what is not made yet), which
+    ``flair graph`` prices for what is left; empty where not modelled."""
 
     kind: str
     name: str
     key: str | None = None
     waits: str = ""
+    cost: Counter = field(default_factory=Counter, compare=False, hash=False)
 
 
 @dataclass(frozen=True)

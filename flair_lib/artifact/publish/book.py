@@ -233,7 +233,8 @@ def estimates_markdown(names: list[str], results_root: Path) -> str:
         est = {p: costs.estimate(models[name](get_profile(p)), units) for p in PROFILE_NAMES}
         for p in PROFILE_NAMES:
             total[p] += est[p]["cpu_s"]
-        lines.append(row(name, est))
+        leaves_out = declared(name).cost_leaves_out
+        lines.append(row(f"{name} (leaving out {leaves_out})" if leaves_out else name, est))
         if what := declared(name).expected_cost:  # the same notebook when FLAIR decides as the paper expects
             lines.append(row(f"… expected ({what})", {p: costs.estimate(models[name](get_profile(p), expected=True),
                                                                         units) for p in PROFILE_NAMES}))

@@ -47,8 +47,10 @@ def state(a) -> str:
 def nodes(profile: str, names: list[str]) -> list[dict]:
     """One row per notebook of ``names``: ``notebook``, ``reads``, ``cpu_h`` (estimated, None without a cost
     model or units), ``results`` (current / stale / missing), ``artefacts`` (kind -> count recorded),
-    ``cached`` and ``missing`` (how many of those the cache holds now), and ``now`` (state -> how many of the
-    artefacts the study lists at this profile; None where it lists none)."""
+    ``cached`` and ``missing`` (how many of those the cache holds now), ``now`` (state -> how many of the
+    artefacts the study lists at this profile; None where it lists none) and ``left_cpu_h`` (the estimated CPU
+    hours of those not made, an under-way one counted whole; None without units or a list) and
+    ``cost_leaves_out`` (what the estimates do not count, ``Study.cost_leaves_out``)."""
     from flair_lib.artifact import demo_sets
     from flair_lib.artifact.catalogue.inventory import stale_reasons
     from flair_lib.artifact.pipeline import costs
@@ -70,13 +72,17 @@ def nodes(profile: str, names: list[str]) -> list[dict]:
         used = [(a["kind"], a["key"]) for a in (doc or {}).get("artefacts", [])]
         there = sum(_present(k, key, sets) for k, key in used)
         listed = listed_artefacts(nb, P)
-        now = None if listed is None else {s: n for s in STATES if (n := sum(state(a) == s for a in listed))}
+        states = None if listed is None else [state(a) for a in listed]
+        now = None if states is None else {s: n for s in STATES if (n := states.count(s))}
+        left = None if states is None or units is None else sum(
+            costs.estimate([[a.cost]], units)["cpu_s"] for a, s in zip(listed, states, strict=True) if s != "made")
         reads = "all" if study is None or study.reads is None else ", ".join(study.reads) or "none"
         out.append({"notebook": nb, "reads": reads,
                     "cpu_h": costs.estimate(model(P), units)["cpu_s"] / 3600 if model and units else None,
                     "results": "missing" if doc is None else "stale" if stale_reasons(doc) else "current",
                     "artefacts": dict(Counter(k for k, _ in used)), "cached": there, "missing": len(used) - there,
-                    "now": now})
+                    "now": now, "left_cpu_h": None if left is None else left / 3600,
+                    "cost_leaves_out": study.cost_leaves_out if study else ""})
     return out
 
 
@@ -86,10 +92,13 @@ def render(rows: list[dict], profile: str) -> str:
              "was made from (cached now / recorded)", ""]
     for r in rows:
         cost = "cost not modelled" if r["cpu_h"] is None else f"about {r['cpu_h']:.1f} CPU-h from an empty cache"
+        if r["cpu_h"] is not None and r.get("cost_leaves_out"):
+            cost += f", leaving out {r['cost_leaves_out']}"
         made = ", ".join(f"{k} ×{n}" for k, n in sorted(r["artefacts"].items())) or "no recorded artefacts"
         lines += [f"{r['notebook']}  [results {r['results']}; {cost}]",
                   f"  reads: {r['reads']}",
                   f"  made from: {made}; {r['cached']} of {r['cached'] + r['missing']} cached"]
         if r.get("now"):
-            lines.append("  its trainings now: " + ", ".join(f"{n} {s}" for s, n in r["now"].items()))
+            left = "" if r.get("left_cpu_h") is None else f"; the rest about {r['left_cpu_h']:.1f} CPU-h"
+            lines.append("  its trainings now: " + ", ".join(f"{n} {s}" for s, n in r["now"].items()) + left)
     return "\n".join(lines)

@@ -38,7 +38,8 @@ class Study:
     changes (results made before are stale). ``timing``: key patterns of its wall-clock values (left out
     of comparisons). ``lifelong``: it reads FLAIR's lifelong runs, which several studies share, so all such
     studies run in one lane (a run is locked while it trains: in another lane they would wait for it).
-    ``expected_cost``: what its ``cost(P, expected=True)`` assumes, when it has that second estimate."""
+    ``expected_cost``: what its ``cost(P, expected=True)`` assumes, when it has that second estimate.
+    ``cost_leaves_out``: work its cost model does not count, named wherever the estimate is shown."""
 
     reads: tuple[str, ...] | None
     owns: tuple[tuple[str, str], ...] = ()
@@ -46,6 +47,7 @@ class Study:
     timing: tuple[str, ...] = ()
     lifelong: bool = False
     expected_cost: str | None = None
+    cost_leaves_out: str = ""
 
 
 @dataclass

@@ -66,11 +66,13 @@ def _airl_keys(P: Profile) -> list[str]:
 def tasks(P: Profile) -> list[Task]:
     """Each demonstration's AIRL training (the lifelong runs' new strategies too); until the IP demonstrations
     exist they wait for them."""
+    work = costs.airl(DOMAIN, P.lifelong.airl_iterations[DOMAIN])
     try:
         keys = _airl_keys(P)
     except DataFormatError:
-        return [Task(Artefact("airl", "Figure 9's AIRL strategies (IP)", waits="the IP demonstrations (make data)"))]
-    return [Task(Artefact("airl", f"Figure 9's AIRL strategy (IP demo {i})", key), _train_task,
+        return [Task(Artefact("airl", "Figure 9's AIRL strategies (IP)", waits="the IP demonstrations (make data)",
+                              cost=Counter({k: n * costs.SET_SIZE for k, n in work.items()})))]
+    return [Task(Artefact("airl", f"Figure 9's AIRL strategy (IP demo {i})", key, cost=work), _train_task,
                  {"profile": P.name, "i": i}, done=Entry("airl", key).exists()) for i, key in enumerate(keys)]
 
 
@@ -94,13 +96,13 @@ def cases_key(P: Profile, kl: str = "ours") -> str:
 def artefacts(P: Profile) -> list[Artefact]:
     """Each demonstration's AIRL strategy (the lifelong runs' new strategies too) and its cases, once per
     estimator (``KLS``); until the IP demonstrations exist they wait for them."""
-    out = pipeline_tasks.artefacts(tasks(P))
+    out, work = pipeline_tasks.artefacts(tasks(P)), _cases_cost(P)
     for kl in KLS:
         name = "Figure 9's cases (IP)" + ("" if kl == "ours" else f", by the {kl} KL")
         try:
-            out.append(Artefact("figure9_cases", name, cases_key(P, kl)))
+            out.append(Artefact("figure9_cases", name, cases_key(P, kl), cost=work))
         except DataFormatError:
-            out.append(Artefact("figure9_cases", name, waits="the IP demonstrations (make data)"))
+            out.append(Artefact("figure9_cases", name, waits="the IP demonstrations (make data)", cost=work))
     return out
 
 
@@ -148,9 +150,14 @@ def _roc(res: Result, cases: pd.DataFrame, eps: float, seed: int, prefix: str = 
 
 def cost(P: Profile) -> costs.Work:
     """An AIRL strategy per demonstration, then the cases' searches to their caps, once per estimator."""
+    airl = [costs.airl(DOMAIN, P.lifelong.airl_iterations[DOMAIN]) for _ in range(costs.SET_SIZE)]
+    return [airl, [Counter({k: n * len(KLS) for k, n in _cases_cost(P).items()})]]
+
+
+def _cases_cost(P: Profile) -> costs.Task:
+    """One estimator's cases: every demonstration's pools, each searched to the cap."""
     L = P.lifelong
-    airl = [costs.airl(DOMAIN, L.airl_iterations[DOMAIN]) for _ in range(costs.SET_SIZE)]
-    return [airl, [Counter({("candidate", DOMAIN): len(KLS) * costs.SET_SIZE * L.roc_pools * L.cap[DOMAIN]})]]
+    return Counter({("candidate", DOMAIN): costs.SET_SIZE * L.roc_pools * L.cap[DOMAIN]})
 
 
 def compute(P: Profile, kls: tuple[str, ...] = KLS) -> Result:

@@ -28,7 +28,8 @@ from flair_lib.flair.mixture import (
     search,
 )
 
-STUDY = Study(reads=CONTROL_READS, timing=("*.wall_s",))
+STUDY = Study(reads=CONTROL_READS, timing=("*.wall_s",),
+              cost_leaves_out="GPO's Gaussian process, at the paper's cap costlier than its rollouts (make bench)")
 
 DOMAIN = "inverted_pendulum"
 NAMES = {"random": "random_search", "pso": "pso", "gpo": "gpo", "cmaes": "cmaes"}
@@ -107,12 +108,12 @@ def search_key(P: Profile, name: str, s: int, d: int) -> str:
 
 def tasks(P: Profile) -> list[Task]:
     """One per search: every optimiser, seed and test (listing loads nothing)."""
-    out = []
+    out, work = [], Counter({("candidate", DOMAIN): P.mixture_optimisers.cap})  # the authors' run to it
     for name in SEARCHED:
         for s in range(P.mixture_optimisers.seeds):
             for d, (label, _, _) in enumerate(test_specs(P)):
                 key = search_key(P, name, s, d)
-                out.append(Task(Artefact("table2_search", f"Table 2: {name} seed {s}, {label}", key), _task,
+                out.append(Task(Artefact("table2_search", f"Table 2: {name} seed {s}, {label}", key, cost=work), _task,
                                 {"profile": P.name, "name": name, "s": s, "d": d},
                                 done=Entry("table2_search", key).exists()))
     return out
@@ -153,9 +154,9 @@ def prepare(P: Profile) -> None:
 
 
 def cost(P: Profile) -> costs.Work:
-    """Every search at its cap (the authors' run to it; ours may stop early), GPO's own model left out."""
-    T = P.mixture_optimisers
-    return [[Counter({("candidate", DOMAIN): T.cap}) for _ in range(len(SEARCHED) * T.seeds * (T.mixtures + T.novel))]]
+    """Every search (``tasks``) at its cap (the authors' run to it; ours may stop early), GPO's own model left
+    out."""
+    return [[t.artefact.cost for t in tasks(P)]]
 
 
 def compute(P: Profile) -> Result:

@@ -124,28 +124,43 @@ def tasks(P: Profile, domains: list[str] | None = None, batch: bool = True) -> l
     then its baselines (AIRL per arrival, MSRD and, with ``batch``, pooled AIRL at seed 0), each after that
     run: its episode count is their budget, so until it is finished their keys wait for it. Where a domain's
     demonstrations are not made yet, its runs wait for them."""
-    out = []
+    out, lf = [], P.comparison.lifelong or P.lifelong
     for d in P.comparison.domains if domains is None else domains:
         for k in range(seeds_of(P, d)):
             seed, run = comparison_seed(P, k), f"comparison: FLAIR {d} seed {k}"
             spec = lifelong_spec(P, d, seed)
+            flair = costs.lifelong_run(lf, d, P.comparison.demonstrations or costs.SET_SIZE)  # an upper bound
             try:
                 key = experiments.lifelong_checkpoint(P, spec)[0]
             except DataFormatError:  # StaleDataset too: the run raises it, naming the file
-                out.append(Task(Artefact("lifelong", run, waits=f"its demonstrations (make data PROFILE={P.name})"),
-                                _train_task, _job(P, d, seed, "lifelong")))
+                out.append(Task(Artefact("lifelong", run, waits=f"its demonstrations (make data PROFILE={P.name})",
+                                         cost=flair), _train_task, _job(P, d, seed, "lifelong")))
                 continue
             finished = experiments.lifelong_finished(P, spec)
-            out.append(Task(Artefact("lifelong", run, key), _train_task, _job(P, d, seed, "lifelong"), done=finished))
+            out.append(Task(Artefact("lifelong", run, key, cost=flair), _train_task, _job(P, d, seed, "lifelong"),
+                            done=finished))
             learner = _learner(P, d, seed, progress=False) if finished else None
             arrivals = len(learner.demos) if finished else experiments.arrivals(P, spec)
+            episodes = (flair_episodes(learner) if finished
+                        else round(costs.flair_episodes(flair, lf, d, P.learning.episodes)))
             for w in _baselines_of(P, seed, arrivals, batch):
                 name = f"comparison: {w}, {d} seed {k}"
                 key = None if learner is None else _baseline_key(P, d, seed, w, learner)
-                art = Artefact("baseline", name, key, waits="" if key else run)
+                art = Artefact("baseline", name, key, waits="" if key else run,
+                               cost=_baseline_cost(P, d, w, episodes, arrivals))
                 done = key is not None and _made(key)
                 out.append(Task(art, _train_task, _job(P, d, seed, w), done=done, after=(run,)))
     return out
+
+
+def _baseline_cost(P: Profile, domain: str, which: str, episodes: int, arrivals: int) -> costs.Task:
+    """A baseline's AIRL iterations at FLAIR's ``episodes`` (``_settings``): AIRL per arrival, MSRD over all
+    (an MSRD iteration over n strategies counts as n AIRL ones), pooled AIRL for all of them."""
+    e = P.learning.episodes
+    if which == "airl_batch":
+        return costs.airl(domain, baselines.matched_iterations(episodes, 1, e))
+    its = baselines.matched_iterations(episodes, arrivals, e)
+    return costs.airl(domain, its * (arrivals if which == "msrd" else 1))
 
 
 def _job(P: Profile, domain: str, seed: int, which: str) -> dict:

@@ -115,15 +115,15 @@ def tasks(P: Profile, runs: list[str] | None = None) -> list[Task]:
             try:
                 key = experiments.lifelong_checkpoint(P, r.spec(bcd))[0]
             except DataFormatError:  # StaleDataset too: the run raises it, naming the file
-                out.append(Task(Artefact("lifelong", name, waits=f"its demonstrations (make data PROFILE={P.name})"),
-                                _task, job))
+                out.append(Task(Artefact("lifelong", name, waits=f"its demonstrations (make data PROFILE={P.name})",
+                                         cost=_run_cost(P, r)), _task, job))
                 continue
-            out.append(Task(Artefact("lifelong", name, key), _task, job,
+            out.append(Task(Artefact("lifelong", name, key, cost=_run_cost(P, r)), _task, job,
                             done=experiments.lifelong_finished(P, r.spec(bcd))))
     for bcd, arm in ARMS.items():
         name = f"Table 6's known-weights check (IP), {arm}"
         key = known_weights_key(P, IP, bcd)
-        out.append(Task(Artefact("table6_known_weights", name, key), _task,
+        out.append(Task(Artefact("table6_known_weights", name, key, cost=_check_cost(P)), _task,
                         {"profile": P.name, "bcd": bcd, "run": None}, done=Entry("table6_known_weights", key).exists()))
     return out
 
@@ -222,12 +222,19 @@ def prepare(P: Profile, runs: list[str]) -> None:
     pipeline_tasks.run(tasks(P, runs), "Table 6 trainings", P.comparison.parallel)
 
 
+def _run_cost(P: Profile, r: Run) -> costs.Task:
+    return costs.lifelong_run(P.lifelong, r.domain, P.lifelong.max_demos or costs.SET_SIZE)
+
+
+def _check_cost(P: Profile) -> costs.Task:  # an MSRD iteration over k strategies counts as k AIRL iterations
+    return costs.airl(IP, P.lifelong.check_iterations * P.demos.scalability_base)
+
+
 def cost(P: Profile) -> costs.Work:
-    """The profile's runs in both arms, and the known-weights check's MSRD once per arm."""
-    L = P.lifelong
-    runs = [costs.lifelong_run(L, r.domain, L.max_demos or costs.SET_SIZE) for r in RUNS if r.short in L.table6_runs]
-    check = [costs.airl(IP, L.check_iterations * P.demos.scalability_base) for _ in range(2)]
-    return [runs * 2 + check]
+    """The profile's runs in both arms, and the known-weights check's MSRD once per arm (the costs ``tasks``
+    gives each, without reading the cache)."""
+    runs = [_run_cost(P, r) for r in RUNS if r.short in P.lifelong.table6_runs]
+    return [runs * 2 + [_check_cost(P)] * 2]
 
 
 def compute(P: Profile, runs: list[str] | None = None) -> Result:

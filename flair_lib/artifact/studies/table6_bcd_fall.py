@@ -73,8 +73,9 @@ def tasks(P: Profile, arms=None, budgets=None) -> list[Task]:
     for arm, n, label in [("without_bcd", 0, "untrained")] + [(a, n, a) for n in budgets for a in arms]:
         name = f"Table 6's fall probe (IP): {label}, {n} iterations"
         key = arm_key(P, arm, n)
-        out.append(Task(Artefact("table6_fall", name, key), _task, {"profile": P.name, "arm": arm, "iterations": n},
-                        done=Entry("table6_fall", key).exists()))
+        work = costs.airl(IP, n * P.demos.scalability_base)  # an MSRD iteration over k strategies: k AIRL ones
+        out.append(Task(Artefact("table6_fall", name, key, cost=work), _task,
+                        {"profile": P.name, "arm": arm, "iterations": n}, done=Entry("table6_fall", key).exists()))
     return out
 
 
@@ -122,8 +123,9 @@ def prepare(P: Profile, arms, budgets) -> None:
 
 
 def cost(P: Profile) -> costs.Work:
-    """The known-weights check's MSRD once per arm (IP, its strategies), side by side."""
-    return [[costs.airl(IP, P.lifelong.check_iterations * P.demos.scalability_base) for _ in ARMS]]
+    """The known-weights check's MSRD once per arm (IP, its strategies), side by side: the costs ``tasks`` gives
+    each (the untrained skills cost none)."""
+    return [[t.artefact.cost for t in tasks(P)]]
 
 
 def compute(P: Profile, arms=None, iterations=None) -> Result:
