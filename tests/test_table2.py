@@ -72,8 +72,8 @@ def test_a_search_is_keyed_by_its_inputs_keys_without_loading_them(monkeypatch):
     P = get_profile("smoke")
     monkeypatch.setattr(study, "inputs", lambda P: pytest.fail("a key must not load the pool or the tests"))
     keys = [t.artefact.key for t in study.tasks(P)]
-    assert len(set(keys)) == len(keys) == len(study.SEARCHED) * len(study.test_specs(P))
-    assert [label for label, _, _ in study.test_specs(P)] == ["mixture 1", "skill 2 (outside the pool)"]
+    assert len(set(keys)) == len(keys) == len(study.SEARCHED) * len(study.search_tests(P))
+    assert [label for label, _, _ in study.search_tests(P)] == ["mixture 1", "skill 2 (outside the pool)"]
     # other skills (their training), another recording of the tests' set, another seed: other keys
     more = replace(P, demos=replace(P.demos, skill_iterations={k: v + 1 for k, v in P.demos.skill_iterations.items()}))
     recorded = replace(P, demos=replace(P.demos, scalability_trajectories=P.demos.scalability_trajectories + 1))

@@ -51,7 +51,7 @@ def bootstrap_ci(vals: np.ndarray, resamples: int, seed: int) -> list[float]:
 SEARCH_VERSION = declare_kind("table2_search", 2)  # 2: GPO keeps its model through a batch (mixture.GPO; issue 43)
 
 
-def test_specs(P: Profile) -> list[tuple[str, str, int]]:
+def search_tests(P: Profile) -> list[tuple[str, str, int]]:
     """The tests, without loading anything, as ``(label, set, index)``: the first ``mixtures`` mixtures of the
     scalability set (true weights known), then ``novel`` skills outside the pool, from our DIAYN set."""
     T, base = P.mixture_optimisers, P.demos.scalability_base
@@ -67,7 +67,7 @@ def _inputs(profile: str, keys: tuple[str, ...]):
     sk = demo_sets.train_or_load_skills(DOMAIN, P, progress=False)
     sets = {w: demo_sets.load(DOMAIN, w, P) for w in ("diayn", "scalability")}
     tests = [(label, sets[w].pooled_states(i), np.asarray(sets[w].mixture_weights)[i] if w == "scalability" else None)
-             for label, w, i in test_specs(P)]
+             for label, w, i in search_tests(P)]
     return sk.policies[:P.demos.scalability_base], tests
 
 
@@ -77,7 +77,7 @@ def _input_keys(P: Profile) -> tuple[str, ...]:
 
 
 def inputs(P: Profile):
-    """The pool (the scalability set's base skills) and the tests (``test_specs``), ``(label, states (n, d),
+    """The pool (the scalability set's base skills) and the tests (``search_tests``), ``(label, states (n, d),
     true weights (K,) or None)``."""
     return _inputs(P.name, _input_keys(P))
 
@@ -94,11 +94,11 @@ def _seeds(P: Profile, name: str, s: int, d: int) -> tuple[int, int]:
 
 
 def search_key(P: Profile, name: str, s: int, d: int) -> str:
-    """The key of optimiser ``name``'s search ``s`` on test ``d`` (``test_specs``): the search settings, its
+    """The key of optimiser ``name``'s search ``s`` on test ``d`` (``search_tests``): the search settings, its
     two seeds, the test, and the keys of what it is made from (the pool's skills and their selection, the
     test's set); computed without loading any of them."""
     T = P.mixture_optimisers
-    label, which, _ = test_specs(P)[d]
+    label, which, _ = search_tests(P)[d]
     return artefact_key("table2_search", SEARCH_VERSION,
                         {"domain": DOMAIN, "optimiser": name, "search": _config(P, name), "test": label,
                          "pool": P.demos.scalability_base, "rollouts": T.rollouts,
@@ -111,7 +111,7 @@ def tasks(P: Profile) -> list[Task]:
     out, work = [], Counter({("candidate", DOMAIN): P.mixture_optimisers.cap})  # the authors' run to it
     for name in SEARCHED:
         for s in range(P.mixture_optimisers.seeds):
-            for d, (label, _, _) in enumerate(test_specs(P)):
+            for d, (label, _, _) in enumerate(search_tests(P)):
                 key = search_key(P, name, s, d)
                 out.append(Task(Artefact("table2_search", f"Table 2: {name} seed {s}, {label}", key, cost=work), _task,
                                 {"profile": P.name, "name": name, "s": s, "d": d},
