@@ -48,7 +48,7 @@ def nodes(profile: str, names: list[str]) -> list[dict]:
     """One row per notebook of ``names``: ``notebook``, ``reads``, ``cpu_h`` (estimated, None without a cost
     model or units), ``results`` (current / stale / missing), ``artefacts`` (kind -> count recorded),
     ``cached`` and ``missing`` (how many of those the cache holds now), ``now`` (state -> how many of the
-    artefacts the study lists at this profile; None where it lists none) and ``left_cpu_h`` (the estimated CPU
+    artefacts the study lists at this profile; None where it lists none), ``left_cpu_h`` (the estimated CPU
     hours of those not made, an under-way one counted whole; None without units or a list) and
     ``cost_leaves_out`` (what the estimates do not count, ``Study.cost_leaves_out``)."""
     from flair_lib.artifact import demo_sets
@@ -99,6 +99,7 @@ def render(rows: list[dict], profile: str) -> str:
                   f"  reads: {r['reads']}",
                   f"  made from: {made}; {r['cached']} of {r['cached'] + r['missing']} cached"]
         if r.get("now"):
-            left = "" if r.get("left_cpu_h") is None else f"; the rest about {r['left_cpu_h']:.1f} CPU-h"
+            left = ("" if r.get("left_cpu_h") is None or set(r["now"]) == {"made"}
+                    else f"; the rest about {r['left_cpu_h']:.1f} CPU-h")
             lines.append("  its trainings now: " + ", ".join(f"{n} {s}" for s, n in r["now"].items()) + left)
     return "\n".join(lines)
