@@ -121,3 +121,24 @@ def test_a_build_that_has_not_checkpointed_yet_is_not_an_item(machine, monkeypat
     monkeypatch.setattr(inventory, "artefacts",
                         lambda p: listed(p) + [{"kind": "expert", "name": "x", "key": "0" * 24, "where": ""}])
     assert not any("0" * 24 in u for u in carry.pack(SMOKE)["units"])
+
+
+def test_a_carried_item_whose_key_the_code_no_longer_makes_is_left_and_said(machine, monkeypatch, capsys):
+    """A carry packed before a re-key restores only what the code still names; the rest stays in the carry."""
+    from flair_lib.artifact.catalogue import inventory
+
+    tmp, expert, skills, run = machine
+    carry.pack(SMOKE)
+    listed = inventory.artefacts
+    monkeypatch.setattr(inventory, "artefacts",  # the expert's key has changed since the pack
+                        lambda p: [r for r in listed(p) if r["key"] != expert.key])
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp / "new_machine"))
+    skipped = []
+    assert sorted(carry.unpack(SMOKE, skipped)) == sorted([f"skills/{skills.key}.work", f"lifelong/{RUN}.pt",
+                                                           f"lifelong/{RUN}.pt.sha256"])
+    assert skipped == [f"expert/{expert.key}"] and not Entry("expert", expert.key).exists()
+    monkeypatch.setenv("FLAIR_CACHE", str(tmp / "third_machine"))
+    cli._unpack("smoke", quiet=True)
+    err = capsys.readouterr().err
+    assert "restored 3 items" in err and f"left 1 item whose key the code no longer makes (e.g. expert/{expert.key})" \
+        in err

@@ -332,10 +332,15 @@ def _unpack(profile: str, quiet: bool = True) -> None:
     from flair_lib.artifact.catalogue.carry import unpack
     from flair_lib.artifact.profiles import get_profile
 
-    copied = unpack(get_profile(profile))
+    skipped: list[str] = []
+    copied = unpack(get_profile(profile), skipped)
     if copied or not quiet:
         print(f"carry/{profile}: restored {len(copied)} items (entries, sets, checkpoints) into the cache",
               file=sys.stderr)
+    if skipped:
+        n = len(skipped)
+        print(f"carry/{profile}: left {n} item{'s' * (n != 1)} whose key the code no longer makes (e.g. {skipped[0]}); "
+              f"`flair cache pack --profile {profile}` writes the carry afresh", file=sys.stderr)
 
 
 # commands that make a profile's artefacts start from what carry/<profile>/ holds

@@ -50,22 +50,15 @@ def units(P: Profile) -> tuple[list[Path], dict[str, str]]:
     Candidates: every entry the inventory names, made (its folder) or half built (its ``.work`` checkpoint
     folder), the profile's demonstration sets held in the cache, and every lifelong run's checkpoint with its
     sidecar. Each is carried when it holds at most ``MAX_UNIT_BYTES``, else left out."""
-    from flair_lib.artifact.catalogue.inventory import artefacts
-
     root, found = cache_dir(), []
-    for r in artefacts(P):
-        if r["key"] is None:
-            continue
-        if r["kind"] == "lifelong":
-            pt = root / "lifelong" / f"{r['key']}.pt"
-            found += [[p for p in (pt, pt.with_name(pt.name + ".sha256")) if p.exists()]]
-        elif r["kind"].startswith("set-"):
-            p = Path(r["where"]) if Path(r["where"]).is_absolute() else repo_root() / r["where"]
-            found += [[p]] if p.exists() and p.is_relative_to(root) else []  # else not made, or under data/
-        else:
-            p = root / r["kind"] / r["key"]
-            work = p.with_name(r["key"] + ".work")
-            found += [[p]] if (p / "meta.json").exists() else [[work]] if work.is_dir() else []
+    for kind, places in _candidates(P):
+        if kind == "lifelong":  # the checkpoint and its sidecar
+            found += [[p for p in places if p.exists()]]
+        elif kind.startswith("set-"):
+            found += [places] if places[0].exists() else []
+        else:  # the entry, else its build's checkpoint folder
+            entry, work = places
+            found += [[entry]] if (entry / "meta.json").exists() else [[work]] if work.is_dir() else []
     out, left = [], {}
     for group in (g for g in found if g):  # a checkpoint travels with its sidecar or not at all
         rels = [p.relative_to(root) for p in group]
@@ -78,6 +71,37 @@ def units(P: Profile) -> tuple[list[Path], dict[str, str]]:
         else:
             out += rels
     return out, left
+
+
+def _candidates(P: Profile) -> list[tuple[str, list[Path]]]:
+    """Every place in the cache where an artefact the inventory names for ``P`` lives, made or not, as
+    ``(kind, [paths])``: a lifelong run's checkpoint and sidecar, a set held in the cache, an entry and its
+    ``.work`` folder."""
+    from flair_lib.artifact.catalogue.inventory import artefacts
+
+    root, out = cache_dir(), []
+    for r in artefacts(P):
+        if r["key"] is None:
+            continue
+        if r["kind"] == "lifelong":
+            pt = root / "lifelong" / f"{r['key']}.pt"
+            out.append(("lifelong", [pt, pt.with_name(pt.name + ".sha256")]))
+        elif r["kind"].startswith("set-"):
+            p = Path(r["where"]) if Path(r["where"]).is_absolute() else repo_root() / r["where"]
+            if p.is_relative_to(root):  # else under data/, committed
+                out.append((r["kind"], [p]))
+        else:
+            p = root / r["kind"] / r["key"]
+            out.append((r["kind"], [p, p.with_name(r["key"] + ".work")]))
+    return out
+
+
+def unnamed(P: Profile, m: dict) -> list[str]:
+    """The units of manifest ``m`` that no artefact the code lists for ``P`` lives at (a carry packed before
+    their keys changed): restoring them would only fill the cache with entries nothing reads."""
+    root = cache_dir()
+    named = {str(p.relative_to(root)) for _, places in _candidates(P) for p in places}
+    return [u for u in m["units"] if u not in named]
 
 
 def _files(root: Path, rel: Path) -> list[Path]:
@@ -150,10 +174,11 @@ def read_manifest(P: Profile) -> dict | None:
     return m
 
 
-def unpack(P: Profile) -> list[str]:
+def unpack(P: Profile, skipped: list[str] | None = None) -> list[str]:
     """Copy each carried unit into the cache where the cache has nothing at its place (a unit the cache
-    already has, made or further along, is left as it is). Every file is checked against the manifest
-    before anything is copied. Returns the units copied."""
+    already has, made or further along, is left as it is, and so is one the code no longer names:
+    ``unnamed``, appended to ``skipped`` when given). Every file is checked against the manifest before anything
+    is copied. Returns the units copied."""
     m = read_manifest(P)
     if m is None:
         return []
@@ -164,9 +189,13 @@ def unpack(P: Profile) -> list[str]:
             raise CarryError(f"{src / MANIFEST}: file {rel!r}: expected a regular file in {src}, found none")
         if sha256_file(f) != sha:
             raise CarryError(f"{f}: its sha256 does not match {MANIFEST} (field 'files.{rel}')")
+    absent = [u for u in m["units"] if not _present(root, Path(u))]
+    stale = set(unnamed(P, {"units": absent})) if absent else set()  # listing the inventory only when needed
+    if skipped is not None:
+        skipped += [u for u in absent if u in stale]
     copied = []
-    for unit in m["units"]:
-        if _present(root, Path(unit)):
+    for unit in absent:
+        if unit in stale:
             continue
         # built beside its place, then moved there in one rename: a reader never sees an entry half copied
         dest, rels = root / unit, [r for r in m["files"] if r == unit or Path(r).is_relative_to(unit)]
