@@ -41,7 +41,8 @@ def test_a_study_shows_what_it_reads_costs_and_how_much_of_what_it_was_made_from
     T = get_profile("smoke").mixture_optimisers
     searches = len(listed_artefacts("table2_mixture_optimisers", get_profile("smoke")))
     assert row["left_cpu_h"] == pytest.approx(searches * T.cap * 0.01 / 3600) and searches == row["now"]["to make"]
-    assert "leaving out GPO's Gaussian process" in text and "; the rest about 0.0 CPU-h" in text
+    assert "leaving out GPO's Gaussian process" in text
+    assert "; the rest about 0.0 CPU-h and what the estimate leaves out" in text
     done = graph.render([{**row, "now": {"made": searches}, "left_cpu_h": 0.0}], "smoke")
     assert f"its trainings now: {searches} made\n" in done + "\n" and "the rest" not in done  # nothing left to say
     assert "table1_user_study  [results missing; cost not modelled]" in text

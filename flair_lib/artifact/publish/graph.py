@@ -100,6 +100,7 @@ def render(rows: list[dict], profile: str) -> str:
                   f"  made from: {made}; {r['cached']} of {r['cached'] + r['missing']} cached"]
         if r.get("now"):
             left = ("" if r.get("left_cpu_h") is None or set(r["now"]) == {"made"}
-                    else f"; the rest about {r['left_cpu_h']:.1f} CPU-h")
+                    else f"; the rest about {r['left_cpu_h']:.1f} CPU-h"
+                    + (" and what the estimate leaves out" if r.get("cost_leaves_out") else ""))
             lines.append("  its trainings now: " + ", ".join(f"{n} {s}" for s, n in r["now"].items()) + left)
     return "\n".join(lines)
