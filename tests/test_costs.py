@@ -142,10 +142,12 @@ def test_what_a_study_lists_costs_what_its_cost_model_counts(notebook, tmp_path,
 
 
 def test_a_baselines_listed_cost_is_the_iterations_table4_gives_it():
-    from flair_lib.artifact.studies import table4_policy_metrics as t4
-
     P = get_profile("quick")
     (flair,), stage = costs.comparison(replace(P, comparison=replace(P.comparison, seeds=1)), IP, batch=True)
-    episodes, n = round(costs.flair_episodes(flair, P.comparison.lifelong, IP, P.learning.episodes)), 5
-    assert [t4._baseline_cost(P, IP, w, episodes, n) for w in ("airl_0", "airl_4", "msrd", "airl_batch")] == \
-        [stage[0], stage[4], stage[5], stage[6]]
+    e, n = P.learning.episodes, P.comparison.demonstrations
+    episodes = round(costs.flair_episodes(flair, P.comparison.lifelong, IP, e))
+    assert [costs.baseline(IP, w, episodes, n, e) for w in ("airl_0", f"airl_{n - 1}", "msrd", "airl_batch")] == \
+        [stage[0], stage[n - 1], stage[n], stage[n + 1]]
+    its = baselines.matched_iterations(episodes, n, e)  # what Table 4's _settings trains each for
+    assert [t[("airl", IP)] for t in (stage[0], stage[n], stage[n + 1])] == \
+        [its, its * n, baselines.matched_iterations(episodes, 1, e)]

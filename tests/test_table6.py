@@ -93,7 +93,8 @@ def test_the_checks_keys_name_their_inputs_keys_without_loading_them(monkeypatch
     for mod in (study, fall):
         monkeypatch.setattr(mod, "check_inputs", lambda P, domain: pytest.fail("a key must not load the inputs"))
     listed = [t.artefact for t in study.tasks(P) + fall.tasks(P) if t.artefact.kind != "lifelong"]
-    assert all(a.key and not a.waits for a in listed) and len({a.key for a in listed}) == len(listed) == 2 + 8
+    assert all(a.key and not a.waits for a in listed)
+    assert len({a.key for a in listed}) == len(listed) == len(study.ARMS) + len(fall.ARMS) + 1  # + untrained
 
     def keys(Q):
         return {study.known_weights_key(Q, DOMAIN, True), fall.arm_key(Q, "with_bcd", 3)}

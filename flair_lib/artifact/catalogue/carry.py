@@ -96,12 +96,12 @@ def _candidates(P: Profile) -> list[tuple[str, list[Path]]]:
     return out
 
 
-def unnamed(P: Profile, m: dict) -> list[str]:
-    """The units of manifest ``m`` that no artefact the code lists for ``P`` lives at (a carry packed before
+def unnamed(P: Profile, units: list[str]) -> list[str]:
+    """Those of the carried ``units`` that no artefact the code lists for ``P`` lives at (a carry packed before
     their keys changed): restoring them would only fill the cache with entries nothing reads."""
     root = cache_dir()
     named = {str(p.relative_to(root)) for _, places in _candidates(P) for p in places}
-    return [u for u in m["units"] if u not in named]
+    return [u for u in units if u not in named]
 
 
 def _files(root: Path, rel: Path) -> list[Path]:
@@ -190,7 +190,7 @@ def unpack(P: Profile, skipped: list[str] | None = None) -> list[str]:
         if sha256_file(f) != sha:
             raise CarryError(f"{f}: its sha256 does not match {MANIFEST} (field 'files.{rel}')")
     absent = [u for u in m["units"] if not _present(root, Path(u))]
-    stale = set(unnamed(P, {"units": absent})) if absent else set()  # listing the inventory only when needed
+    stale = set(unnamed(P, absent)) if absent else set()  # listing the inventory only when needed
     if skipped is not None:
         skipped += [u for u in absent if u in stale]
     copied = []

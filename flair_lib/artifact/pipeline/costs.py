@@ -58,16 +58,26 @@ def comparison(P: Profile, domain: str, batch: bool) -> Work:
     """FLAIR, then the baselines at its episodes: an AIRL per demonstration and MSRD over all of them,
     each for episodes / (n x Learning.episodes) iterations (times n strategies for MSRD), and with
     ``batch`` AIRL on all demonstrations pooled for all of FLAIR's episodes."""
-    from flair_lib.flair.baselines import matched_iterations
-
     C, lf = P.comparison, P.comparison.lifelong or P.lifelong
     n, e = C.demonstrations or SET_SIZE, P.learning.episodes
     seeds = C.seeds if domain in C.seed_domains else 1
     flair = lifelong_run(lf, domain, n)
     episodes = round(flair_episodes(flair, lf, domain, e))
-    its, pooled = matched_iterations(episodes, n, e), matched_iterations(episodes, 1, e)
-    per_seed = [airl(domain, its) for _ in range(n)] + [airl(domain, its * n)]  # AIRL each, MSRD over n
-    return [[flair] * seeds, per_seed * seeds + ([airl(domain, pooled)] if batch else [])]
+    per_seed = [baseline(domain, f"airl_{i}", episodes, n, e) for i in range(n)] + [baseline(domain, "msrd",
+                                                                                            episodes, n, e)]
+    return [[flair] * seeds, per_seed * seeds + ([baseline(domain, "airl_batch", episodes, n, e)] if batch else [])]
+
+
+def baseline(domain: str, which: str, episodes: int, n: int, episodes_per_iteration: int) -> Task:
+    """One comparison baseline at FLAIR's ``episodes`` over ``n`` demonstrations: ``airl_<i>`` (its share),
+    ``msrd`` (the same iterations over n strategies, each counted as n AIRL ones) or ``airl_batch`` (all of
+    them, pooled)."""
+    from flair_lib.flair.baselines import matched_iterations
+
+    if which == "airl_batch":
+        return airl(domain, matched_iterations(episodes, 1, episodes_per_iteration))
+    its = matched_iterations(episodes, n, episodes_per_iteration)
+    return airl(domain, its * (n if which == "msrd" else 1))
 
 
 def merge(works: list[Work]) -> Work:

@@ -74,8 +74,9 @@ def nodes(profile: str, names: list[str]) -> list[dict]:
         listed = listed_artefacts(nb, P)
         states = None if listed is None else [state(a) for a in listed]
         now = None if states is None else {s: n for s in STATES if (n := states.count(s))}
-        left = None if states is None or units is None else sum(
-            costs.estimate([[a.cost]], units)["cpu_s"] for a, s in zip(listed, states, strict=True) if s != "made")
+        rest = None if states is None else sum((a.cost for a, s in zip(listed, states, strict=True) if s != "made"),
+                                                Counter())
+        left = None if rest is None or units is None else costs.estimate([[rest]], units)["cpu_s"]
         reads = "all" if study is None or study.reads is None else ", ".join(study.reads) or "none"
         out.append({"notebook": nb, "reads": reads,
                     "cpu_h": costs.estimate(model(P), units)["cpu_s"] / 3600 if model and units else None,

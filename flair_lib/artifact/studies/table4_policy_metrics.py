@@ -147,20 +147,10 @@ def tasks(P: Profile, domains: list[str] | None = None, batch: bool = True) -> l
                 name = f"comparison: {w}, {d} seed {k}"
                 key = None if learner is None else _baseline_key(P, d, seed, w, learner)
                 art = Artefact("baseline", name, key, waits="" if key else run,
-                               cost=_baseline_cost(P, d, w, episodes, arrivals))
+                               cost=costs.baseline(d, w, episodes, arrivals, P.learning.episodes))
                 done = key is not None and _made(key)
                 out.append(Task(art, _train_task, _job(P, d, seed, w), done=done, after=(run,)))
     return out
-
-
-def _baseline_cost(P: Profile, domain: str, which: str, episodes: int, arrivals: int) -> costs.Task:
-    """A baseline's AIRL iterations at FLAIR's ``episodes`` (``_settings``): AIRL per arrival, MSRD over all
-    (an MSRD iteration over n strategies counts as n AIRL ones), pooled AIRL for all of them."""
-    e = P.learning.episodes
-    if which == "airl_batch":
-        return costs.airl(domain, baselines.matched_iterations(episodes, 1, e))
-    its = baselines.matched_iterations(episodes, arrivals, e)
-    return costs.airl(domain, its * (arrivals if which == "msrd" else 1))
 
 
 def _job(P: Profile, domain: str, seed: int, which: str) -> dict:
