@@ -225,6 +225,26 @@ def test_a_field_only_table6_reads_leaves_the_other_readers_of_its_section_curre
             assert same == (nb not in readers), (section, name, nb)
 
 
+def test_a_keyed_field_leaves_settings_current_and_changes_its_domains_keys_only():
+    """Bipedal Walker's diversity weight enters its skills' key: an IP result stays current, and a BW
+    result is stale through its set's key, not through the settings every demos reader records."""
+    from dataclasses import replace
+
+    from flair_lib.artifact import demo_sets, profiles
+    from flair_lib.artifact.catalogue import studies
+
+    P = profiles.get_profile("quick")
+    settings = P.to_dict()
+    for section, name in profiles.KEYED_FIELDS:
+        changed = {**settings, section: {**settings[section], name: {"bipedal_walker": "another value"}}}
+        for nb in ("demonstrations", "table4_policy_metrics", "figure8_scalability"):
+            assert studies.settings_read_by(nb, changed) == studies.settings_read_by(nb, settings), (name, nb)
+    other = replace(P, demos=replace(P.demos, diversity_weight={**P.demos.diversity_weight, "bipedal_walker": 1.0}))
+    for domain in demo_sets.CONTROL_DOMAINS:
+        moved = demo_sets.set_key(domain, "diayn", P) != demo_sets.set_key(domain, "diayn", other)
+        assert moved == (domain == "bipedal_walker"), domain
+
+
 def test_claims_json_has_a_stale_field(tmp_path, monkeypatch, capsys):
     import json
 

@@ -78,7 +78,7 @@ def test_failing_trajectories_are_re_rolled_from_their_own_skill():
     plain = diayn.record_demonstrations(sk, trajectories=4, seed=0, name="d", horizon=50)
     bar = float(np.median(plain.returns))
     ds = diayn.record_demonstrations(sk, trajectories=4, seed=0, name="d", horizon=50,
-                                     succeeded=lambda r: r >= bar, retry_rounds=30)
+                                     succeeded=lambda r: r.sum(axis=1) >= bar, retry_rounds=30)
     kept = plain.returns >= bar
     # passing trajectories stay where they were; failing ones are replaced by passing ones
     np.testing.assert_array_equal(ds.observations[kept], plain.observations[kept])
@@ -94,8 +94,39 @@ def test_failing_trajectories_are_re_rolled_from_their_own_skill():
     assert (lp[:, swapped].argmax(0).numpy() == ds.demo_index[swapped]).all()
     # without a failure the arrays are the plain recording's
     same = diayn.record_demonstrations(sk, trajectories=4, seed=0, name="d", horizon=50,
-                                       succeeded=lambda r: np.ones_like(r, bool), retry_rounds=30)
+                                       succeeded=lambda r: np.ones(len(r), bool), retry_rounds=30)
     np.testing.assert_array_equal(same.observations, plain.observations)
+
+
+def test_a_trajectory_holding_the_fall_reward_fails_whatever_its_return():
+    """Bipedal Walker's recording rule: a walker that fell late can still score above the return
+    threshold, and fails by its -100 step; domains without a fall judge the return alone."""
+    from flair_lib.artifact import demo_sets
+    from flair_lib.artifact.profiles import get_profile
+
+    P = get_profile("smoke")
+    rewards = np.full((4, 10), 100.0)  # returns against a random -100,000 and an expert 1,000
+    rewards[1, 9] = -100.0  # fell at the last step: normalised 0.998
+    rewards[2] = -100.0  # fell throughout: 0.980
+    rewards[3] = -1000.0  # never the fall reward, too low a return: 0.891
+    bw = demo_sets.recording_rule("bipedal_walker", P, rnd=-1e5, exp_ret=1e3)  # threshold 0.99
+    ll = demo_sets.recording_rule("lunar_lander", P, rnd=-1e5, exp_ret=1e3)  # 0.9, no fall reward
+    assert bw(rewards).tolist() == [True, False, False, False]
+    assert ll(rewards).tolist() == [True, True, True, False]
+    assert P.demos.fall_reward["lunar_lander"] is None and P.demos.fall_reward["bipedal_walker"] == -100.0
+
+
+def test_only_a_domain_with_a_fall_records_its_rule_in_its_set_key():
+    from dataclasses import replace
+
+    from flair_lib.artifact import demo_sets
+    from flair_lib.artifact.profiles import get_profile
+
+    P = get_profile("smoke")
+    other = replace(P, demos=replace(P.demos, fall_reward={**P.demos.fall_reward, "bipedal_walker": -50.0}))
+    assert demo_sets.set_key("bipedal_walker", "diayn", P) != demo_sets.set_key("bipedal_walker", "diayn", other)
+    for domain in ("inverted_pendulum", "lunar_lander"):
+        assert demo_sets.set_key(domain, "diayn", P) == demo_sets.set_key(domain, "diayn", other)
 
 
 def test_the_test_set_starts_from_the_untrained_policy_of_a_run_from_scratch():

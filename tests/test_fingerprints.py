@@ -125,7 +125,7 @@ def test_skills_and_the_sets_recorded_from_them():
                "snapshots": {str(j): p.state_dict() for j, p in enumerate(sk.snapshots)}}
     check("skills", diayn.SKILLS_VERSION, cache.tensors_sha256(tensors))
     sets = {"diayn": diayn.record_demonstrations(sk, 2, seed=0, name="d", horizon=50,
-                                                 succeeded=lambda r: r >= r.mean(), retry_rounds=2),
+                                                 succeeded=lambda r: r.sum(1) >= r.sum(1).mean(), retry_rounds=2),
             "test_set": diayn.record_test_set(sk, 1, seed=0, name="t", horizon=50),
             "scalability": diayn.record_scalability_set(sk, 2, 2, 1, seed=0, name="s", horizon=50)}
     for which, ds in sets.items():

@@ -136,14 +136,14 @@ def _cmd_notebooks_run(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    import inspect
     import tempfile
 
-    from flair_lib.artifact.catalogue.studies import STUDIES, study
+    from flair_lib.artifact.catalogue.studies import STUDIES
+    from flair_lib.artifact.notebook import UnknownParameter, start
     from flair_lib.artifact.pipeline.names import check_names
     from flair_lib.artifact.profiles import get_profile
     from flair_lib.artifact.publish.notebooks import toc_notebooks
-    from flair_lib.artifact.results import Run, diff_values, load_results
+    from flair_lib.artifact.results import diff_values, load_results
 
     names = [n for n in toc_notebooks() if n in STUDIES] if args.all else list(args.notebook)  # book order
     if not names:
@@ -157,15 +157,11 @@ def _cmd_run(args) -> int:
         return lanes.run_lanes(lambda lane: [sys.executable, "-m", "flair_lib", "run", *lane, "--profile",
                                              args.profile, *extra], names, args.jobs)
     for name in names:
-        mod = study(name)
-        accepted = list(inspect.signature(mod.compute).parameters)[1:]
-        if unknown := sorted(set(params) - set(accepted)):
-            raise SystemExit(f"error: --set {', '.join(unknown)}: {name} takes no such parameter "
-                             f"(it takes: {', '.join(accepted) or 'none'})")
         with tempfile.TemporaryDirectory(prefix="flair-run-") as tmp:
-            run = Run(name, P, root=Path(tmp) if args.compare else None, execution="flair run")
-            res = mod.compute(P, **params)
-            run.log_values(res.values)
+            try:
+                run, res = start(name, P, params, root=Path(tmp) if args.compare else None, execution="flair run")
+            except UnknownParameter as e:
+                raise SystemExit(f"error: --set {e}") from None
             path = run.save()
             if not args.compare:
                 print(f"wrote {path}")

@@ -17,6 +17,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from flair_lib.artifact.profiles import Profile
@@ -82,7 +83,10 @@ def set_key(domain: str, which: str, P: Profile) -> str:
     """The artefact key of a set: its declared version, what it records, how its skills were
     selected, and the key of those skills."""
     d = P.demos
-    recorded = {"diayn": {"trajectories": d.trajectories, "retry_rounds": d.retry_rounds},
+    diayn = {"trajectories": d.trajectories, "retry_rounds": d.retry_rounds}
+    if d.fall_reward[domain] is not None:  # only where the domain has a fall: the other sets keep their keys
+        diayn["fall_reward"] = d.fall_reward[domain]
+    recorded = {"diayn": diayn,
                 "test_set": {"trajectories_per_policy": d.test_trajectories},
                 "scalability": {"base": d.scalability_base, "mixtures": d.scalability_mixtures,
                                 "trajectories": d.scalability_trajectories}}[which]
@@ -157,14 +161,24 @@ def train_or_load_skills(domain: str, P: Profile, progress: bool = True) -> demo
     return sk
 
 
+def recording_rule(domain: str, P: Profile, rnd: float, exp_ret: float):
+    """Whether each recorded trajectory succeeded, from its per-step rewards ``(n, T)`` -> bool ``(n,)``:
+    its normalised return reaches the profile's threshold and no step holds the domain's fall reward."""
+    thr, fall = P.demos.success_threshold[domain], P.demos.fall_reward[domain]
+
+    def succeeded(rewards: np.ndarray) -> np.ndarray:
+        ok = normalised(rewards.sum(axis=1), rnd, exp_ret) >= thr
+        return ok if fall is None else ok & ~(rewards <= fall).any(axis=1)
+
+    return succeeded
+
+
 def _record(sk: demos_mod.Skills, which: str, domain: str, P: Profile) -> DemoSet:
     d = P.demos
     name = f"{domain}_{which}"
     if which == "diayn":
-        rnd, exp_ret = sk.reference
-        thr = d.success_threshold[domain]
         ds = demos_mod.record_demonstrations(sk, d.trajectories, P.seed, name, retry_rounds=d.retry_rounds,
-                                             succeeded=lambda r: normalised(r, rnd, exp_ret) >= thr)
+                                             succeeded=recording_rule(domain, P, *sk.reference))
     elif which == "test_set":
         scratch, its = expert_snapshots(domain, scratch_config(domain, P), P.seed)
         ds = demos_mod.record_test_set(sk, d.test_trajectories, P.seed, name, scratch, its)

@@ -133,9 +133,15 @@ class Demos(Settings):
     # a recorded trajectory below ``success_threshold`` is re-rolled from its own skill, at most this many
     # rounds: a demonstration is its demonstrator's successful attempts (book/settings.md)
     retry_rounds: int = 20
+    # per domain, the step reward that marks a fall (None: the domain has none): a recorded trajectory
+    # holding it fails whatever its return, so that no demonstration holds a fallen walker. Bipedal
+    # Walker's -100 when the hull touches the ground let through a walker that fell late, its
+    # normalised return still above 0.99 (book/settings.md)
+    fall_reward: dict | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "success_threshold", self.success_threshold or _per_domain(0.99, 0.9, 0.99))
+        object.__setattr__(self, "fall_reward", self.fall_reward or _per_domain(None, None, -100.0))
 
 
 @dataclass(frozen=True)
@@ -325,8 +331,14 @@ def _per_domain(ip: int, ll: int, bw: int) -> dict:
 
 
 # DIAYN's diversity weight per domain: small beside each domain's penalty for failing, so that skills
-# differ while solving the task (the values tried: book/settings.md).
-_DIVERSITY = _per_domain(0.02, 1.0, 0.5)
+# differ while solving the task. Bipedal Walker's 0.5 left 18 of 45 demonstration pairs above epsilon by
+# the standard forward KL; 4 gives the paper's spread (the values tried: book/settings.md).
+_DIVERSITY = _per_domain(0.02, 1.0, 4.0)
+
+# Settings that enter the keys of the artefacts they make, per domain (a set's, its skills'): a
+# change to one domain's value re-keys that domain's artefacts, so staleness follows the keys and
+# the results of the other domains stay current.
+KEYED_FIELDS = frozenset({("demos", "diversity_weight"), ("demos", "fall_reward")})
 
 # the skills' TRPO trust region: IP needs 10x less than the paper's 0.01 to stay balanced, LL and BW
 # need 0.01 to diverge at all (book/settings.md).

@@ -224,8 +224,8 @@ def record_demonstrations(skills: Skills, trajectories: int, seed: int, name: st
     Recorded with sampled actions: AIRL trained on a stochastic expert demonstration matched it
     more closely (KL 12.5) than AIRL trained on a mean-action one (33.7), Inverted Pendulum, quick.
 
-    A demonstration is its demonstrator's successful attempts: with ``succeeded`` (returns ``(n,)`` ->
-    bool ``(n,)``), each failing trajectory is replaced by a fresh episode of the same skill, all
+    A demonstration is its demonstrator's successful attempts: with ``succeeded`` (per-step rewards
+    ``(n, T)`` -> bool ``(n,)``), each failing trajectory is replaced by a fresh episode of the same skill, all
     failures of a round in one engine call, each round from its own stream, for at most
     ``retry_rounds`` rounds; trajectories that still fail stay (provenance counts them). A set with no
     failure is the same arrays as without retries."""
@@ -236,18 +236,18 @@ def record_demonstrations(skills: Skills, trajectories: int, seed: int, name: st
     if succeeded is not None:
         fields = [traj.states.copy(), traj.actions.copy(), traj.rewards.copy(), traj.env_terminated.copy()]
         for attempt in range(1, retry_rounds + 1):
-            bad = np.flatnonzero(~np.asarray(succeeded(fields[2].sum(axis=1)), bool))
+            bad = np.flatnonzero(~np.asarray(succeeded(fields[2]), bool))
             if not bad.size:
                 break
             owner = bad // trajectories  # the skill of each failing trajectory
             again = rollout(skills.domain, MixturePolicy.for_candidates(skills.policies, np.eye(k)[owner]),
                             bad.size, seed_sequence(seed, "demos", name, "retry", attempt),
                             deterministic=deterministic, horizon=horizon)
-            ok = np.asarray(succeeded(again.returns), bool)
+            ok = np.asarray(succeeded(again.rewards), bool)
             for f, new in zip(fields, (again.states, again.actions, again.rewards, again.env_terminated), strict=True):
                 f[bad[ok]] = new[ok]
             retried += int(ok.sum())
-        still_failing = int((~np.asarray(succeeded(fields[2].sum(axis=1)), bool)).sum())
+        still_failing = int((~np.asarray(succeeded(fields[2]), bool)).sum())
         traj = Trajectories(traj.domain, *fields)
     provenance = {"source": "flair_lib.demos.diayn.record_demonstrations (DIAYN + environment reward skills)",
                   "skills_cache_key": skills.key, "seed": seed, "deterministic": deterministic}

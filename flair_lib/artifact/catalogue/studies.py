@@ -76,10 +76,14 @@ def field_readers() -> dict[tuple[str, str], tuple[str, ...]]:
 def settings_read_by(notebook: str, settings: dict) -> dict:
     """The part of a profile's ``settings`` (``Profile.to_dict()``) that ``notebook`` depends on: its
     name, seed and the sections its study reads (every one for a notebook without a study), without the
-    fields other studies own."""
+    fields other studies own and without ``profiles.KEYED_FIELDS``: those enter the keys of the
+    artefacts they make, per domain, so the artefacts' keys say which results they change."""
+    from flair_lib.artifact.profiles import KEYED_FIELDS
+
     keep = declared(notebook).reads if notebook in STUDIES else None
     out = {k: v for k, v in settings.items() if keep is None or k in ("name", "seed") or k in keep}
-    for (section, name), readers in field_readers().items():
-        if notebook not in readers and isinstance(out.get(section), dict) and name in out[section]:
+    drop = {(s, n) for (s, n), readers in field_readers().items() if notebook not in readers} | KEYED_FIELDS
+    for section, name in drop:
+        if isinstance(out.get(section), dict) and name in out[section]:
             out[section] = {k: v for k, v in out[section].items() if k != name}
     return out

@@ -100,6 +100,10 @@ def compute(P: Profile) -> Result:
         res.log(f"{domain}.failing", failing)
         res.log(f"{domain}.weak_demonstrations", [w["demonstration"] for w in weak])
         res.log(f"{domain}.trajectories_failed", row["trajectories failed"])
+        # a fall fails a trajectory whatever its return (demo_sets.recording_rule); None: no fall reward
+        fall = D.fall_reward[domain]
+        row["trajectories fallen"] = None if fall is None else int((ds.rewards <= fall).any(axis=1).sum())
+        res.log(f"{domain}.trajectories_fallen", row["trajectories fallen"])
         # failed attempts re-rolled from their own skill while recording (set version 3)
         row["re-rolled attempts"] = ds.provenance.get("replaced_failures")
         res.log(f"{domain}.replaced_failures", ds.provenance.get("replaced_failures"))

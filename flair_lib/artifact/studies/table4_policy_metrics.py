@@ -307,5 +307,39 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
     res.tables.update(runs=runs, scores=scores, by_evaluation=theirs, table4=table4,
                       table5=pd.DataFrame(t5).set_index(["domain", "metric"]), intervals=pd.DataFrame(intervals),
                       seeds=per_seed, orderings=pd.DataFrame(orderings))
+    res.tables.update(shown_tables(res.values, domains))
     return res
+
+
+def shown_tables(values: dict, domains: list[str]) -> dict[str, pd.DataFrame]:
+    """The notebook's three tables from the study's dotted ``values``, each row with the
+    key of the claim it holds (``claim`` columns; ``notebook.beside_paper`` adds the paper's value):
+    ``rows`` (Table 4: mean and 95% interval), ``tests`` (Table 5) and ``against`` (each of the paper's
+    orderings at seed 0, and the share of seeds where several ran)."""
+    rows, tests, against = [], [], []
+    for d in domains:
+        s = SHORT[d]
+        for metric in METRICS:
+            for method in METHODS:
+                lo, hi = values[f"{s}.{method}.{metric}_ci95"]
+                rows.append({"domain": d, "metric": metric, "method": method, "ours": values[f"{s}.{method}.{metric}"],
+                             "95% interval": f"[{lo:.4g}, {hi:.4g}]", "claim": f"{s}.{method}.{metric}"})
+            st = {k.rsplit(".", 1)[1]: v for k, v in values.items() if k.startswith(f"stats.{s}.{metric}.")}
+            row = {"domain": d, "metric": metric, "Shapiro min p": st["shapiro_min_p"], "Levene p": st["levene_p"],
+                   "Q": st["friedman_Q"], "p": st["friedman_p"], "W": st["kendall_W"],
+                   "claim Q": f"stats.{s}.{metric}.friedman_Q"}
+            for b in ("airl", "msrd"):
+                row[f"q vs {b.upper()}"] = st[f"nemenyi_{b}_q"]
+                row[f"p vs {b.upper()}"] = st[f"nemenyi_{b}_p"]
+                row[f"claim q vs {b.upper()}"] = f"stats.{s}.{metric}.nemenyi_{b}_q"
+            tests.append(row)
+            f = values[f"{s}.flair.{metric}"]
+            for b in ("airl", "msrd"):
+                v = values[f"{s}.{b}.{metric}"]
+                share = values.get(f"seeds.{s}.{metric}.flair_beats_{b}")
+                against.append({"domain": d, "metric": metric, "against": b.upper(), "FLAIR": f, "baseline": v,
+                                "FLAIR better (seed 0)": better(metric, f, v), "share of seeds": share})
+    return {"rows": pd.DataFrame(rows).set_index(["domain", "metric", "method"]),
+            "tests": pd.DataFrame(tests).set_index(["domain", "metric"]),
+            "against": pd.DataFrame(against).set_index(["domain", "metric", "against"])}
 

@@ -65,7 +65,8 @@ def cost(P: Profile) -> costs.Work:
 def compute(P: Profile, domains: list[str] | None = None) -> Result:
     """Per domain: r of each method, the untrained floor, Fisher's and Steiger's z of FLAIR against
     each baseline. Tables: ``points`` (per test trajectory: return and every method's learned sum),
-    ``correlations`` and ``tests``."""
+    ``correlations`` and ``tests``, each row with the results key of the claim it holds (``claim``,
+    ``claim z``: ``notebook.beside_paper`` sets the paper's value beside it)."""
     res = Result()
     domains = list(P.comparison.domains) if domains is None else domains
     table4.prepare(P, domains, batch=True)  # every training, on the machine's cores
@@ -84,7 +85,7 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
         for m in METHODS:
             res.log(f"{short}.{m}.r", r[m])
             corr.append({"domain": domain, "method": m, "r": r[m], "floor mean |r|": float(np.abs(floor).mean()),
-                         "trajectories": len(ret)})
+                         "trajectories": len(ret), "claim": f"{short}.{m}.r"})
         n = len(ret)
         for b in ("airl", "msrd"):
             z, p = significance.fisher_z(r["flair"], r[b], n, n)
@@ -96,7 +97,7 @@ def compute(P: Profile, domains: list[str] | None = None) -> Result:
             res.log(f"{short}.steiger_p_flair_vs_{b}", ps)
             tests.append({"domain": domain, "against": b, "r FLAIR": r["flair"], "r baseline": r[b],
                           "r between the learned sums": r12, "Fisher z": z, "Fisher p": p, "Steiger z": zs,
-                          "Steiger p": ps})
+                          "Steiger p": ps, "claim z": f"{short}.z_flair_vs_{b}"})
     check = steiger_check(P)
     for r12, g in check.groupby("rho_12"):
         null = g[g["difference"].abs() < 1e-12].iloc[0]
