@@ -113,6 +113,15 @@ def test_an_item_over_the_unit_cap_is_left_out_and_named(machine, monkeypatch):
     assert list(m["left_out"]) == [f"lifelong/{RUN}.pt"] and "over" in m["left_out"][f"lifelong/{RUN}.pt"]
 
 
+def test_an_item_with_a_file_over_the_file_cap_is_left_out_and_named(machine, monkeypatch):
+    tmp, expert, skills, run = machine
+    save_checkpoint(run, {"learner": {"records": [], "buffer": torch.zeros(100_000)}})  # one 400 kB file
+    monkeypatch.setattr(carry, "MAX_FILE_BYTES", 100_000)  # the unit cap (10 MiB) admits it
+    m = carry.pack(SMOKE)
+    assert f"lifelong/{RUN}.pt" not in m["units"] and f"expert/{expert.key}" in m["units"]
+    assert "a file" in m["left_out"][f"lifelong/{RUN}.pt"]
+
+
 def test_a_build_that_has_not_checkpointed_yet_is_not_an_item(machine, monkeypatch):
     from flair_lib.artifact.catalogue import inventory
 

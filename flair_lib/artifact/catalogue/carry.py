@@ -34,6 +34,9 @@ MAX_BYTES = 200 * 2**20  # a carry is for small artefacts and checkpoints; more 
 # per strategy (up to 36 MiB each at paper), so at paper it does not travel; the skills (8 MiB), a search's
 # result or a case search's checkpoint (kilobytes, hours of candidates) do.
 MAX_UNIT_BYTES = 10 * 2**20
+# and no single file over this: the repository keeps tracked files small (a unit of many small files, such as
+# the paper skills, still travels)
+MAX_FILE_BYTES = 5 * 2**20
 
 
 class CarryError(RuntimeError):
@@ -49,7 +52,8 @@ def units(P: Profile) -> tuple[list[Path], dict[str, str]]:
 
     Candidates: every entry the inventory names, made (its folder) or half built (its ``.work`` checkpoint
     folder), the profile's demonstration sets held in the cache, and every lifelong run's checkpoint with its
-    sidecar. Each is carried when it holds at most ``MAX_UNIT_BYTES``, else left out."""
+    sidecar. Each is carried when it holds at most ``MAX_UNIT_BYTES`` and no file over ``MAX_FILE_BYTES``,
+    else left out."""
     root, found = cache_dir(), []
     for kind, places in _candidates(P):
         if kind == "lifelong":  # the checkpoint and its sidecar
@@ -66,8 +70,11 @@ def units(P: Profile) -> tuple[list[Path], dict[str, str]]:
         size = sum((root / f).stat().st_size for f in files)
         if not files:
             continue  # a build that has not checkpointed yet
+        largest = max((root / f).stat().st_size for f in files)
         if size > MAX_UNIT_BYTES:
             left[str(rels[0])] = f"{size / 2**20:.0f} MiB, over {MAX_UNIT_BYTES // 2**20} MiB"
+        elif largest > MAX_FILE_BYTES:
+            left[str(rels[0])] = f"a file of {largest / 2**20:.0f} MiB, over {MAX_FILE_BYTES // 2**20} MiB a file"
         else:
             out += rels
     return out, left
